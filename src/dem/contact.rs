@@ -1,0 +1,321 @@
+//! Contact force law between elements (SPEC §3, paper Eqs. 3 and 5) and the
+//! contact geometry of two spherocylinders, with the 2° parallel rule.
+
+use nalgebra::Vector3;
+
+use super::material::Material;
+use crate::geometry::segment::{axis_angle, closest_points_segment_segment, projection_overlap};
+
+/// Below this angle between two axes [rad] a contact acts at the middle of
+/// the overlapping stretch of the segments (SPEC §3: 2°).
+pub const PARALLEL_ANGLE: f64 = 2.0 * std::f64::consts::PI / 180.0;
+
+/// Where and how deep two spherocylinders overlap.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactGeometry {
+    /// Overlap δ_n = r_a + r_b − |c_b − c_a| [m], positive in contact.
+    pub overlap: f64,
+    /// Unit normal from element a (particle i) to element b (particle j).
+    pub normal: Vector3<f64>,
+    /// Contact point [m] (world frame).
+    pub point: Vector3<f64>,
+}
+
+/// Geometry of the contact between spherocylinder `a` (segment `a0`–`a1`,
+/// radius `ra`) and `b`, or `None` when they do not overlap.
+///
+/// The overlap always comes from the closest points of the two segments, so
+/// the normal force is continuous when the 2° rule switches on; the rule only
+/// moves the contact point to the middle of the overlapping stretch (on the
+/// line halfway between the axes) and makes the normal perpendicular to the
+/// axis of `a`. Coincident closest points fall back to a deterministic
+/// normal ([`fallback_normal`]), never NaN.
+pub fn contact_element_element(
+    a0: &Vector3<f64>,
+    a1: &Vector3<f64>,
+    ra: f64,
+    b0: &Vector3<f64>,
+    b1: &Vector3<f64>,
+    rb: f64,
+) -> Option<ContactGeometry> {
+    let closest = closest_points_segment_segment(a0, a1, b0, b1);
+    let reach = ra + rb;
+    if closest.distance_squared >= reach * reach {
+        return None;
+    }
+    let distance = closest.distance_squared.sqrt();
+    let overlap = reach - distance;
+    if axis_angle(a0, a1, b0, b1) < PARALLEL_ANGLE
+        && let Some((lo, hi)) = projection_overlap(a0, a1, b0, b1)
+        && let Some(geometry) = parallel_contact(a0, a1, b0, b1, lo, hi, overlap)
+    {
+        return Some(geometry);
+    }
+    let gap = closest.point_b - closest.point_a;
+    let normal = if distance > 1e-12 * reach {
+        gap / distance
+    } else {
+        fallback_normal(a0, a1, b0, b1)
+    };
+    Some(ContactGeometry {
+        overlap,
+        normal,
+        point: 0.5 * (closest.point_a + closest.point_b),
+    })
+}
+
+/// Contact of two near-parallel segments whose projections overlap on
+/// `[lo, hi]` (metres along `a` from `a0`): point in the middle of the
+/// stretch, halfway between the axes; normal perpendicular to `a`.
+fn parallel_contact(
+    a0: &Vector3<f64>,
+    a1: &Vector3<f64>,
+    b0: &Vector3<f64>,
+    b1: &Vector3<f64>,
+    lo: f64,
+    hi: f64,
+    overlap: f64,
+) -> Option<ContactGeometry> {
+    let axis = (a1 - a0).normalize();
+    let on_a = a0 + axis * (0.5 * (lo + hi));
+    let (_, on_b) = crate::geometry::segment::closest_point_on_segment(&on_a, b0, b1);
+    let gap = on_b - on_a;
+    let across = gap - axis * gap.dot(&axis);
+    let length = across.norm();
+    if length <= 1e-12 * (a1 - a0).norm() {
+        return None;
+    }
+    Some(ContactGeometry {
+        overlap,
+        normal: across / length,
+        point: on_a + 0.5 * gap,
+    })
+}
+
+/// Deterministic normal for segments whose closest points coincide: the
+/// direction perpendicular to both axes, else perpendicular to the one that
+/// has length, else `+y`.
+pub fn fallback_normal(
+    a0: &Vector3<f64>,
+    a1: &Vector3<f64>,
+    b0: &Vector3<f64>,
+    b1: &Vector3<f64>,
+) -> Vector3<f64> {
+    let (da, db) = (a1 - a0, b1 - b0);
+    let cross = da.cross(&db);
+    if cross.norm_squared() > 1e-24 * da.norm_squared() * db.norm_squared() && cross.norm() > 0.0 {
+        return cross.normalize();
+    }
+    let axis = if da.norm_squared() >= db.norm_squared() {
+        da
+    } else {
+        db
+    };
+    if axis.norm_squared() == 0.0 {
+        return Vector3::y();
+    }
+    // Any perpendicular of `axis`, chosen from the coordinate axis least
+    // aligned with it.
+    let helper = if axis.x.abs() <= axis.y.abs() && axis.x.abs() <= axis.z.abs() {
+        Vector3::x()
+    } else if axis.y.abs() <= axis.z.abs() {
+        Vector3::y()
+    } else {
+        Vector3::z()
+    };
+    axis.cross(&helper).normalize()
+}
+
+/// Normal force magnitude, paper Eq. 3:
+/// `F_n = max(0, (k_n/2) δ_n − η_n sqrt(2 m_ij k_n) v_n)` [N], with `v_n`
+/// [m/s] positive when the surfaces separate and `m_ij` [kg] the effective
+/// mass of the pair.
+#[inline]
+pub fn normal_force(
+    material: &Material,
+    overlap: f64,
+    normal_velocity: f64,
+    effective_mass: f64,
+) -> f64 {
+    let spring = 0.5 * material.kn * overlap;
+    let damping = material.eta_n * (2.0 * effective_mass * material.kn).sqrt() * normal_velocity;
+    (spring - damping).max(0.0)
+}
+
+/// Outcome of one step of the tangential law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tangential {
+    /// Tangential force on particle j [N].
+    pub force: Vector3<f64>,
+    /// Updated accumulated tangential displacement δ_t [m].
+    pub displacement: Vector3<f64>,
+    /// Whether the Coulomb cap was hit (gross sliding).
+    pub sliding: bool,
+}
+
+/// One step of the tangential law, paper Eq. 5: the stored displacement is
+/// re-projected into the tangent plane of `normal` (magnitude preserved),
+/// advanced by `v_t dt`, and the force
+/// `F_t = −((k_t/2) δ_t + η_t sqrt(2 m_ij k_t) v_t)` is capped at
+/// `μ (k_n/2) δ_n`; when capped, δ_t is rescaled so the spring alone sits at
+/// the cap. `tangential_velocity` [m/s] is `v_j(c) − v_i(c)` minus its normal
+/// part.
+#[inline]
+pub fn tangential_force(
+    material: &Material,
+    history: &Vector3<f64>,
+    normal: &Vector3<f64>,
+    tangential_velocity: &Vector3<f64>,
+    overlap: f64,
+    effective_mass: f64,
+    dt: f64,
+) -> Tangential {
+    let displacement = project_into_plane(history, normal) + tangential_velocity * dt;
+    let spring = 0.5 * material.kt;
+    let damping = material.eta_t * (2.0 * effective_mass * material.kt).sqrt();
+    let force = -(displacement * spring + tangential_velocity * damping);
+    let cap = material.mu * 0.5 * material.kn * overlap;
+    let magnitude = force.norm();
+    if magnitude <= cap {
+        return Tangential {
+            force,
+            displacement,
+            sliding: false,
+        };
+    }
+    let capped = force * (cap / magnitude);
+    let stretch = displacement.norm();
+    let displacement = if stretch > 0.0 {
+        displacement * (cap / (spring * stretch))
+    } else {
+        displacement
+    };
+    Tangential {
+        force: capped,
+        displacement,
+        sliding: true,
+    }
+}
+
+/// `v` with its component along the unit vector `n` removed and its length
+/// restored (zero stays zero).
+#[inline]
+fn project_into_plane(v: &Vector3<f64>, n: &Vector3<f64>) -> Vector3<f64> {
+    let length = v.norm();
+    if length == 0.0 {
+        return *v;
+    }
+    let in_plane = v - n * v.dot(n);
+    let projected = in_plane.norm();
+    if projected > 1e-300 {
+        in_plane * (length / projected)
+    } else {
+        Vector3::zeros()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
+        Vector3::new(x, y, z)
+    }
+
+    #[test]
+    fn normal_force_is_clipped_at_zero() {
+        let m = Material::paper();
+        // Spring 0.5·1e5·1e-5 = 0.5 N; a fast separation makes the sum negative.
+        assert_eq!(normal_force(&m, 1e-5, 10.0, 1e-4), 0.0);
+        assert!((normal_force(&m, 1e-5, 0.0, 1e-4) - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn tangential_force_is_capped_and_history_rescaled() {
+        let m = Material::paper();
+        let n = v(0.0, 1.0, 0.0);
+        // δt = 1e-3 m: spring 0.5·5e4·1e-3 = 25 N ≫ cap μ (kn/2) δn = 0.5·0.5e5·1e-5 = 0.25 N.
+        let t = tangential_force(
+            &m,
+            &v(1e-3, 0.0, 0.0),
+            &n,
+            &Vector3::zeros(),
+            1e-5,
+            1e-4,
+            1e-6,
+        );
+        assert!(t.sliding);
+        assert!((t.force.norm() - 0.25).abs() < 1e-12);
+        assert!((t.displacement.norm() * 0.5 * m.kt - 0.25).abs() < 1e-12);
+        assert!(t.force.x < 0.0);
+    }
+
+    #[test]
+    fn history_is_reprojected_with_its_magnitude() {
+        let n = v(0.0, 1.0, 0.0);
+        let p = project_into_plane(&v(3.0, 4.0, 0.0), &n);
+        assert!((p - v(5.0, 0.0, 0.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn crossing_elements_touch_at_the_crossing() {
+        // Two perpendicular arms, axes 0.009 m apart, radii 0.005: overlap 0.001.
+        let g = contact_element_element(
+            &v(-1.0, 0.0, 0.0),
+            &v(1.0, 0.0, 0.0),
+            0.005,
+            &v(0.2, 0.009, -1.0),
+            &v(0.2, 0.009, 1.0),
+            0.005,
+        )
+        .unwrap();
+        assert!((g.overlap - 0.001).abs() < 1e-12);
+        assert!((g.normal - v(0.0, 1.0, 0.0)).norm() < 1e-12);
+        assert!((g.point - v(0.2, 0.0045, 0.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn parallel_rule_puts_the_point_mid_overlap() {
+        // a on [0, 1] along x, b on [0.5, 2] at y = 0.009: overlap stretch [0.5, 1].
+        let g = contact_element_element(
+            &v(0.0, 0.0, 0.0),
+            &v(1.0, 0.0, 0.0),
+            0.005,
+            &v(0.5, 0.009, 0.0),
+            &v(2.0, 0.009, 0.0),
+            0.005,
+        )
+        .unwrap();
+        assert!(
+            (g.point - v(0.75, 0.0045, 0.0)).norm() < 1e-12,
+            "{}",
+            g.point
+        );
+        assert!((g.normal - v(0.0, 1.0, 0.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn coincident_segments_get_a_finite_normal() {
+        let g = contact_element_element(
+            &v(0.0, 0.0, 0.0),
+            &v(1.0, 0.0, 0.0),
+            0.005,
+            &v(0.0, 0.0, 0.0),
+            &v(1.0, 0.0, 0.0),
+            0.005,
+        )
+        .unwrap();
+        assert!(g.normal.iter().all(|c| c.is_finite()));
+        assert!((g.normal.norm() - 1.0).abs() < 1e-12);
+        let spheres = contact_element_element(
+            &Vector3::zeros(),
+            &Vector3::zeros(),
+            0.005,
+            &Vector3::zeros(),
+            &Vector3::zeros(),
+            0.005,
+        )
+        .unwrap();
+        assert_eq!(spheres.normal, Vector3::y());
+    }
+}

@@ -1,0 +1,337 @@
+//! Neighbour search: a cell list over particles' bounding spheres with a
+//! Verlet skin, producing the element pairs (and element–wall pairs) that can
+//! come into contact before the next rebuild.
+//!
+//! Cost is O(N): particles are counting-sorted into cubic cells of edge
+//! `2 R_max + skin` and only the 27 (9 in a flat packing) surrounding cells
+//! are searched. The list is valid while no material point has moved more
+//! than `skin/2` since the build ([`NeighborList::needs_rebuild`]).
+//!
+//! Every list is in a canonical order (pairs sorted by `(i, a, j, b)`), so
+//! the simulation's results never depend on the thread count.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use rayon::prelude::*;
+
+use super::walls::Wall;
+use crate::geometry::segment::closest_points_segment_segment;
+
+/// Two elements of different particles, by global element index
+/// (`element_a < element_b`, so particle i < particle j).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct ElementPair {
+    pub element_a: u32,
+    pub element_b: u32,
+}
+
+/// An element close to a wall.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub struct WallCandidate {
+    pub element: u32,
+    pub wall: u32,
+}
+
+/// What the search needs to know of the particles and their elements.
+pub struct SearchInput<'a> {
+    /// Particle centres [m].
+    pub positions: &'a [Vector3<f64>],
+    /// Bounding-sphere radii about the centres [m].
+    pub bounding_radii: &'a [f64],
+    /// Particle p owns elements `element_offsets[p]..element_offsets[p + 1]`.
+    pub element_offsets: &'a [u32],
+    /// World-frame segments of all elements [m].
+    pub segments: &'a [[Vector3<f64>; 2]],
+    /// Element radii [m].
+    pub radii: &'a [f64],
+    /// Particles that never move (pairs of two fixed particles are skipped).
+    pub fixed: &'a [bool],
+    pub walls: &'a [Wall],
+}
+
+/// The candidate lists and the state they were built from.
+#[derive(Debug, Clone, Default)]
+pub struct NeighborList {
+    /// Candidate element pairs, sorted.
+    pub pairs: Vec<ElementPair>,
+    /// Per particle p, `pair_index[pair_offsets[p]..pair_offsets[p + 1]]` are
+    /// the indices of the pairs it belongs to, ascending.
+    pub pair_offsets: Vec<u32>,
+    pub pair_index: Vec<u32>,
+    /// Candidate element–wall pairs, sorted by element.
+    pub wall_candidates: Vec<WallCandidate>,
+    /// Particle p's wall candidates are `wall_offsets[p]..wall_offsets[p + 1]`.
+    pub wall_offsets: Vec<u32>,
+    /// Verlet skin [m].
+    pub skin: f64,
+    reference_positions: Vec<Vector3<f64>>,
+    reference_orientations: Vec<UnitQuaternion<f64>>,
+    reference_walls: Vec<Wall>,
+    /// Number of builds so far.
+    pub builds: u64,
+}
+
+impl NeighborList {
+    /// Build the lists for the current state.
+    pub fn build(
+        input: &SearchInput<'_>,
+        orientations: &[UnitQuaternion<f64>],
+        skin: f64,
+        builds: u64,
+    ) -> Self {
+        let pairs = element_pairs(input, skin);
+        let (pair_offsets, pair_index) = pairs_by_particle(&pairs, input);
+        let (wall_candidates, wall_offsets) = wall_candidates(input, skin);
+        NeighborList {
+            pairs,
+            pair_offsets,
+            pair_index,
+            wall_candidates,
+            wall_offsets,
+            skin,
+            reference_positions: input.positions.to_vec(),
+            reference_orientations: orientations.to_vec(),
+            reference_walls: input.walls.to_vec(),
+            builds: builds + 1,
+        }
+    }
+
+    /// Whether some material point may have moved far enough to make a pair
+    /// missing from the list: a particle's points move at most
+    /// `|Δx| + R θ` (θ its rotation angle since the build); two particles
+    /// must together stay below the skin, and so must a particle and a wall.
+    pub fn needs_rebuild(
+        &self,
+        positions: &[Vector3<f64>],
+        orientations: &[UnitQuaternion<f64>],
+        bounding_radii: &[f64],
+        walls: &[Wall],
+    ) -> bool {
+        if self.reference_positions.len() != positions.len() {
+            return true;
+        }
+        let moved = positions
+            .par_iter()
+            .zip(orientations.par_iter())
+            .zip(bounding_radii.par_iter())
+            .zip(
+                self.reference_positions
+                    .par_iter()
+                    .zip(self.reference_orientations.par_iter()),
+            )
+            .map(|(((x, q), r), (x0, q0))| (x - x0).norm() + r * q0.angle_to(q))
+            .reduce(|| 0.0, f64::max);
+        let wall_moved = walls
+            .iter()
+            .zip(&self.reference_walls)
+            .map(|(w, w0)| wall_displacement(w, w0))
+            .fold(0.0, f64::max);
+        2.0 * moved >= self.skin || moved + wall_moved >= self.skin
+    }
+}
+
+fn wall_displacement(wall: &Wall, reference: &Wall) -> f64 {
+    match (wall, reference) {
+        (Wall::Plane { point, normal, .. }, Wall::Plane { point: p0, .. }) => {
+            (point - p0).dot(normal).abs()
+        }
+        _ => 0.0,
+    }
+}
+
+/// Uniform grid of cubic cells over the particles' bounding box.
+struct Grid {
+    origin: Vector3<f64>,
+    cell: f64,
+    dims: [usize; 3],
+}
+
+impl Grid {
+    fn covering(positions: &[Vector3<f64>], cell: f64) -> Self {
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        for x in positions {
+            lo = lo.inf(x);
+            hi = hi.sup(x);
+        }
+        let extent = hi - lo;
+        // Keep the grid O(N) even when a few particles fly far away.
+        let limit = (8 * positions.len()).max(64) as f64;
+        let mut cell = cell;
+        let count = |c: f64| {
+            extent
+                .iter()
+                .map(|e| (e / c).floor() + 1.0)
+                .product::<f64>()
+        };
+        while count(cell) > limit {
+            cell *= 1.5;
+        }
+        let dims = [0, 1, 2].map(|k| (extent[k] / cell).floor() as usize + 1);
+        Grid {
+            origin: lo,
+            cell,
+            dims,
+        }
+    }
+
+    fn coordinates(&self, x: &Vector3<f64>) -> [usize; 3] {
+        [0, 1, 2].map(|k| (((x[k] - self.origin[k]) / self.cell) as usize).min(self.dims[k] - 1))
+    }
+
+    fn index(&self, c: [usize; 3]) -> usize {
+        (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
+    }
+}
+
+/// Particles grouped by cell (counting sort: within a cell in index order).
+fn bin_particles(grid: &Grid, positions: &[Vector3<f64>]) -> (Vec<u32>, Vec<u32>) {
+    let cells = grid.dims.iter().product::<usize>();
+    let cell_of: Vec<usize> = positions
+        .iter()
+        .map(|x| grid.index(grid.coordinates(x)))
+        .collect();
+    let mut start = vec![0u32; cells + 1];
+    for &c in &cell_of {
+        start[c + 1] += 1;
+    }
+    for c in 0..cells {
+        start[c + 1] += start[c];
+    }
+    let mut fill = start.clone();
+    let mut members = vec![0u32; positions.len()];
+    for (p, &c) in cell_of.iter().enumerate() {
+        members[fill[c] as usize] = p as u32;
+        fill[c] += 1;
+    }
+    (start, members)
+}
+
+fn element_pairs(input: &SearchInput<'_>, skin: f64) -> Vec<ElementPair> {
+    let n = input.positions.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let r_max = input.bounding_radii.iter().cloned().fold(0.0, f64::max);
+    let grid = Grid::covering(input.positions, 2.0 * r_max + skin);
+    let (start, members) = bin_particles(&grid, input.positions);
+    let per_particle: Vec<Vec<ElementPair>> = (0..n)
+        .into_par_iter()
+        .map(|i| pairs_of_particle(i, input, &grid, &start, &members, skin))
+        .collect();
+    per_particle.concat()
+}
+
+fn pairs_of_particle(
+    i: usize,
+    input: &SearchInput<'_>,
+    grid: &Grid,
+    start: &[u32],
+    members: &[u32],
+    skin: f64,
+) -> Vec<ElementPair> {
+    let xi = input.positions[i];
+    let c = grid.coordinates(&xi);
+    let range = |k: usize| c[k].saturating_sub(1)..=(c[k] + 1).min(grid.dims[k] - 1);
+    let mut out = Vec::new();
+    for cz in range(2) {
+        for cy in range(1) {
+            for cx in range(0) {
+                let cell = grid.index([cx, cy, cz]);
+                for &j in &members[start[cell] as usize..start[cell + 1] as usize] {
+                    let j = j as usize;
+                    if j > i && !(input.fixed[i] && input.fixed[j]) {
+                        close_elements(i, j, input, skin, &mut out);
+                    }
+                }
+            }
+        }
+    }
+    out.sort_unstable();
+    out
+}
+
+/// Push the element pairs of particles i and j whose surfaces are closer
+/// than the skin.
+fn close_elements(
+    i: usize,
+    j: usize,
+    input: &SearchInput<'_>,
+    skin: f64,
+    out: &mut Vec<ElementPair>,
+) {
+    let reach = input.bounding_radii[i] + input.bounding_radii[j] + skin;
+    if (input.positions[j] - input.positions[i]).norm_squared() >= reach * reach {
+        return;
+    }
+    let elements = |p: usize| input.element_offsets[p]..input.element_offsets[p + 1];
+    for a in elements(i) {
+        let [a0, a1] = &input.segments[a as usize];
+        for b in elements(j) {
+            let [b0, b1] = &input.segments[b as usize];
+            let limit = input.radii[a as usize] + input.radii[b as usize] + skin;
+            if closest_points_segment_segment(a0, a1, b0, b1).distance_squared < limit * limit {
+                out.push(ElementPair {
+                    element_a: a,
+                    element_b: b,
+                });
+            }
+        }
+    }
+}
+
+/// Owner particle of each element, from the offsets.
+fn owners(element_offsets: &[u32]) -> Vec<u32> {
+    let mut owner = Vec::with_capacity(*element_offsets.last().unwrap_or(&0) as usize);
+    for p in 0..element_offsets.len().saturating_sub(1) {
+        for _ in element_offsets[p]..element_offsets[p + 1] {
+            owner.push(p as u32);
+        }
+    }
+    owner
+}
+
+fn pairs_by_particle(pairs: &[ElementPair], input: &SearchInput<'_>) -> (Vec<u32>, Vec<u32>) {
+    let owner = owners(input.element_offsets);
+    let n = input.positions.len();
+    let mut offsets = vec![0u32; n + 1];
+    for pair in pairs {
+        offsets[owner[pair.element_a as usize] as usize + 1] += 1;
+        offsets[owner[pair.element_b as usize] as usize + 1] += 1;
+    }
+    for p in 0..n {
+        offsets[p + 1] += offsets[p];
+    }
+    let mut fill = offsets.clone();
+    let mut index = vec![0u32; 2 * pairs.len()];
+    for (k, pair) in pairs.iter().enumerate() {
+        for e in [pair.element_a, pair.element_b] {
+            let p = owner[e as usize] as usize;
+            index[fill[p] as usize] = k as u32;
+            fill[p] += 1;
+        }
+    }
+    (offsets, index)
+}
+
+fn wall_candidates(input: &SearchInput<'_>, skin: f64) -> (Vec<WallCandidate>, Vec<u32>) {
+    let n = input.positions.len();
+    let mut candidates = Vec::new();
+    let mut offsets = vec![0u32; n + 1];
+    for p in 0..n {
+        if !input.fixed[p] {
+            for e in input.element_offsets[p]..input.element_offsets[p + 1] {
+                let [s0, s1] = &input.segments[e as usize];
+                for (w, wall) in input.walls.iter().enumerate() {
+                    if wall.clearance(s0, s1) - input.radii[e as usize] < skin {
+                        candidates.push(WallCandidate {
+                            element: e,
+                            wall: w as u32,
+                        });
+                    }
+                }
+            }
+        }
+        offsets[p + 1] = candidates.len() as u32;
+    }
+    (candidates, offsets)
+}

@@ -1,0 +1,12 @@
+//! granular-campaign: discrete element method (DEM) packings of non-convex
+//! particles built from spherocylinders, after Conzelmann et al., Phys. Rev. E
+//! 102, 062902 (2020), and the campaign machinery that sweeps them.
+//!
+//! Layers (each a plain-data seam, see `../shared/DESIGN.md`):
+//! - [`geometry`]: segment closest points, union geometry of clusters, Ψ ↔ L/d;
+//! - [`dem`]: the simulator;
+//! - [`cli`]: the `campaign` command line.
+
+pub mod cli;
+pub mod dem;
+pub mod geometry;

@@ -55,7 +55,7 @@ struct ShapeArgs {
     )]
     psi: Option<f64>,
     /// Tip-to-tip arm length over element diameter, L/d.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     aspect_ratio: Option<f64>,
     /// Element diameter d [m].
     #[arg(long, default_value_t = PAPER_DIAMETER)]

@@ -422,6 +422,17 @@ impl Simulation {
         self.neighbors = fresh;
     }
 
+    /// Re-evaluate all contact forces at the current state without advancing
+    /// time or the tangential springs (the contact pass alone, for
+    /// diagnostics and benchmarks).
+    pub fn recompute_contacts(&mut self) {
+        let pool = self.pool.clone();
+        pool.install(|| {
+            self.pair_contacts(0.0);
+            self.element_wall_contacts();
+        });
+    }
+
     /// Verlet skin [m].
     pub fn skin(&self) -> f64 {
         self.settings

@@ -53,7 +53,7 @@ const RADIUS: f64 = 0.5;
 
 /// Largest aspect ratio `L/d` searched by [`aspect_ratio_for_sphericity`] and
 /// covered by [`sphericity_range`] [-]. At `L/d = 50` a cross has
-/// `Ψ ≈ 0.26` and a star `Ψ ≈ 0.23`, far below the study's range.
+/// `Ψ ≈ 0.283` and a star `Ψ ≈ 0.248`, far below the study's range.
 pub const MAX_ASPECT_RATIO: f64 = 50.0;
 
 /// Largest aspect ratio [`union_geometry`] accepts; larger inputs are clamped
@@ -336,14 +336,28 @@ impl Piece {
 /// x0²ΔS1`, `∫A³ = c³Δx + 3c²ΔS1 + 3cΔS2 + ΔS3` (antiderivatives in
 /// [`arc_antiderivatives`]).
 fn arc_moments(c: f64, x0: f64, rr: f64, x1: f64, x2: f64) -> [f64; 3] {
-    let f1 = arc_antiderivatives(x1 - x0, rr);
-    let f2 = arc_antiderivatives(x2 - x0, rr);
+    let rho = rr.max(0.0).sqrt();
+    let f1 = arc_antiderivatives(local_coordinate(x1, x0, rho), rr);
+    let f2 = arc_antiderivatives(local_coordinate(x2, x0, rho), rr);
     let [s1, s2, s3, t1, t2] = std::array::from_fn(|i| f2[i] - f1[i]);
     let dx = x2 - x1;
     let m0 = c * dx + s1;
     let m2 = c * (x2.powi(3) - x1.powi(3)) / 3.0 + t2 + 2.0 * x0 * t1 + x0 * x0 * s1;
     let m3 = c.powi(3) * dx + 3.0 * c * c * s1 + 3.0 * c * s2 + s3;
     [m0, m2, m3 / 3.0]
+}
+
+/// `u = x − x0` clamped to `[−ρ, ρ]`, snapped to `±ρ` when within the
+/// rounding error of the subtraction: `w = sqrt(ρ² − u²)` has infinite slope
+/// at the circle's end, so a one-ulp miss there would cost `~sqrt(ε)` in `w`.
+fn local_coordinate(x: f64, x0: f64, rho: f64) -> f64 {
+    let u = x - x0;
+    let slack = 4.0 * f64::EPSILON * (x.abs() + x0.abs() + rho);
+    if rho - u.abs() <= slack {
+        rho.copysign(u)
+    } else {
+        u
+    }
 }
 
 /// Antiderivatives in `u` of `w, w², w³, u w, u² w` with `w = sqrt(rr − u²)`
@@ -354,7 +368,7 @@ fn arc_moments(c: f64, x0: f64, rr: f64, x1: f64, x2: f64) -> [f64; 3] {
 fn arc_antiderivatives(u: f64, rr: f64) -> [f64; 5] {
     let rho = rr.max(0.0).sqrt();
     let u = u.clamp(-rho, rho);
-    let w = (rr - u * u).max(0.0).sqrt();
+    let w = ((rho - u.abs()) * (rho + u.abs())).max(0.0).sqrt();
     let asin = if rho > 0.0 {
         (u / rho).clamp(-1.0, 1.0).asin()
     } else {
@@ -435,7 +449,7 @@ fn slice_moments(pieces: &Pieces) -> [f64; 3] {
     let mut nb = 0;
     let x_max = pieces.iter().map(|p| p.range().1).fold(0.0, f64::max);
     let mut push = |x: f64| {
-        // At most 4 pieces: 8 ends + 6 pairs × 2 intersections + 1 < 32.
+        // At most 4 pieces: 8 ends + 6 pairs × 2 intersections = 20 < 32.
         if nb < breaks.len() && x > 0.0 && x < x_max {
             breaks[nb] = x;
             nb += 1;
@@ -592,8 +606,8 @@ fn cap_exposed(arms: Arms, h: f64, r: f64, tol: f64) -> f64 {
 }
 
 /// `cos α*` of the first hidden polar angle on the cap meridian at azimuth
-/// with `k = |n_y| / sin α` (`|cos φ|` for arm `y`, `|sin φ|` for arm `z`),
-/// `η = h/r`. The point at polar angle `α` is hidden iff
+/// `φ`, where `k = |n_y| / sin α = |cos φ|` for the arm along `y` (`|n_z| /
+/// sin α = |sin φ|` for the arm along `z`) and `η = h/r`. The point at polar angle `α` is hidden iff
 /// `k sin α − cos α > η`; the left side increases on `[0, π/2]`, so the hidden
 /// set is `(α*, π/2]` with `cos α* = (k sqrt(1 + k² − η²) − η)/(1 + k²)` when
 /// `k > η`, and empty (`cos α* = 0`, `α* = π/2`) otherwise.
@@ -937,6 +951,66 @@ mod tests {
         }
     }
 
+    /// Independent check of the whole pipeline: midpoint rule on a cubic grid
+    /// over the octant with the point-in-union test taken from the
+    /// definition (distance to some arm's segment below r). The grid error
+    /// is ~1e-4 relative, so 2e-3 is a loose but meaningful bound.
+    #[test]
+    fn grid_midpoint_rule_agrees() {
+        for kind in [ShapeKind::Cross, ShapeKind::Star] {
+            for a in [1.3, 1.8, 2.6] {
+                let h = half_length(kind, a);
+                let arms = Arms::of(kind);
+                let inside = |p: [f64; 3]| {
+                    let d2 = |k: usize| -> f64 {
+                        (0..3)
+                            .map(|j| {
+                                if j == k {
+                                    (p[j] - h).max(0.0).powi(2)
+                                } else {
+                                    p[j] * p[j]
+                                }
+                            })
+                            .sum()
+                    };
+                    d2(0) < R * R || (arms.y && d2(1) < R * R) || (arms.z && d2(2) < R * R)
+                };
+                let n = 240;
+                let cell = (h + R) / n as f64;
+                let mut m = [0.0f64; 4];
+                for i in 0..n {
+                    for j in 0..n {
+                        for k in 0..n {
+                            let p = [i, j, k].map(|v| (v as f64 + 0.5) * cell);
+                            if inside(p) {
+                                m[0] += 1.0;
+                                m[1] += p[0] * p[0];
+                                m[2] += p[1] * p[1];
+                                m[3] += p[2] * p[2];
+                            }
+                        }
+                    }
+                }
+                let grid = m.map(|v| 8.0 * v * cell.powi(3));
+                let g = union_geometry(kind, a);
+                let exact = [
+                    g.volume,
+                    g.second_moments[0],
+                    g.second_moments[1],
+                    g.second_moments[2],
+                ];
+                for i in 0..4 {
+                    assert!(
+                        rel(grid[i], exact[i]) < 2e-3,
+                        "{kind} a={a} [{i}]: grid {} vs {}",
+                        grid[i],
+                        exact[i]
+                    );
+                }
+            }
+        }
+    }
+
     /// Tolerances 1e-9 and 1e-12 agree to 1e-8 relative (convergence).
     #[test]
     fn converged_in_tolerance() {
@@ -1141,7 +1215,7 @@ mod tests {
         }
     }
 
-    /// Conzelmann et al. (2020), Table/Fig.: Ψ of crosses and stars at their
+    /// Conzelmann et al. (2020): Ψ of crosses and stars at their
     /// aspect ratios, quoted to about ±0.005.
     #[test]
     fn paper_reference_sphericities() {
@@ -1226,126 +1300,5 @@ mod tests {
         );
         assert!(per_call < 0.02, "union_geometry {per_call} s");
         assert!(inverse < 0.5, "inverse {inverse} s");
-    }
-}
-#[cfg(test)]
-mod dbg {
-    use super::*;
-    #[test]
-    fn dbg_ball() {
-        let arms = Arms { y: false, z: false };
-        for t in [0.0, 0.3, 1.0, 1.5, 1.57] {
-            let z: f64 = 0.5 * f64::sin(t);
-            let m = slice_moments(&slice_pieces(arms, 0.0, 0.5, z));
-            let s = 0.25 - z * z;
-            println!("t={t} m={m:?} exact0={}", PI * s / 4.0);
-        }
-    }
-}
-#[cfg(test)]
-mod dbg2 {
-    use super::*;
-    #[test]
-    fn dbg_int() {
-        let f = |t: f64| {
-            let c = t.cos();
-            [c * c * c]
-        };
-        let segs = vec![gk15(&f, 0.0, FRAC_PI_2)];
-        println!("{:?}", segs[0]);
-        let s2 = gk15(&f, 0.0, FRAC_PI_4);
-        println!("{:?}", s2);
-        let [v] = integrate(f, &[0.0, FRAC_PI_2], 1e-12);
-        println!("{v} vs {}", 2.0 / 3.0);
-    }
-}
-#[cfg(test)]
-mod dbg3 {
-    use super::*;
-    #[test]
-    fn dbg_core() {
-        let arms = Arms { y: false, z: false };
-        let f = |t: f64| {
-            let (st, ct) = t.sin_cos();
-            let z = 0.5 * st;
-            let jac = 0.5 * ct;
-            let [m0, m2, m3] = slice_moments(&slice_pieces(arms, 0.0, 0.5, z));
-            [m0 * jac, m2 * jac, m3 * jac, z * z * m0 * jac]
-        };
-        for (a, b) in [
-            (0.0, FRAC_PI_2),
-            (0.0, FRAC_PI_4),
-            (1.5, FRAC_PI_2),
-            (1.57, FRAC_PI_2),
-        ] {
-            println!("{:?}", gk15(&f, a, b));
-        }
-        for k in 0..=10 {
-            let t = 1.5 + 0.0070796 * k as f64;
-            println!("{t} {:?}", f(t));
-        }
-    }
-}
-#[cfg(test)]
-mod dbg4 {
-    use super::*;
-    #[test]
-    fn dbg_core2() {
-        let arms = Arms { y: false, z: false };
-        println!("{:?}", core_moments(arms, 0.0, 0.5, 1e-12));
-        println!("{:?}", body_moments(arms, 0.0, 0.5, 1e-12));
-        println!("{}", PI / 48.0);
-    }
-}
-#[cfg(test)]
-mod dbg5 {
-    use super::*;
-    #[test]
-    fn dbg_core3() {
-        let f = |t: f64| {
-            let (st, ct) = t.sin_cos();
-            let z = 0.5 * st;
-            let jac = 0.5 * ct;
-            let [m0, m2, m3] =
-                slice_moments(&slice_pieces(Arms { y: false, z: false }, 0.0, 0.5, z));
-            [m0 * jac, m2 * jac, m3 * jac, z * z * m0 * jac]
-        };
-        let mut segs = vec![gk15(&f, 0.0, FRAC_PI_2)];
-        for it in 0..30 {
-            let (total, error) = totals(&segs);
-            let scale = total.map(|v: f64| v.abs().max(1e-300));
-            println!("it {it} n={} tot={:?} err={:?}", segs.len(), total, error);
-            if (0..4).all(|i| error[i] <= 1e-12 * scale[i]) {
-                break;
-            }
-            let weight = |s: &Segment<4>| (0..4).map(|i| s.error[i] / scale[i]).sum::<f64>();
-            let worst = (0..segs.len())
-                .max_by(|&i, &j| weight(&segs[i]).total_cmp(&weight(&segs[j])))
-                .unwrap();
-            let Segment { a, b, .. } = segs[worst];
-            println!("   split [{a},{b}] w={}", weight(&segs[worst]));
-            let mid = 0.5 * (a + b);
-            segs[worst] = gk15(&f, a, mid);
-            segs.push(gk15(&f, mid, b));
-        }
-    }
-}
-#[cfg(test)]
-mod dbg6 {
-    use super::*;
-    #[test]
-    fn dbg_noise() {
-        let mut worst: f64 = 0.0;
-        for k in 0..2000 {
-            let z = 0.5 * (k as f64 / 2000.0);
-            let m = slice_moments(&slice_pieces(Arms { y: false, z: false }, 0.0, 0.5, z));
-            let s = 0.25 - z * z;
-            let e = (m[0] - PI * s / 4.0).abs() / (PI * s / 4.0);
-            if e > 1e-14 {
-                println!("z={z} m0={} exact={} rel={e}", m[0], PI * s / 4.0);
-            }
-            worst = worst.max(e);
-        }
-        println!("worst {worst}");
     }
 }

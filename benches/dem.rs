@@ -17,6 +17,7 @@ use granular_campaign::dem::shape::{PAPER_DIAMETER, ShapeTemplate};
 use granular_campaign::dem::walls::Wall;
 use granular_campaign::geometry::ShapeKind;
 use granular_campaign::geometry::segment::closest_points_segment_segment;
+use granular_campaign::geometry::union::{aspect_ratio_for_sphericity, union_geometry};
 
 fn random_vector(rng: &mut ChaCha8Rng) -> Vector3<f64> {
     Vector3::new(
@@ -42,6 +43,20 @@ fn segment_kernel(c: &mut Criterion) {
                 })
                 .sum::<f64>()
         })
+    });
+    group.finish();
+}
+
+fn shape_geometry(c: &mut Criterion) {
+    let mut group = c.benchmark_group("union_geometry");
+    group.bench_function("star_a3", |b| {
+        b.iter(|| union_geometry(ShapeKind::Star, 3.0))
+    });
+    group.bench_function("cross_a1.5", |b| {
+        b.iter(|| union_geometry(ShapeKind::Cross, 1.5))
+    });
+    group.bench_function("star_inverse_psi0.702", |b| {
+        b.iter(|| aspect_ratio_for_sphericity(ShapeKind::Star, 0.702))
     });
     group.finish();
 }
@@ -120,5 +135,5 @@ fn dense_stars(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, segment_kernel, dense_stars);
+criterion_group!(benches, segment_kernel, shape_geometry, dense_stars);
 criterion_main!(benches);

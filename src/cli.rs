@@ -13,6 +13,8 @@ use serde_json::json;
 use crate::dem::scene_file::{SceneError, SceneSpec};
 use crate::dem::shape::{PAPER_DIAMETER, ShapeTemplate, critical_sphericity};
 use crate::geometry::ShapeKind;
+use crate::run::execute::{RunError, RunOptions, RunOutcome, execute, interrupt_flag};
+use crate::run::spec::{Domain, ParticleCount, RunSpec, SettleRule};
 
 /// DEM packings of spherocylinder clusters and campaigns of them.
 #[derive(Debug, Parser)]
@@ -28,6 +30,89 @@ enum Command {
     Shape(ShapeArgs),
     /// Run a scene (JSON) and write its trajectory as JSON lines.
     Simulate(SimulateArgs),
+    /// One packing run of the study: fill, settle, compress, write results.
+    Run(Box<RunArgs>),
+}
+
+#[derive(Debug, Args)]
+struct RunArgs {
+    /// Run spec (TOML); flags given as well override its fields.
+    #[arg(long)]
+    spec: Option<PathBuf>,
+    /// 2d, pseudo2d-T1, pseudo2d-T2 or 3d.
+    #[arg(long)]
+    domain: Option<Domain>,
+    /// sphere, cross or star (default: cross in 2d, star elsewhere).
+    #[arg(long)]
+    shape: Option<ShapeKind>,
+    /// Sphericity Ψ (1 for spheres, the default for --shape sphere).
+    #[arg(long, allow_negative_numbers = true)]
+    psi: Option<f64>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Number of particles, or "auto".
+    #[arg(long)]
+    n: Option<ParticleCount>,
+    /// Box width or cylinder diameter over the nominal length L.
+    #[arg(long, allow_negative_numbers = true)]
+    width_over_length: Option<f64>,
+    /// Size-factor half-width p (default: SPEC's table).
+    #[arg(long, allow_negative_numbers = true)]
+    polydispersity: Option<f64>,
+    /// Force on the top wall that ends the compression [N].
+    #[arg(long, allow_negative_numbers = true)]
+    target_force: Option<f64>,
+    /// Top-wall speed [m/s].
+    #[arg(long, allow_negative_numbers = true)]
+    compression_speed: Option<f64>,
+    /// Time to hold the wall after reaching the target [s].
+    #[arg(long, allow_negative_numbers = true)]
+    hold_time: Option<f64>,
+    /// paper or early-stop.
+    #[arg(long)]
+    settle: Option<SettleRule>,
+    /// Early-stop tolerance: mean displacement per step [m].
+    #[arg(long)]
+    settle_tolerance: Option<f64>,
+    /// Time step [s].
+    #[arg(long, allow_negative_numbers = true)]
+    dt: Option<f64>,
+    /// Particle density [kg/m³].
+    #[arg(long, allow_negative_numbers = true)]
+    density: Option<f64>,
+    /// Normal stiffness kn [N/m].
+    #[arg(long, allow_negative_numbers = true)]
+    kn: Option<f64>,
+    /// Tangential stiffness kt [N/m].
+    #[arg(long, allow_negative_numbers = true)]
+    kt: Option<f64>,
+    /// Normal damping factor ηn.
+    #[arg(long, allow_negative_numbers = true)]
+    eta_n: Option<f64>,
+    /// Tangential damping factor ηt.
+    #[arg(long, allow_negative_numbers = true)]
+    eta_t: Option<f64>,
+    /// Friction coefficient μ.
+    #[arg(long, allow_negative_numbers = true)]
+    mu: Option<f64>,
+    /// Element diameter d [m].
+    #[arg(long, allow_negative_numbers = true)]
+    diameter: Option<f64>,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Threads of the simulation.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Checkpoint file (default OUT/checkpoint.bin); an existing one is resumed.
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Wall time between checkpoints [s].
+    #[arg(long, default_value_t = 300.0)]
+    checkpoint_every: f64,
+    /// Ignore an existing checkpoint and start over.
+    #[arg(long)]
+    fresh: bool,
 }
 
 #[derive(Debug, Args)]
@@ -77,8 +162,9 @@ pub struct UsageError(pub String);
 /// error and map it to an exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    init_logging();
     match dispatch(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(err) => {
             eprintln!("error: {err:#}");
             if err.chain().any(|cause| cause.is::<UsageError>()) {
@@ -90,10 +176,25 @@ pub fn main() -> ExitCode {
     }
 }
 
-fn dispatch(cli: Cli) -> Result<()> {
+/// Exit status of a run stopped by SIGINT/SIGTERM after writing its
+/// checkpoint (sysexits' EX_TEMPFAIL: try again later).
+pub const EXIT_INTERRUPTED: u8 = 75;
+
+fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+fn dispatch(cli: Cli) -> Result<ExitCode> {
     match cli.command {
-        Command::Shape(args) => shape(args),
-        Command::Simulate(args) => simulate(args),
+        Command::Shape(args) => shape(args).map(|()| ExitCode::SUCCESS),
+        Command::Simulate(args) => simulate(args).map(|()| ExitCode::SUCCESS),
+        Command::Run(args) => run(*args),
     }
 }
 
@@ -188,5 +289,90 @@ fn simulate(args: SimulateArgs) -> Result<()> {
         Ok(_) => Ok(()),
         Err(e @ SceneError::Invalid(_)) => Err(usage(format!("{}: {e}", args.scene.display()))),
         Err(e) => Err(e).with_context(|| format!("scene {}", args.scene.display())),
+    }
+}
+
+/// The run spec of `campaign run`: the spec file if any, then the flags.
+fn run_spec(args: &RunArgs) -> Result<RunSpec> {
+    let mut spec = match &args.spec {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| usage(format!("cannot read run spec {}: {e}", path.display())))?;
+            toml::from_str::<RunSpec>(&text)
+                .map_err(|e| usage(format!("{}: {e}", path.display())))?
+        }
+        None => {
+            let domain = args
+                .domain
+                .ok_or_else(|| usage("give --domain (or --spec FILE)"))?;
+            let psi = match (args.psi, args.shape) {
+                (Some(psi), _) => psi,
+                (None, Some(ShapeKind::Sphere)) => 1.0,
+                (None, _) => return Err(usage("give --psi (or --spec FILE)")),
+            };
+            RunSpec::paper(domain, psi, args.seed.unwrap_or(1))
+        }
+    };
+    macro_rules! set {
+        ($($field:ident => $target:expr),* $(,)?) => {
+            $(if let Some(v) = args.$field { $target = v; })*
+        };
+    }
+    set!(domain => spec.domain, psi => spec.psi, seed => spec.seed, n => spec.n,
+         target_force => spec.target_force, compression_speed => spec.compression_speed,
+         hold_time => spec.hold_time, settle => spec.settle, settle_tolerance => spec.settle_tolerance,
+         dt => spec.dt, density => spec.material.density, kn => spec.material.kn, kt => spec.material.kt,
+         eta_n => spec.material.eta_n, eta_t => spec.material.eta_t, mu => spec.material.mu,
+         diameter => spec.material.diameter);
+    if args.shape.is_some() {
+        spec.shape = args.shape;
+    }
+    if args.width_over_length.is_some() {
+        spec.width_over_length = args.width_over_length;
+    }
+    if args.polydispersity.is_some() {
+        spec.polydispersity = args.polydispersity;
+    }
+    Ok(spec)
+}
+
+fn run(args: RunArgs) -> Result<ExitCode> {
+    if args.threads == 0 {
+        return Err(usage("--threads must be at least 1"));
+    }
+    if !(args.checkpoint_every.is_finite() && args.checkpoint_every > 0.0) {
+        return Err(usage(
+            "--checkpoint-every must be a positive number of seconds",
+        ));
+    }
+    let spec = run_spec(&args)?;
+    let options = RunOptions {
+        threads: args.threads,
+        checkpoint: args.checkpoint.clone(),
+        checkpoint_every: std::time::Duration::from_secs_f64(args.checkpoint_every),
+        fresh: args.fresh,
+        ..RunOptions::new(&args.out)
+    };
+    let interrupt = interrupt_flag().context("cannot install the SIGINT/SIGTERM handler")?;
+    match execute(&spec, &options, &interrupt) {
+        Ok(RunOutcome::Completed(result)) => {
+            eprintln!(
+                "done: {} particles, {} steps, top wall {:.1} N, results in {}",
+                result["n_particles"],
+                result["steps"],
+                result["top_wall_force_n"].as_f64().unwrap_or(f64::NAN),
+                args.out.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Ok(RunOutcome::Interrupted { checkpoint }) => {
+            eprintln!(
+                "interrupted: state saved to {}; run the same command again to resume",
+                checkpoint.display()
+            );
+            Ok(ExitCode::from(EXIT_INTERRUPTED))
+        }
+        Err(e @ (RunError::Refused(_) | RunError::Checkpoint(_))) => Err(usage(e)),
+        Err(e) => Err(e.into()),
     }
 }

@@ -10,3 +10,4 @@
 pub mod cli;
 pub mod dem;
 pub mod geometry;
+pub mod run;

@@ -1,10 +1,13 @@
 //! The simulator: spherocylinder-cluster particles, their contacts with each
 //! other and with walls, and rigid-body dynamics (SPEC §3).
 
+pub mod checkpoint;
 pub mod contact;
 pub mod integrate;
 pub mod material;
 pub mod neighbors;
+pub mod output;
+pub mod packing;
 pub mod scene;
 pub mod scene_file;
 pub mod shape;

@@ -18,14 +18,18 @@ use crate::geometry::segment::closest_points_segment_segment;
 
 /// Two elements of different particles, by global element index
 /// (`element_a < element_b`, so particle i < particle j).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 pub struct ElementPair {
     pub element_a: u32,
     pub element_b: u32,
 }
 
 /// An element close to a wall.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
 pub struct WallCandidate {
     pub element: u32,
     pub wall: u32,

@@ -22,7 +22,7 @@ use super::integrate::{
     PrincipalFrame, angular_momentum, angular_velocity, drift_rotation, rotational_energy,
 };
 use super::material::Material;
-use super::neighbors::{NeighborList, SearchInput};
+use super::neighbors::{ElementPair, NeighborList, SearchInput, WallCandidate};
 use super::shape::ShapeTemplate;
 use super::walls::Wall;
 
@@ -180,7 +180,7 @@ impl PairContact {
 }
 
 /// An element–wall contact slot.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct WallContact {
     pub active: bool,
     pub point: Vector3<f64>,
@@ -191,7 +191,7 @@ pub struct WallContact {
 }
 
 /// A contact as reported to users.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ContactRecord {
     pub i: usize,
     pub a: usize,
@@ -204,6 +204,20 @@ pub struct ContactRecord {
     pub normal_force: f64,
     pub tangential_force: [f64; 3],
     pub overlap: f64,
+}
+
+/// Everything that changes during a simulation: with the same settings and
+/// particles, restoring it continues bit-identically (the contact slots that
+/// are open carry the tangential history; closed ones hold nothing, so the
+/// neighbour list itself need not be saved).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DynamicState {
+    pub step: u64,
+    pub time: f64,
+    pub bodies: Vec<BodyState>,
+    pub walls: Vec<Wall>,
+    pub open_pairs: Vec<(ElementPair, PairContact)>,
+    pub open_wall_contacts: Vec<(WallCandidate, WallContact)>,
 }
 
 /// A running simulation.
@@ -406,17 +420,14 @@ impl Simulation {
         let skin = self.skin();
         let fresh = NeighborList::build(&input, &orientations, skin, self.neighbors.builds);
         let mut contacts = vec![PairContact::default(); fresh.pairs.len()];
-        let mut old = self.neighbors.pairs.iter().zip(&self.contacts).peekable();
-        for (pair, slot) in fresh.pairs.iter().zip(contacts.iter_mut()) {
-            while old.peek().is_some_and(|(p, _)| *p < pair) {
-                old.next();
-            }
-            if let Some((p, c)) = old.peek()
-                && *p == pair
-            {
-                *slot = **c;
-            }
-        }
+        let carried: Vec<(ElementPair, PairContact)> = self
+            .neighbors
+            .pairs
+            .iter()
+            .copied()
+            .zip(self.contacts.iter().copied())
+            .collect();
+        fill_by_key(&fresh.pairs, &mut contacts, &carried);
         self.wall_contacts = vec![WallContact::default(); fresh.wall_candidates.len()];
         self.contacts = contacts;
         self.neighbors = fresh;
@@ -670,6 +681,65 @@ impl Simulation {
         Ok(())
     }
 
+    /// The state to save in a checkpoint.
+    pub fn dynamic_state(&self) -> DynamicState {
+        DynamicState {
+            step: self.step,
+            time: self.time,
+            bodies: self.bodies.clone(),
+            walls: self.settings.walls.clone(),
+            open_pairs: self
+                .neighbors
+                .pairs
+                .iter()
+                .zip(&self.contacts)
+                .filter(|(_, c)| c.active)
+                .map(|(p, c)| (*p, *c))
+                .collect(),
+            open_wall_contacts: self
+                .neighbors
+                .wall_candidates
+                .iter()
+                .zip(&self.wall_contacts)
+                .filter(|(_, c)| c.active)
+                .map(|(w, c)| (*w, *c))
+                .collect(),
+        }
+    }
+
+    /// Continue from a saved state of a simulation built from the same
+    /// settings and particles. Refuses a state of another particle count.
+    pub fn restore(&mut self, state: DynamicState) -> Result<(), ConfigError> {
+        if state.bodies.len() != self.bodies.len() || state.walls.len() != self.settings.walls.len()
+        {
+            return Err(ConfigError(vec![format!(
+                "saved state has {} particles and {} walls, the simulation {} and {}",
+                state.bodies.len(),
+                state.walls.len(),
+                self.bodies.len(),
+                self.settings.walls.len()
+            )]));
+        }
+        self.step = state.step;
+        self.time = state.time;
+        self.bodies = state.bodies;
+        self.settings.walls = state.walls;
+        let pool = self.pool.clone();
+        pool.install(|| {
+            self.refresh_segments();
+            self.neighbors = NeighborList::default();
+            self.contacts.clear();
+            self.rebuild_neighbors();
+        });
+        fill_by_key(&self.neighbors.pairs, &mut self.contacts, &state.open_pairs);
+        fill_by_key(
+            &self.neighbors.wall_candidates,
+            &mut self.wall_contacts,
+            &state.open_wall_contacts,
+        );
+        Ok(())
+    }
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.bodies.len()
@@ -819,6 +889,21 @@ impl Simulation {
     ) -> impl Iterator<Item = ([Vector3<f64>; 2], f64)> + '_ {
         (self.element_offsets[p]..self.element_offsets[p + 1])
             .map(|e| (self.segments[e as usize], self.element_radii[e as usize]))
+    }
+}
+
+/// Copy saved slots into the slots of the same keys (both lists sorted).
+fn fill_by_key<K: Ord + Copy, V: Copy>(keys: &[K], slots: &mut [V], saved: &[(K, V)]) {
+    let mut saved = saved.iter().peekable();
+    for (key, slot) in keys.iter().zip(slots.iter_mut()) {
+        while saved.peek().is_some_and(|(k, _)| k < key) {
+            saved.next();
+        }
+        if let Some((k, v)) = saved.peek()
+            && k == key
+        {
+            *slot = *v;
+        }
     }
 }
 

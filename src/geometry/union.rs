@@ -1248,8 +1248,12 @@ mod tests {
         }
     }
 
-    /// Cross: D1 = sqrt(d² + ((L + d)/2)²) (d = 1, L = a), D1/L at the paper's
+    /// Paper Table II. D1 is the centre distance of two crosses with one's
+    /// arm tip nested in the other's notch (centre offset (d, (L + d)/2) in
+    /// the plane), so D1/L = sqrt(d² + ((L + d)/2)²)/L depends on Ψ only
+    /// through L/d: the table checks our Ψ → L/d inverse. With d = 1, L = a:
     /// Ψ: 0.473 → 0.55, 0.518 → 0.57, 0.585 → 0.61, 0.754 → 0.75.
+    /// (The Ψ = 0.995 row is not of this configuration: see SPEC §2.)
     /// Star: J1/L = √3/a (J1 = √3 d) at Ψ = 0.702 → 0.58.
     #[test]
     fn paper_length_ratios_via_inverse() {
@@ -1276,29 +1280,5 @@ mod tests {
         assert_relative_eq!(v, 2.0 / 21.0, max_relative = 1e-14);
         let [w] = integrate(|x: f64| [x.sqrt()], &[0.0, 1.0], 1e-12);
         assert_relative_eq!(w, 2.0 / 3.0, max_relative = 1e-11);
-    }
-
-    /// Loose timing guard (release-optimised test profile); prints timings.
-    #[test]
-    fn fast_enough() {
-        let start = std::time::Instant::now();
-        let mut n = 0;
-        for kind in [ShapeKind::Cross, ShapeKind::Star] {
-            for a in [1.17, 1.5, 2.0, 3.0, 11.0, 50.0] {
-                std::hint::black_box(union_geometry(kind, a));
-                n += 1;
-            }
-        }
-        let per_call = start.elapsed().as_secs_f64() / n as f64;
-        let start = std::time::Instant::now();
-        std::hint::black_box(aspect_ratio_for_sphericity(ShapeKind::Star, 0.702));
-        let inverse = start.elapsed().as_secs_f64();
-        println!(
-            "union_geometry: {:.3} ms/call, inverse: {:.3} ms",
-            per_call * 1e3,
-            inverse * 1e3
-        );
-        assert!(per_call < 0.02, "union_geometry {per_call} s");
-        assert!(inverse < 0.5, "inverse {inverse} s");
     }
 }

@@ -1,0 +1,362 @@
+//! Executing a run: checkpoints (periodic, and on SIGINT/SIGTERM), progress
+//! display, and the files of a finished run (`result.json`, `packing.json`,
+//! `packing.vtu`, `contacts.vtp`, `contacts.csv`).
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use serde_json::{Value, json};
+
+use super::protocol::{PackingRun, Phase, RunCheckpoint, SpecRefused};
+use super::spec::RunSpec;
+use crate::dem::checkpoint::{
+    CheckpointError, SpecHash, hex, read_checkpoint, spec_hash, write_checkpoint,
+};
+use crate::dem::output::{save_contacts_csv, save_contacts_vtp, save_packing_vtu};
+use crate::dem::packing::Packing;
+use crate::dem::scene::SimError;
+
+/// Largest overlap the paper allows, over the element diameter (5 %).
+pub const PAPER_OVERLAP_BOUND: f64 = 0.05;
+
+/// Steps between two looks at the clock, the interrupt flag and progress.
+const CHUNK: u64 = 200;
+
+/// How a run is executed (none of this changes the physics).
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub out_dir: PathBuf,
+    pub threads: usize,
+    /// Where checkpoints go; `None` means `out_dir/checkpoint.bin`.
+    pub checkpoint: Option<PathBuf>,
+    /// Wall time between checkpoints.
+    pub checkpoint_every: Duration,
+    /// Ignore (and overwrite) an existing checkpoint.
+    pub fresh: bool,
+    /// Draw a progress bar (terminal) instead of log lines.
+    pub progress_bar: bool,
+}
+
+impl RunOptions {
+    /// Checkpoint path, defaults applied.
+    pub fn checkpoint_path(&self) -> PathBuf {
+        self.checkpoint
+            .clone()
+            .unwrap_or_else(|| self.out_dir.join("checkpoint.bin"))
+    }
+
+    /// Defaults for `out_dir`: 2 threads, checkpoints every 5 minutes, a
+    /// progress bar only on a terminal.
+    pub fn new(out_dir: impl Into<PathBuf>) -> Self {
+        RunOptions {
+            out_dir: out_dir.into(),
+            threads: 2,
+            checkpoint: None,
+            checkpoint_every: Duration::from_secs(300),
+            fresh: false,
+            progress_bar: std::io::stderr().is_terminal(),
+        }
+    }
+}
+
+/// How a run ended.
+#[derive(Debug)]
+pub enum RunOutcome {
+    /// Finished; `result.json`'s content.
+    Completed(Value),
+    /// Stopped by a signal after writing the checkpoint.
+    Interrupted { checkpoint: PathBuf },
+}
+
+/// Why a run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Refused(#[from] SpecRefused),
+    #[error("{0}: delete the checkpoint or pass --fresh to start the run over")]
+    Checkpoint(#[from] CheckpointError),
+    #[error("simulation failed: {0}")]
+    Simulation(#[from] SimError),
+    #[error("cannot write {path}: {source}")]
+    Output {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// Run (or resume) `spec` to the end, unless `interrupt` is raised first.
+pub fn execute(
+    spec: &RunSpec,
+    options: &RunOptions,
+    interrupt: &AtomicBool,
+) -> Result<RunOutcome, RunError> {
+    let problems = spec.problems();
+    if !problems.is_empty() {
+        return Err(SpecRefused(problems).into());
+    }
+    create_dir(&options.out_dir)?;
+    let hash = spec_hash(&spec.canonical_json());
+    let checkpoint_path = options.checkpoint_path();
+    let (mut run, mut previous_wall) = start_or_resume(spec, options, &checkpoint_path, &hash)?;
+    let started = Instant::now();
+    let start_step = run.sim.step;
+    let mut last_checkpoint = Instant::now();
+    let mut progress = Progress::new(options.progress_bar);
+    loop {
+        let phase = run.advance(CHUNK)?;
+        progress.show(&run, started);
+        if phase == Phase::Done {
+            break;
+        }
+        let wall = previous_wall + started.elapsed().as_secs_f64();
+        if interrupt.load(Ordering::Relaxed) {
+            write_checkpoint(&checkpoint_path, &hash, &run.checkpoint(wall))?;
+            progress.finish(&format!(
+                "interrupted; checkpoint {}",
+                checkpoint_path.display()
+            ));
+            return Ok(RunOutcome::Interrupted {
+                checkpoint: checkpoint_path,
+            });
+        }
+        if last_checkpoint.elapsed() >= options.checkpoint_every {
+            write_checkpoint(&checkpoint_path, &hash, &run.checkpoint(wall))?;
+            last_checkpoint = Instant::now();
+        }
+    }
+    let attempt_wall = started.elapsed().as_secs_f64();
+    previous_wall += attempt_wall;
+    let steps_here = run.sim.step - start_step;
+    let rate = (run.sim.len() as f64 * steps_here as f64) / attempt_wall.max(1e-9);
+    let packing = Packing::of(&run.sim);
+    let result = result_json(&run, &packing, &hash, previous_wall, rate);
+    write_outputs(&options.out_dir, &packing, &result)?;
+    if checkpoint_path.exists() {
+        std::fs::remove_file(&checkpoint_path).map_err(|source| RunError::Output {
+            path: checkpoint_path.clone(),
+            source,
+        })?;
+    }
+    progress.finish("done");
+    Ok(RunOutcome::Completed(result))
+}
+
+fn create_dir(dir: &Path) -> Result<(), RunError> {
+    std::fs::create_dir_all(dir).map_err(|source| RunError::Output {
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
+/// A fresh run, or the run of the existing checkpoint with its earlier
+/// wall time.
+fn start_or_resume(
+    spec: &RunSpec,
+    options: &RunOptions,
+    path: &Path,
+    hash: &SpecHash,
+) -> Result<(PackingRun, f64), RunError> {
+    if options.fresh || !path.exists() {
+        return Ok((PackingRun::new(spec, options.threads)?, 0.0));
+    }
+    let checkpoint: RunCheckpoint = read_checkpoint(path, hash)?;
+    let wall = checkpoint.wall_time_s;
+    tracing::info!(
+        "resuming from {} at step {}",
+        path.display(),
+        checkpoint.simulation.step
+    );
+    Ok((PackingRun::resume(spec, checkpoint, options.threads)?, wall))
+}
+
+/// SHA-256 over the bytes (little endian) of every particle's position,
+/// orientation, velocity and angular momentum: equal hashes mean
+/// bit-identical packings.
+pub fn final_state_hash(run: &PackingRun) -> String {
+    let mut bytes = Vec::with_capacity(run.sim.len() * 13 * 8);
+    for b in &run.sim.bodies {
+        let q = b.orientation.quaternion();
+        let quaternion = [q.w, q.i, q.j, q.k];
+        let values = b
+            .position
+            .iter()
+            .chain(quaternion.iter())
+            .chain(b.velocity.iter())
+            .chain(b.angular_momentum.iter());
+        for v in values {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    hex(&spec_hash(&bytes))
+}
+
+fn result_json(
+    run: &PackingRun,
+    packing: &Packing,
+    hash: &SpecHash,
+    wall_time: f64,
+    rate: f64,
+) -> Value {
+    let spec = run.spec.resolved();
+    let d = spec.material.diameter;
+    let dt = spec.dt;
+    let compress_start = run.state.compress_start.unwrap_or(run.sim.step);
+    let reached = run.state.target_reached.unwrap_or(run.sim.step);
+    let weight: f64 = run.sim.properties.iter().map(|p| p.mass * 9.81).sum();
+    let pair_contacts = packing.contacts.iter().filter(|c| c.j.is_some()).count();
+    let side_force: f64 = packing
+        .contacts
+        .iter()
+        .filter(|c| c.wall.is_some_and(|w| w > super::domain::TOP))
+        .map(|c| c.normal_force)
+        .sum();
+    let max_overlap = packing
+        .contacts
+        .iter()
+        .map(|c| c.overlap)
+        .fold(0.0, f64::max)
+        / d;
+    let height = run.top_wall_height();
+    if max_overlap > PAPER_OVERLAP_BOUND {
+        tracing::warn!(
+            "largest overlap {max_overlap:.4} d exceeds the paper's bound {PAPER_OVERLAP_BOUND} d"
+        );
+    }
+    json!({
+        "spec": spec,
+        "spec_hash": hex(hash),
+        "code_version": env!("CARGO_PKG_VERSION"),
+        "domain": spec.domain,
+        "shape": spec.shape(),
+        "psi": run.template.psi,
+        "aspect_ratio": run.template.aspect_ratio,
+        "seed": spec.seed,
+        "n_particles": run.sim.len(),
+        "steps": run.sim.step,
+        "sim_time_s": run.sim.time,
+        "wall_time_s": wall_time,
+        "particle_steps_per_s": rate,
+        "threads": run.sim.settings.threads,
+        "settle_time_s": compress_start as f64 * dt,
+        "settled_early": run.state.settled_early,
+        "compress_time_s": (reached - compress_start) as f64 * dt,
+        "hold_time_s": (run.sim.step - reached) as f64 * dt,
+        "lattice_height_m": run.lattice_height,
+        "final_height_m": height,
+        "width_m": run.geometry.width,
+        "height_over_width": height / run.geometry.width,
+        "top_wall_force_n": run.top_wall_force(),
+        "bottom_wall_force_n": run.bottom_wall_force(),
+        "side_wall_force_n": side_force,
+        "total_weight_n": weight,
+        "max_overlap_over_d": max_overlap,
+        "overlap_exceeds_paper_bound": max_overlap > PAPER_OVERLAP_BOUND,
+        "kinetic_energy_j": run.sim.kinetic_energy(),
+        "n_contacts": pair_contacts,
+        "n_wall_contacts": packing.contacts.len() - pair_contacts,
+        "final_state_hash": final_state_hash(run),
+    })
+}
+
+fn write_outputs(dir: &Path, packing: &Packing, result: &Value) -> Result<(), RunError> {
+    let err = |path: PathBuf| move |source| RunError::Output { path, source };
+    let packing_path = dir.join("packing.json");
+    write_json(
+        &packing_path,
+        &serde_json::to_value(packing).unwrap_or(Value::Null),
+    )
+    .map_err(err(packing_path))?;
+    let vtu = dir.join("packing.vtu");
+    save_packing_vtu(packing, None, &vtu).map_err(err(vtu))?;
+    let vtp = dir.join("contacts.vtp");
+    save_contacts_vtp(packing, &vtp).map_err(err(vtp))?;
+    let csv = dir.join("contacts.csv");
+    save_contacts_csv(packing, &csv).map_err(err(csv))?;
+    let result_path = dir.join("result.json");
+    write_json(&result_path, result).map_err(err(result_path))
+}
+
+/// Write JSON to a temporary file and rename it into place.
+pub fn write_json(path: &Path, value: &Value) -> std::io::Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(
+        &tmp,
+        serde_json::to_vec_pretty(value).map_err(std::io::Error::other)?,
+    )?;
+    std::fs::rename(&tmp, path)
+}
+
+/// Progress: a bar with phase, simulated time and ETA on a terminal, a log
+/// line every 10 s otherwise.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    last_line: Instant,
+}
+
+impl Progress {
+    fn new(bar: bool) -> Self {
+        let bar = bar.then(|| {
+            let b = indicatif::ProgressBar::new(1000);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{prefix:>9} [{bar:40}] {percent:>3}% {msg} ETA {eta}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            b
+        });
+        Progress {
+            bar,
+            last_line: Instant::now(),
+        }
+    }
+
+    fn show(&mut self, run: &PackingRun, started: Instant) {
+        let fraction = run.progress();
+        let phase = run.state.phase.name();
+        let message = format!(
+            "t = {:.4} s, top force {:.1} N",
+            run.sim.time,
+            run.top_wall_force()
+        );
+        match &self.bar {
+            Some(bar) => {
+                if bar.prefix() != phase {
+                    bar.reset();
+                    bar.set_prefix(phase);
+                }
+                bar.set_position((fraction * 1000.0) as u64);
+                bar.set_message(message);
+            }
+            None if self.last_line.elapsed() >= Duration::from_secs(10) => {
+                tracing::info!(
+                    "{phase} {:.0}% {message}, wall {:.0} s",
+                    fraction * 100.0,
+                    started.elapsed().as_secs_f64()
+                );
+                self.last_line = Instant::now();
+            }
+            None => {}
+        }
+    }
+
+    fn finish(&self, message: &str) {
+        match &self.bar {
+            Some(bar) => bar.finish_with_message(message.to_string()),
+            None => tracing::info!("{message}"),
+        }
+    }
+}
+
+/// A flag raised by SIGINT or SIGTERM.
+pub fn interrupt_flag() -> std::io::Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, flag.clone())?;
+    }
+    Ok(flag)
+}

@@ -1,0 +1,7 @@
+//! One DEM run of the study, from a [`spec::RunSpec`] to a compressed
+//! packing on disk (SPEC §4–5).
+
+pub mod domain;
+pub mod execute;
+pub mod protocol;
+pub mod spec;

@@ -1,0 +1,438 @@
+//! `RunSpec`: everything that defines one DEM run of the study (SPEC §4–5),
+//! with the paper's defaults, validation before anything runs, and a
+//! canonical hash that identifies the run.
+
+use serde::{Deserialize, Serialize};
+
+use crate::dem::material::Material;
+use crate::dem::shape::ShapeTemplate;
+use crate::geometry::ShapeKind;
+
+/// The four domains of SPEC §4.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Domain {
+    /// Box `x ∈ [0, W]`, planar particles (crosses).
+    #[serde(rename = "2d")]
+    TwoD,
+    /// Box `W × H × T`, `T = (1 + p) L`.
+    #[serde(rename = "pseudo2d-T1")]
+    Pseudo2dT1,
+    /// Box `W × H × T`, `T = 2 (1 + p) L`.
+    #[serde(rename = "pseudo2d-T2")]
+    Pseudo2dT2,
+    /// Cylinder of diameter `D` along `y`.
+    #[serde(rename = "3d")]
+    ThreeD,
+}
+
+impl Domain {
+    /// All domains, in the paper's order.
+    pub const ALL: [Domain; 4] = [
+        Domain::TwoD,
+        Domain::Pseudo2dT1,
+        Domain::Pseudo2dT2,
+        Domain::ThreeD,
+    ];
+
+    /// The name used in files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Domain::TwoD => "2d",
+            Domain::Pseudo2dT1 => "pseudo2d-T1",
+            Domain::Pseudo2dT2 => "pseudo2d-T2",
+            Domain::ThreeD => "3d",
+        }
+    }
+
+    /// The shape used in the paper: crosses in 2D, stars elsewhere.
+    pub fn default_shape(self) -> ShapeKind {
+        match self {
+            Domain::TwoD => ShapeKind::Cross,
+            _ => ShapeKind::Star,
+        }
+    }
+
+    /// Default width over nominal length: 30 L for boxes, a cylinder of
+    /// diameter 10 L (SPEC §4).
+    pub fn default_width_over_length(self) -> f64 {
+        match self {
+            Domain::ThreeD => 10.0,
+            _ => 30.0,
+        }
+    }
+
+    /// Whether particles move in the plane only.
+    pub fn is_planar(self) -> bool {
+        self == Domain::TwoD
+    }
+}
+
+impl std::fmt::Display for Domain {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Domain {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Domain::ALL
+            .into_iter()
+            .find(|d| d.name() == s)
+            .ok_or_else(|| {
+                format!("unknown domain '{s}': choose one of 2d, pseudo2d-T1, pseudo2d-T2, 3d")
+            })
+    }
+}
+
+/// Number of particles: a count, or `auto` (SPEC §5.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ParticleCount {
+    Auto,
+    Count(u64),
+}
+
+impl Serialize for ParticleCount {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            ParticleCount::Auto => s.serialize_str("auto"),
+            ParticleCount::Count(n) => s.serialize_u64(*n),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for ParticleCount {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Number(i64),
+            Text(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Number(n) if n > 0 => Ok(ParticleCount::Count(n as u64)),
+            Raw::Number(n) => Err(serde::de::Error::custom(format!(
+                "n = {n}: the number of particles must be positive (or \"auto\")"
+            ))),
+            Raw::Text(t) => t.parse().map_err(serde::de::Error::custom),
+        }
+    }
+}
+
+impl std::str::FromStr for ParticleCount {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s == "auto" {
+            return Ok(ParticleCount::Auto);
+        }
+        match s.parse::<i64>() {
+            Ok(n) if n > 0 => Ok(ParticleCount::Count(n as u64)),
+            _ => Err(format!(
+                "n = '{s}': give a positive number of particles or \"auto\""
+            )),
+        }
+    }
+}
+
+/// How the settling phase ends (SPEC §5.2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SettleRule {
+    /// `t_settle = 3 sqrt(2h/g)`.
+    Paper,
+    /// Stop once the mean displacement per step falls below the tolerance.
+    EarlyStop,
+}
+
+impl std::str::FromStr for SettleRule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "paper" => Ok(SettleRule::Paper),
+            "early-stop" => Ok(SettleRule::EarlyStop),
+            _ => Err(format!(
+                "unknown settle rule '{s}': choose paper or early-stop"
+            )),
+        }
+    }
+}
+
+/// One run of the study. Every field has the paper's default except the
+/// domain, Ψ and seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    pub domain: Domain,
+    /// Particle shape; `None` means the domain's default (cross in 2D,
+    /// star elsewhere).
+    #[serde(default)]
+    pub shape: Option<ShapeKind>,
+    /// Sphericity Ψ (1 for spheres).
+    pub psi: f64,
+    /// Seed of every random draw of the run.
+    pub seed: u64,
+    #[serde(default = "auto")]
+    pub n: ParticleCount,
+    #[serde(default)]
+    pub material: Material,
+    /// Time step [s].
+    #[serde(default = "paper_dt")]
+    pub dt: f64,
+    /// Half-width p of the uniform size-factor distribution `[1 − p, 1 + p]`;
+    /// `None` means SPEC §2's table.
+    #[serde(default)]
+    pub polydispersity: Option<f64>,
+    #[serde(default = "paper_settle")]
+    pub settle: SettleRule,
+    /// Early-stop tolerance: mean displacement per step [m].
+    #[serde(default = "early_stop_tolerance")]
+    pub settle_tolerance: f64,
+    /// Speed of the top wall [m/s].
+    #[serde(default = "compression_speed")]
+    pub compression_speed: f64,
+    /// Force on the top wall that ends the compression [N].
+    #[serde(default = "target_force")]
+    pub target_force: f64,
+    /// Time to hold the wall after reaching the target [s].
+    #[serde(default)]
+    pub hold_time: f64,
+    /// Box width or cylinder diameter over the nominal length L; `None`
+    /// means 30 (boxes) or 10 (cylinder).
+    #[serde(default)]
+    pub width_over_length: Option<f64>,
+}
+
+fn auto() -> ParticleCount {
+    ParticleCount::Auto
+}
+fn paper_dt() -> f64 {
+    2e-6
+}
+fn paper_settle() -> SettleRule {
+    SettleRule::Paper
+}
+fn early_stop_tolerance() -> f64 {
+    1e-12
+}
+fn compression_speed() -> f64 {
+    0.25
+}
+fn target_force() -> f64 {
+    500.0
+}
+
+impl RunSpec {
+    /// A spec with the paper's defaults.
+    pub fn paper(domain: Domain, psi: f64, seed: u64) -> Self {
+        RunSpec {
+            domain,
+            shape: None,
+            psi,
+            seed,
+            n: ParticleCount::Auto,
+            material: Material::paper(),
+            dt: paper_dt(),
+            polydispersity: None,
+            settle: SettleRule::Paper,
+            settle_tolerance: early_stop_tolerance(),
+            compression_speed: compression_speed(),
+            target_force: target_force(),
+            hold_time: 0.0,
+            width_over_length: None,
+        }
+    }
+
+    /// The shape, defaults applied.
+    pub fn shape(&self) -> ShapeKind {
+        self.shape.unwrap_or(self.domain.default_shape())
+    }
+
+    /// The size-factor half-width p, defaults applied (SPEC §2 table).
+    pub fn polydispersity(&self) -> f64 {
+        self.polydispersity
+            .unwrap_or_else(|| default_polydispersity(self.domain, self.shape(), self.psi))
+    }
+
+    /// Box width or cylinder diameter over L, defaults applied.
+    pub fn width_over_length(&self) -> f64 {
+        self.width_over_length
+            .unwrap_or(self.domain.default_width_over_length())
+    }
+
+    /// The spec with every default written out: the form that is hashed and
+    /// echoed in `result.json`.
+    pub fn resolved(&self) -> RunSpec {
+        RunSpec {
+            shape: Some(self.shape()),
+            polydispersity: Some(self.polydispersity()),
+            width_over_length: Some(self.width_over_length()),
+            ..self.clone()
+        }
+    }
+
+    /// Canonical bytes: JSON of the resolved spec (fields in declaration
+    /// order, floats in shortest round-trip form).
+    pub fn canonical_json(&self) -> Vec<u8> {
+        // Serialising plain data to JSON cannot fail.
+        serde_json::to_vec(&self.resolved()).expect("RunSpec serialises")
+    }
+
+    /// The particle template at size factor 1.
+    pub fn template(&self) -> Result<ShapeTemplate, String> {
+        let kind = self.shape();
+        let d = self.material.diameter;
+        if kind == ShapeKind::Sphere {
+            if (self.psi - 1.0).abs() > 1e-12 {
+                return Err(format!(
+                    "psi = {} is impossible for spheres: use psi = 1",
+                    self.psi
+                ));
+            }
+            return ShapeTemplate::from_aspect_ratio(kind, 1.0, d).map_err(|e| e.to_string());
+        }
+        ShapeTemplate::from_sphericity(kind, self.psi, d).map_err(|e| format!("psi: {e}"))
+    }
+
+    /// Every reason this spec cannot run, with the numbers (empty if it
+    /// can). Nothing is simulated before this passes.
+    pub fn problems(&self) -> Vec<String> {
+        let mut out: Vec<String> = self.material.problems();
+        if self.domain == Domain::TwoD && self.shape() == ShapeKind::Star {
+            out.push(
+                "shape = star cannot move in the planar 2d domain: use cross or sphere".into(),
+            );
+        }
+        let template = match self.template() {
+            Ok(t) => Some(t),
+            Err(e) => {
+                out.push(e);
+                None
+            }
+        };
+        let p = self.polydispersity();
+        if !(p.is_finite() && (0.0..1.0).contains(&p)) {
+            out.push(format!("polydispersity = {p} must lie in [0, 1)"));
+        }
+        positive(&mut out, "dt", self.dt, "s");
+        positive(&mut out, "compression_speed", self.compression_speed, "m/s");
+        positive(&mut out, "target_force", self.target_force, "N");
+        positive(&mut out, "settle_tolerance", self.settle_tolerance, "m");
+        if !(self.hold_time.is_finite() && self.hold_time >= 0.0) {
+            out.push(format!("hold_time = {} s must be ≥ 0", self.hold_time));
+        }
+        let w = self.width_over_length();
+        positive(&mut out, "width_over_length", w, "");
+        if let (Some(t), true) = (template, out.is_empty()) {
+            out.extend(self.size_problems(&t, p, w));
+        }
+        out
+    }
+
+    /// Domain too narrow for the largest particle; time step too large.
+    fn size_problems(&self, t: &ShapeTemplate, p: f64, w: f64) -> Vec<String> {
+        let mut out = Vec::new();
+        let largest = (1.0 + p) * t.length();
+        let width = w * t.length();
+        if width <= largest {
+            out.push(format!(
+                "the domain ({} = {w} L = {width:.4e} m) is not wider than the largest particle ((1 + p) L = {largest:.4e} m): raise width_over_length above {:.3}",
+                if self.domain == Domain::ThreeD { "diameter" } else { "width" },
+                1.0 + p
+            ));
+        }
+        let lightest = t.mass(self.material.density, 1.0 - p);
+        let m_ij = 0.5 * lightest;
+        let limit = self.material.collision_time(m_ij) / 20.0;
+        if self.dt > limit {
+            out.push(format!(
+                "dt = {:.3e} s exceeds t_col/20 = {limit:.3e} s for the lightest pair (m_ij = {m_ij:.3e} kg, size factor {:.2}): use dt ≤ {limit:.3e} s",
+                self.dt,
+                1.0 - p
+            ));
+        }
+        out
+    }
+}
+
+fn positive(out: &mut Vec<String>, name: &str, value: f64, unit: &str) {
+    if !(value.is_finite() && value > 0.0) {
+        out.push(format!("{name} = {value} {unit} must be positive").replace("  ", " "));
+    }
+}
+
+/// SPEC §2's polydispersity table.
+pub fn default_polydispersity(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
+    match (shape, domain) {
+        (ShapeKind::Sphere, _) => 0.20,
+        (_, Domain::TwoD) if psi > 0.88 => 0.30,
+        (_, Domain::TwoD) if psi > 0.75 => 0.15,
+        (_, Domain::TwoD) => 0.0,
+        (_, _) if psi > 0.86 => 0.20,
+        _ => 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn toml_with_only_the_essentials_gets_paper_defaults() {
+        let spec: RunSpec = toml::from_str("domain = \"3d\"\npsi = 0.53\nseed = 1\n").unwrap();
+        assert_eq!(spec, RunSpec::paper(Domain::ThreeD, 0.53, 1));
+        assert_eq!(spec.shape(), ShapeKind::Star);
+        assert_eq!(spec.width_over_length(), 10.0);
+        assert!(spec.problems().is_empty(), "{:?}", spec.problems());
+    }
+
+    #[test]
+    fn polydispersity_follows_the_spec_table() {
+        assert_eq!(
+            default_polydispersity(Domain::TwoD, ShapeKind::Cross, 0.995),
+            0.30
+        );
+        assert_eq!(
+            default_polydispersity(Domain::TwoD, ShapeKind::Cross, 0.754),
+            0.15
+        );
+        assert_eq!(
+            default_polydispersity(Domain::TwoD, ShapeKind::Cross, 0.585),
+            0.0
+        );
+        assert_eq!(
+            default_polydispersity(Domain::ThreeD, ShapeKind::Star, 0.995),
+            0.20
+        );
+        assert_eq!(
+            default_polydispersity(Domain::Pseudo2dT1, ShapeKind::Star, 0.86),
+            0.0
+        );
+        assert_eq!(
+            default_polydispersity(Domain::ThreeD, ShapeKind::Sphere, 1.0),
+            0.20
+        );
+    }
+
+    #[test]
+    fn canonical_json_resolves_defaults() {
+        let a = RunSpec::paper(Domain::TwoD, 0.585, 3);
+        let mut b = a.clone();
+        b.shape = Some(ShapeKind::Cross);
+        b.width_over_length = Some(30.0);
+        assert_eq!(a.canonical_json(), b.canonical_json());
+        b.seed = 4;
+        assert_ne!(a.canonical_json(), b.canonical_json());
+    }
+
+    #[test]
+    fn n_parses_auto_and_refuses_non_positive() {
+        assert!(
+            toml::from_str::<RunSpec>("domain = \"2d\"\npsi = 0.6\nseed = 1\nn = 0\n").is_err()
+        );
+        let s: RunSpec =
+            toml::from_str("domain = \"2d\"\npsi = 0.6\nseed = 1\nn = \"auto\"\n").unwrap();
+        assert_eq!(s.n, ParticleCount::Auto);
+        let s: RunSpec = toml::from_str("domain = \"2d\"\npsi = 0.6\nseed = 1\nn = 40\n").unwrap();
+        assert_eq!(s.n, ParticleCount::Count(40));
+    }
+}

@@ -1,115 +1,85 @@
 mod common;
 use common::*;
 use granular_campaign::dem::material::Material;
-use nalgebra::Vector3;
+use granular_campaign::dem::walls::Wall;
+use nalgebra::{UnitQuaternion, Vector3};
 
-fn energy(sim: &granular_campaign::dem::scene::Simulation) -> f64 {
-    sim.kinetic_energy() + sim.potential_energy() + sim.elastic_energy()
+fn run(
+    name: &str,
+    walls: Vec<Wall>,
+    g: Vector3<f64>,
+    pos: Vector3<f64>,
+    q: UnitQuaternion<f64>,
+    dt: f64,
+    steps: u64,
+) {
+    let material = Material::paper();
+    let s = star(6.0);
+    let low = s
+        .elements
+        .iter()
+        .flat_map(|e| [e.start_body, e.end_body])
+        .map(|v| (q * v).y)
+        .fold(f64::INFINITY, f64::min)
+        - 0.5 * D;
+    let mut p = particle(&s, v3(pos.x, 1e-5 - low, pos.z));
+    p.orientation = q;
+    let mut config = settings(material, dt);
+    config.gravity = g;
+    config.walls = walls;
+    let mut sim = build(config, vec![p]);
+    let m = sim.properties[0].mass;
+    for k in 0..steps {
+        sim.step().unwrap();
+        if k % 2500 == 0 || k == steps - 1 {
+            let f: Vector3<f64> = sim.wall_forces().iter().sum();
+            let err = (f - g * m).norm() / (m * g.norm());
+            let recs = sim.contact_records();
+            eprintln!(
+                "{name} {k} err={err:.3e} contacts={} walls={:?} ke={:.3e} pos={:?}",
+                recs.len(),
+                recs.iter().map(|r| r.wall.unwrap()).collect::<Vec<_>>(),
+                sim.kinetic_energy(),
+                sim.bodies[0].position.as_slice()
+            );
+        }
+    }
 }
 
 #[test]
-fn scan() {
-    for &(dt, seed) in &[
-        (2e-6, 1u64),
-        (1e-6, 1),
-        (5e-7, 1),
-        (5e-7, 2),
-        (2.5e-7, 2),
-        (5e-7, 3),
+fn rest() {
+    let tripod = UnitQuaternion::rotation_between(
+        &Vector3::new(-1.0, -1.0, -1.0),
+        &Vector3::new(0.0, -1.0, 0.0),
+    )
+    .unwrap();
+    // x arm's lower (−x body) end: find its azimuth and rotate it to 180°.
+    let t = tripod * v3(-1.0, 0.0, 0.0);
+    let az = t.z.atan2(t.x);
+    let spin = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), az - std::f64::consts::PI);
+    let q0 = spin * tripod;
+    let tt = q0 * v3(-1.0, 0.0, 0.0);
+    eprintln!("lower x tip dir {tt:?}");
+    let floor = plane(Vector3::zeros(), v3(0.0, 1.0, 0.0));
+    for (alpha, rc, x0) in [
+        (20f64, 0.02, -0.006),
+        (30.0, 0.02, -0.006),
+        (20.0, 0.015, -0.002),
     ] {
-        let mut material = Material::paper();
-        material.eta_n = 0.0;
-        material.eta_t = 0.0;
-        material.mu = 0.0;
-        let st = star(4.0);
-        let cr = cross(4.0);
-        let l = 4.0 * D;
-        let mut rng = Rng::new(seed);
-        let mut parts = Vec::new();
-        let pitch = 1.02 * l;
-        for k in 0..8 {
-            let (ix, iy, iz) = (k % 2, (k / 2) % 2, k / 4);
-            let t = if k % 2 == 0 { &st } else { &cr };
-            let mut p = particle(
-                t,
-                v3(
-                    0.5 * l + 0.01 * l + ix as f64 * pitch,
-                    0.5 * l + 0.01 * l + iy as f64 * pitch,
-                    0.5 * l + 0.01 * l + iz as f64 * pitch,
-                ),
-            );
-            p.orientation = rng.rotation();
-            p.velocity = rng.vector(2.0);
-            p.angular_velocity = rng.vector(200.0);
-            parts.push(p);
-        }
-        let mut config = settings(material, dt);
-        config.gravity = v3(0.0, -9.81, 0.0);
-        let hi = v3(
-            2.0 * pitch + 0.03 * l,
-            2.0 * pitch + 0.03 * l,
-            2.0 * pitch + 0.03 * l,
-        );
-        config.walls = box_walls(Vector3::zeros(), hi);
-        let mut sim = build(config, parts);
-        let e0 = energy(&sim);
-        let k0 = sim.kinetic_energy();
-        let n = (0.05 / dt) as u64;
-        let mut maxdev: f64 = 0.0;
-        let mut contacts = 0usize;
-        let mut pc = 0usize;
-        let mut par_steps = 0u64;
-        let mut de_par = 0.0f64;
-        let mut de_other = 0.0f64;
-        let mut eprev = e0;
-        for s in 0..n {
-            sim.step().unwrap();
-            let recs = sim.contact_records();
-            let sin2 = (2.0f64).to_radians().sin();
-            let mut par = false;
-            for r in &recs {
-                let (sa, _) = sim.particle_elements(r.i).nth(r.a).unwrap();
-                let da = sa[1] - sa[0];
-                if let Some(j) = r.j {
-                    let (sb, _) = sim.particle_elements(j).nth(r.b.unwrap()).unwrap();
-                    let db = sb[1] - sb[0];
-                    if da.cross(&db).norm() < sin2 * da.norm() * db.norm() {
-                        par = true;
-                    }
-                } else {
-                    let nn = Vector3::from(r.normal);
-                    if da.dot(&nn).abs() < sin2 * da.norm() {
-                        par = true;
-                    }
-                }
-            }
-            let en = energy(&sim);
-            if par {
-                par_steps += 1;
-                de_par += en - eprev;
-            } else {
-                de_other += en - eprev;
-            }
-            eprev = en;
-            if s % 100 == 0 {
-                let r = sim.contact_records();
-                contacts += r.len();
-                pc += r.iter().filter(|c| c.j.is_some()).count();
-                maxdev = maxdev.max((energy(&sim) - e0).abs());
-            }
-        }
-        let e1 = energy(&sim);
-        eprintln!(
-            "   par_steps={par_steps} de_par={:.3e} de_other={:.3e}",
-            de_par / e0,
-            de_other / e0
-        );
-        eprintln!(
-            "dt={dt} seed={seed} E0={e0:.4e} K0={k0:.4e} drift={:.3e} maxdev={:.3e} contacts/sample={:.2} pair={:.2}",
-            (e1 - e0) / e0,
-            maxdev / e0,
-            contacts as f64 / (n / 100) as f64,
-            pc as f64 / (n / 100) as f64
+        let cyl = Wall::Cylinder {
+            point: Vector3::zeros(),
+            axis: Vector3::y(),
+            radius: rc,
+        };
+        let a = alpha.to_radians();
+        run(
+            &format!("cyl{alpha}/{rc}"),
+            vec![floor, cyl],
+            v3(-9.81 * a.sin(), -9.81 * a.cos(), 0.0),
+            v3(x0, 0.0, 0.0),
+            q0,
+            2e-6,
+            60000,
         );
     }
 }

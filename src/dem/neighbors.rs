@@ -13,7 +13,12 @@
 use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
+use super::scene::BodyState;
 use super::walls::Wall;
+
+/// Smallest share of particles one rayon task takes: below it the cost of
+/// splitting work exceeds the work.
+pub const MIN_PARTICLES_PER_TASK: usize = 64;
 use crate::geometry::segment::closest_points_segment_segment;
 
 /// Two elements of different particles, by global element index
@@ -105,24 +110,23 @@ impl NeighborList {
     /// must together stay below the skin, and so must a particle and a wall.
     pub fn needs_rebuild(
         &self,
-        positions: &[Vector3<f64>],
-        orientations: &[UnitQuaternion<f64>],
+        bodies: &[BodyState],
         bounding_radii: &[f64],
         walls: &[Wall],
     ) -> bool {
-        if self.reference_positions.len() != positions.len() {
+        if self.reference_positions.len() != bodies.len() {
             return true;
         }
-        let moved = positions
+        let moved = bodies
             .par_iter()
-            .zip(orientations.par_iter())
+            .with_min_len(MIN_PARTICLES_PER_TASK)
             .zip(bounding_radii.par_iter())
             .zip(
                 self.reference_positions
                     .par_iter()
                     .zip(self.reference_orientations.par_iter()),
             )
-            .map(|(((x, q), r), (x0, q0))| (x - x0).norm() + r * q0.angle_to(q))
+            .map(|((b, r), (x0, q0))| (b.position - x0).norm() + r * q0.angle_to(&b.orientation))
             .reduce(|| 0.0, f64::max);
         let wall_moved = walls
             .iter()
@@ -220,6 +224,7 @@ fn element_pairs(input: &SearchInput<'_>, skin: f64) -> Vec<ElementPair> {
     let (start, members) = bin_particles(&grid, input.positions);
     let per_particle: Vec<Vec<ElementPair>> = (0..n)
         .into_par_iter()
+        .with_min_len(MIN_PARTICLES_PER_TASK)
         .map(|i| pairs_of_particle(i, input, &grid, &start, &members, skin))
         .collect();
     per_particle.concat()

@@ -22,9 +22,11 @@ use super::integrate::{
     PrincipalFrame, angular_momentum, angular_velocity, drift_rotation, rotational_energy,
 };
 use super::material::Material;
-use super::neighbors::{ElementPair, NeighborList, SearchInput, WallCandidate};
+use super::neighbors::{
+    ElementPair, MIN_PARTICLES_PER_TASK, NeighborList, SearchInput, WallCandidate,
+};
 use super::shape::ShapeTemplate;
-use super::walls::Wall;
+use super::walls::{Wall, WallRecord};
 
 /// Why a simulation stopped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -215,7 +217,7 @@ pub struct DynamicState {
     pub step: u64,
     pub time: f64,
     pub bodies: Vec<BodyState>,
-    pub walls: Vec<Wall>,
+    pub walls: Vec<WallRecord>,
     pub open_pairs: Vec<(ElementPair, PairContact)>,
     pub open_wall_contacts: Vec<(WallCandidate, WallContact)>,
 }
@@ -229,6 +231,8 @@ pub struct Simulation {
     element_owner: Vec<u32>,
     elements_body: Vec<ElementBody>,
     element_radii: Vec<f64>,
+    /// Bounding-sphere radius of each particle [m].
+    bounding_radii: Vec<f64>,
     segments: Vec<[Vector3<f64>; 2]>,
     neighbors: NeighborList,
     contacts: Vec<PairContact>,
@@ -302,6 +306,7 @@ impl Simulation {
             .flat_map(|p| (element_offsets[p]..element_offsets[p + 1]).map(move |_| p as u32))
             .collect();
         let element_radii = elements_body.iter().map(|e| e.radius).collect();
+        let bounding_radii = properties.iter().map(|p| p.bounding_radius).collect();
         let mut sim = Simulation {
             segments: vec![[Vector3::zeros(); 2]; elements_body.len()],
             settings,
@@ -311,6 +316,7 @@ impl Simulation {
             element_owner,
             elements_body,
             element_radii,
+            bounding_radii,
             neighbors: NeighborList::default(),
             contacts: Vec::new(),
             wall_contacts: Vec::new(),
@@ -349,7 +355,13 @@ impl Simulation {
 
     /// Advance `n` steps, stopping at the first error.
     pub fn run(&mut self, n: u64) -> Result<(), SimError> {
-        (0..n).try_for_each(|_| self.step())
+        self.pool().install(|| (0..n).try_for_each(|_| self.step()))
+    }
+
+    /// The simulation's thread pool. Running a loop of [`Simulation::step`]
+    /// inside `pool().install(..)` saves a hand-over to the pool per step.
+    pub fn pool(&self) -> Arc<rayon::ThreadPool> {
+        self.pool.clone()
     }
 
     /// First half kick and drift of every free particle.
@@ -357,6 +369,7 @@ impl Simulation {
         let (dt, planar) = (self.settings.dt, self.settings.planar);
         self.bodies
             .par_iter_mut()
+            .with_min_len(MIN_PARTICLES_PER_TASK)
             .zip(self.properties.par_iter())
             .filter(|(_, p)| !p.fixed)
             .for_each(|(b, p)| {
@@ -386,19 +399,9 @@ impl Simulation {
             });
     }
 
-    fn bounding_radii(&self) -> Vec<f64> {
-        self.properties.iter().map(|p| p.bounding_radius).collect()
-    }
-
     fn neighbors_stale(&self) -> bool {
-        let positions: Vec<_> = self.bodies.iter().map(|b| b.position).collect();
-        let orientations: Vec<_> = self.bodies.iter().map(|b| b.orientation).collect();
-        self.neighbors.needs_rebuild(
-            &positions,
-            &orientations,
-            &self.bounding_radii(),
-            &self.settings.walls,
-        )
+        self.neighbors
+            .needs_rebuild(&self.bodies, &self.bounding_radii, &self.settings.walls)
     }
 
     /// Rebuild the neighbour list, carrying each surviving pair's tangential
@@ -406,11 +409,11 @@ impl Simulation {
     fn rebuild_neighbors(&mut self) {
         let positions: Vec<_> = self.bodies.iter().map(|b| b.position).collect();
         let orientations: Vec<_> = self.bodies.iter().map(|b| b.orientation).collect();
-        let radii = self.bounding_radii();
+        let radii = &self.bounding_radii;
         let fixed: Vec<_> = self.properties.iter().map(|p| p.fixed).collect();
         let input = SearchInput {
             positions: &positions,
-            bounding_radii: &radii,
+            bounding_radii: radii,
             element_offsets: &self.element_offsets,
             segments: &self.segments,
             radii: &self.element_radii,
@@ -477,6 +480,7 @@ impl Simulation {
         );
         self.contacts
             .par_iter_mut()
+            .with_min_len(MIN_PARTICLES_PER_TASK)
             .zip(self.neighbors.pairs.par_iter())
             .for_each(|(slot, pair)| {
                 let (ea, eb) = (pair.element_a as usize, pair.element_b as usize);
@@ -526,6 +530,7 @@ impl Simulation {
         );
         self.wall_contacts
             .par_iter_mut()
+            .with_min_len(MIN_PARTICLES_PER_TASK)
             .zip(self.neighbors.wall_candidates.par_iter())
             .for_each(|(slot, cand)| {
                 let e = cand.element as usize;
@@ -560,6 +565,7 @@ impl Simulation {
         );
         self.bodies
             .par_iter_mut()
+            .with_min_len(MIN_PARTICLES_PER_TASK)
             .zip(self.properties.par_iter())
             .enumerate()
             .for_each(|(p, (b, props))| {
@@ -687,7 +693,7 @@ impl Simulation {
             step: self.step,
             time: self.time,
             bodies: self.bodies.clone(),
-            walls: self.settings.walls.clone(),
+            walls: self.settings.walls.iter().map(WallRecord::from).collect(),
             open_pairs: self
                 .neighbors
                 .pairs
@@ -723,7 +729,7 @@ impl Simulation {
         self.step = state.step;
         self.time = state.time;
         self.bodies = state.bodies;
-        self.settings.walls = state.walls;
+        self.settings.walls = state.walls.iter().map(Wall::from).collect();
         let pool = self.pool.clone();
         pool.install(|| {
             self.refresh_segments();

@@ -30,6 +30,48 @@ pub enum Wall {
     },
 }
 
+/// [`Wall`] in a form for compact binary codecs (externally tagged, so
+/// formats that are not self-describing can decode it), for checkpoints.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum WallRecord {
+    Plane([Vector3<f64>; 3]),
+    Cylinder(Vector3<f64>, Vector3<f64>, f64),
+}
+
+impl From<&Wall> for WallRecord {
+    fn from(w: &Wall) -> Self {
+        match *w {
+            Wall::Plane {
+                point,
+                normal,
+                velocity,
+            } => WallRecord::Plane([point, normal, velocity]),
+            Wall::Cylinder {
+                point,
+                axis,
+                radius,
+            } => WallRecord::Cylinder(point, axis, radius),
+        }
+    }
+}
+
+impl From<&WallRecord> for Wall {
+    fn from(w: &WallRecord) -> Self {
+        match *w {
+            WallRecord::Plane([point, normal, velocity]) => Wall::Plane {
+                point,
+                normal,
+                velocity,
+            },
+            WallRecord::Cylinder(point, axis, radius) => Wall::Cylinder {
+                point,
+                axis,
+                radius,
+            },
+        }
+    }
+}
+
 impl Wall {
     /// Problems with the wall's parameters, each naming the field.
     pub fn problems(&self, index: usize) -> Vec<String> {

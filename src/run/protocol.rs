@@ -173,14 +173,16 @@ impl PackingRun {
     /// Advance at most `max_steps` steps, stopping early when the run is
     /// done. Returns the phase reached.
     pub fn advance(&mut self, max_steps: u64) -> Result<Phase, SimError> {
-        for _ in 0..max_steps {
-            if self.state.phase == Phase::Done {
-                break;
+        self.sim.pool().install(|| {
+            for _ in 0..max_steps {
+                if self.state.phase == Phase::Done {
+                    break;
+                }
+                self.sim.step()?;
+                self.after_step();
             }
-            self.sim.step()?;
-            self.after_step();
-        }
-        Ok(self.state.phase)
+            Ok(self.state.phase)
+        })
     }
 
     /// Run to the end.

@@ -1,0 +1,229 @@
+//! Packing runs end to end (SPEC §4–5) at tiny sizes: every domain
+//! completes, holds its particles, balances its forces, reproduces itself
+//! bit for bit and resumes from checkpoints bit-identically.
+
+use std::sync::atomic::AtomicBool;
+
+use granular_campaign::dem::checkpoint::{read_checkpoint, spec_hash, write_checkpoint};
+use granular_campaign::run::execute::{RunOptions, RunOutcome, execute, final_state_hash};
+use granular_campaign::run::protocol::{PackingRun, Phase, RunCheckpoint};
+use granular_campaign::run::spec::{Domain, ParticleCount, RunSpec, SettleRule};
+
+/// A tiny run: 16 particles of Ψ = 0.75 in a domain 3 L wide, settled by
+/// the early-stop rule, compressed to 10 N. dt = 5e-6 s is below t_col/20
+/// (7.6e-6 s for the lightest pair of these crosses/stars).
+fn tiny(domain: Domain, seed: u64) -> RunSpec {
+    let mut spec = RunSpec::paper(domain, 0.75, seed);
+    spec.n = ParticleCount::Count(16);
+    spec.width_over_length = Some(3.0);
+    spec.target_force = 10.0;
+    spec.dt = 5e-6;
+    spec.settle = SettleRule::EarlyStop;
+    spec.settle_tolerance = 1e-8;
+    spec
+}
+
+fn inside(run: &PackingRun) -> bool {
+    let b = run.sim.settings.bounds.expect("runs have bounds");
+    run.sim
+        .bodies
+        .iter()
+        .all(|p| (0..3).all(|k| p.position[k] >= b.min[k] && p.position[k] <= b.max[k]))
+}
+
+#[test]
+fn every_domain_completes_with_the_target_force() {
+    for domain in Domain::ALL {
+        let mut run = PackingRun::new(&tiny(domain, 1), 2).unwrap();
+        run.run_to_end().unwrap();
+        assert_eq!(run.state.phase, Phase::Done);
+        assert!(
+            run.top_wall_force() >= 10.0,
+            "{domain}: {}",
+            run.top_wall_force()
+        );
+        assert!(inside(&run), "{domain}: a particle left the domain");
+        if domain == Domain::TwoD {
+            for b in &run.sim.bodies {
+                assert_eq!(b.position.z, 0.0);
+                assert_eq!(b.velocity.z, 0.0);
+                assert_eq!((b.angular_momentum.x, b.angular_momentum.y), (0.0, 0.0));
+                assert_eq!((b.orientation.i, b.orientation.j), (0.0, 0.0));
+            }
+        }
+    }
+}
+
+#[test]
+fn held_packing_balances_its_weight() {
+    // At rest, with frictionless side walls (horizontal normals), vertical
+    // momentum balance gives: bottom force = top force + total weight.
+    for domain in [Domain::TwoD, Domain::ThreeD] {
+        let mut spec = tiny(domain, 2);
+        spec.hold_time = 0.02;
+        let mut run = PackingRun::new(&spec, 2).unwrap();
+        run.run_to_end().unwrap();
+        let weight: f64 = run.sim.properties.iter().map(|p| p.mass * 9.81).sum();
+        let (top, bottom) = (run.top_wall_force(), run.bottom_wall_force());
+        let balance = (bottom - (top + weight)).abs() / bottom;
+        assert!(
+            balance < 0.02,
+            "{domain}: bottom {bottom} vs top {top} + weight {weight}"
+        );
+    }
+}
+
+#[test]
+fn same_seed_same_hash_on_one_and_two_threads() {
+    let spec = tiny(Domain::ThreeD, 3);
+    let hash = |threads| {
+        let mut run = PackingRun::new(&spec, threads).unwrap();
+        run.run_to_end().unwrap();
+        final_state_hash(&run)
+    };
+    let one = hash(1);
+    assert_eq!(one, hash(2));
+    let mut other = PackingRun::new(&tiny(Domain::ThreeD, 4), 2).unwrap();
+    other.run_to_end().unwrap();
+    assert_ne!(one, final_state_hash(&other));
+}
+
+#[test]
+fn resumed_runs_end_bit_identical() {
+    let spec = tiny(Domain::Pseudo2dT1, 5);
+    let mut reference = PackingRun::new(&spec, 2).unwrap();
+    reference.run_to_end().unwrap();
+    let expected = final_state_hash(&reference);
+    let compress_start = reference.state.compress_start.unwrap();
+    let dir = tempdir();
+    let path = dir.join("ckpt.bin");
+    let hash = spec_hash(&spec.canonical_json());
+    // Interrupt at the very start, mid-settle, right at and after the start
+    // of compression.
+    for stop in [1, compress_start / 2, compress_start, compress_start + 300] {
+        let mut run = PackingRun::new(&spec, 2).unwrap();
+        run.advance(stop).unwrap();
+        write_checkpoint(&path, &hash, &run.checkpoint(0.0)).unwrap();
+        drop(run);
+        let checkpoint: RunCheckpoint = read_checkpoint(&path, &hash).unwrap();
+        let mut resumed = PackingRun::resume(&spec, checkpoint, 1).unwrap();
+        resumed.run_to_end().unwrap();
+        assert_eq!(
+            final_state_hash(&resumed),
+            expected,
+            "interrupted at step {stop}"
+        );
+    }
+}
+
+fn tempdir() -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "gc-run-{}-{}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos()
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn refusal(spec: &RunSpec) -> String {
+    let err = PackingRun::new(spec, 1).err().expect("refused");
+    err.to_string()
+}
+
+#[test]
+fn impossible_specs_are_refused_with_numbers() {
+    let mut s = tiny(Domain::ThreeD, 1);
+    s.dt = 1e-4;
+    let msg = refusal(&s);
+    assert!(msg.contains("dt = 1.000e-4 s exceeds t_col/20"), "{msg}");
+    let mut s = tiny(Domain::TwoD, 1);
+    s.psi = 1.3;
+    assert!(refusal(&s).contains("choose Ψ in ["), "{}", refusal(&s));
+    let mut s = tiny(Domain::TwoD, 1);
+    s.width_over_length = Some(0.9);
+    let msg = refusal(&s);
+    assert!(msg.contains("not wider than the largest particle"), "{msg}");
+    let mut s = tiny(Domain::TwoD, 1);
+    s.target_force = 0.0;
+    assert!(
+        refusal(&s).contains("target_force = 0 N must be positive"),
+        "{}",
+        refusal(&s)
+    );
+    let mut s = tiny(Domain::TwoD, 1);
+    s.compression_speed = -1.0;
+    assert!(refusal(&s).contains("compression_speed = -1 m/s must be positive"));
+    let n_zero =
+        toml::from_str::<RunSpec>("domain = \"2d\"\npsi = 0.7\nseed = 1\nn = 0\n").unwrap_err();
+    assert!(n_zero.to_string().contains("must be positive"), "{n_zero}");
+    let mut s = tiny(Domain::TwoD, 1);
+    s.shape = Some(granular_campaign::geometry::ShapeKind::Star);
+    assert!(refusal(&s).contains("planar"), "{}", refusal(&s));
+}
+
+#[test]
+fn execute_writes_the_files_and_refuses_foreign_or_broken_checkpoints() {
+    let dir = tempdir();
+    let spec = tiny(Domain::TwoD, 6);
+    let mut options = RunOptions::new(dir.join("run"));
+    options.progress_bar = false;
+    let never = AtomicBool::new(false);
+    let RunOutcome::Completed(result) = execute(&spec, &options, &never).unwrap() else {
+        panic!("not interrupted");
+    };
+    for file in [
+        "result.json",
+        "packing.json",
+        "packing.vtu",
+        "contacts.vtp",
+        "contacts.csv",
+    ] {
+        assert!(options.out_dir.join(file).exists(), "{file} missing");
+    }
+    assert_eq!(result["n_particles"], 16);
+    assert!(result["top_wall_force_n"].as_f64().unwrap() >= 10.0);
+    assert!(
+        !options.checkpoint_path().exists(),
+        "a finished run removes its checkpoint"
+    );
+
+    // A checkpoint of another spec is refused and left alone.
+    let path = options.checkpoint_path();
+    let other = tiny(Domain::TwoD, 7);
+    let run = PackingRun::new(&other, 1).unwrap();
+    write_checkpoint(
+        &path,
+        &spec_hash(&other.canonical_json()),
+        &run.checkpoint(0.0),
+    )
+    .unwrap();
+    let err = execute(&spec, &options, &never).unwrap_err().to_string();
+    assert!(
+        err.contains("belongs to another run spec") && err.contains("--fresh"),
+        "{err}"
+    );
+    assert!(path.exists());
+    // A corrupt one too.
+    let mut bytes = std::fs::read(&path).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0xff;
+    std::fs::write(&path, &bytes).unwrap();
+    let err = execute(&spec, &options, &never).unwrap_err().to_string();
+    assert!(err.contains("corrupt"), "{err}");
+    // Another format version.
+    bytes[middle] ^= 0xff;
+    bytes[8] = 99;
+    std::fs::write(&path, &bytes).unwrap();
+    let err = execute(&spec, &options, &never).unwrap_err().to_string();
+    assert!(err.contains("format version 99"), "{err}");
+    // --fresh starts over and gives the same packing as the first run.
+    options.fresh = true;
+    let RunOutcome::Completed(again) = execute(&spec, &options, &never).unwrap() else {
+        panic!("not interrupted");
+    };
+    assert_eq!(again["final_state_hash"], result["final_state_hash"]);
+}

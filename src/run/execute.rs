@@ -76,7 +76,7 @@ pub enum RunOutcome {
 pub enum RunError {
     #[error(transparent)]
     Refused(#[from] SpecRefused),
-    #[error("{0}: delete the checkpoint or pass --fresh to start the run over")]
+    #[error("{0} (or pass --fresh to start over)")]
     Checkpoint(#[from] CheckpointError),
     #[error("simulation failed: {0}")]
     Simulation(#[from] SimError),

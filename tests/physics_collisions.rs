@@ -25,8 +25,11 @@
 //! not the unclipped Eq. 7 value `exp(−π ηn / sqrt(1 − ηn²)) = 0.526 6`.
 //!
 //! Integration error: kick–drift–kick evaluates the damping with the
-//! half-step velocity and the clipping instant falls between steps; both are
-//! first-order in `ω0 dt`, which the tests check by halving dt.
+//! half-step velocity and the dashpot switches on at a step boundary; both
+//! are first order in `ηn ω0 dt` (bound derived in `check_impact`), with a
+//! sign that depends on where the step grid falls, so e is checked against
+//! the bound at four resolutions and to 1e-3 at t_col/3200. (At t_col/200
+//! the sphere pair is off by 1.3e-3.)
 
 mod common;
 
@@ -36,11 +39,6 @@ use common::{D, build, pair_records, particle, plane, settings, sphere, v3};
 use granular_campaign::dem::material::Material;
 use granular_campaign::dem::scene::Simulation;
 use nalgebra::Vector3;
-
-/// SPEC §3 constant of the dashpot, `ηn sqrt(2 m_ij kn)` [N s/m].
-fn damping_coefficient(m: &Material, m_ij: f64) -> f64 {
-    m.eta_n * (2.0 * m_ij * m.kn).sqrt()
-}
 
 /// Clipped-law restitution coefficient (derivation at the top).
 fn e_clip(eta: f64) -> f64 {

@@ -185,8 +185,9 @@ fn torque_free_cross_precesses_at_l_over_i1() {
     for (name, run, h) in [("dt", &coarse, dt), ("dt/2", &fine, 0.5 * dt)] {
         let expected = run.rate * run.time;
         let error = run.angle - expected;
-        // O(dt²) phase error of the splitting: bound it by (|ω| dt)² per
-        // radian of precession (|ω| dt ≈ 1e-3 here).
+        // O(dt²) phase error of the splitting: a symmetric (Strang)
+        // composition's phase error per radian turned is C (|ω| dt)² with C
+        // of order 1/12; bound it with C = 1 (|ω| dt ≈ 6e-4 here).
         let bound = (run.omega * h).powi(2) * expected;
         eprintln!(
             "{name}: precession {:.9} rad over {:.3} s, Ω T = {expected:.9} rad, error {error:+.3e} (bound {bound:.2e}), \
@@ -200,7 +201,7 @@ fn torque_free_cross_precesses_at_l_over_i1() {
         );
         assert!(error.abs() <= bound, "precession error {error} rad");
         // The angle between the figure axis and L is a constant of motion.
-        assert!(run.nutation_change < 1e-6, "{}", run.nutation_change);
+        assert!(run.nutation_change < 1e-7, "{}", run.nutation_change);
     }
     // Second order: halving dt divides the error by 4.
     let ratio = (coarse.angle - coarse.rate * coarse.time) / (fine.angle - fine.rate * fine.time);

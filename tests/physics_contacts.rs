@@ -73,7 +73,7 @@ struct Sample {
 fn parallel_rule_moves_the_point_and_keeps_the_overlap() {
     let material = Material::paper();
     let (ta, tb) = (cross(8.0), cross(6.0));
-    let (half_a, half_b) = (0.5 * 7.0 * D, 0.5 * 5.0 * D);
+    let half_a = 0.5 * 7.0 * D; // (L − d)/2 of A
     let r = 0.5 * D;
     let x_b = half_a + 2e-3;
     let m_b = tb.mass(material.density, 1.0);
@@ -138,7 +138,8 @@ fn parallel_rule_moves_the_point_and_keeps_the_overlap() {
     assert!(rn.normal_force > 0.0 && ro.normal_force > 0.0);
 
     // Before: the midpoint of the closest points, A1's tip (x = half_a) and
-    // the nearest point of B1, which lies within 2r sin θ of it along x.
+    // the nearest point of B1 (the gap ⊥ B1 has an axial part ≤ 2r sin θ),
+    // so within r sin θ of the tip along x.
     let p_old = Vector3::from(ro.point);
     assert!((p_old.x - half_a).abs() <= r * old.angle.sin(), "{p_old}");
     // After: the middle of the overlap of the projections on A1 (x axis),

@@ -9,6 +9,9 @@ use granular_campaign::geometry::segment::closest_points_segment_segment;
 use nalgebra::{UnitQuaternion, Vector3};
 use serde_json::json;
 
+/// A star already placed: centre, segments, element radius.
+type Placed = (Vector3<f64>, [[Vector3<f64>; 2]; 3], f64);
+
 /// Segments of a star of half-segment `h` at `x` with orientation `q`.
 fn star_segments(x: &Vector3<f64>, q: &UnitQuaternion<f64>, h: f64) -> [[Vector3<f64>; 2]; 3] {
     [Vector3::x(), Vector3::y(), Vector3::z()].map(|axis| {
@@ -40,7 +43,7 @@ fn dense_scene() -> String {
     let h = 0.5 * (l - D);
     let pitch = PITCH * l;
     let mut rng = Rng::new(20_240_601);
-    let mut placed: Vec<(Vector3<f64>, [[Vector3<f64>; 2]; 3], f64)> = Vec::new();
+    let mut placed: Vec<Placed> = Vec::new();
     let mut particles = Vec::new();
     let margin = 0.45 * l;
     let hi = 6.0 * pitch + 2.0 * margin;

@@ -7,6 +7,7 @@
 //! - [`dem`]: the simulator;
 //! - [`cli`]: the `campaign` command line.
 
+pub mod analysis;
 pub mod campaign;
 pub mod cli;
 pub mod dem;

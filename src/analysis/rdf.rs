@@ -116,7 +116,9 @@ impl RdfGeometry {
         if m.is_finite() && m > 0.0 {
             Ok(m)
         } else {
-            Err(format!("the RDF region has no positive finite size ({m:e})"))
+            Err(format!(
+                "the RDF region has no positive finite size ({m:e})"
+            ))
         }
     }
 
@@ -146,7 +148,10 @@ impl RdfGeometry {
     fn describe_margins(&self, length: f64) -> String {
         match *self {
             RdfGeometry::Planar { margin, .. } => {
-                format!("{:.3} L from the side walls, bottom and top", margin / length)
+                format!(
+                    "{:.3} L from the side walls, bottom and top",
+                    margin / length
+                )
             }
             RdfGeometry::Cylinder {
                 axial_margin,
@@ -352,7 +357,10 @@ mod tests {
     fn assert_peaks(peaks: &[f64], expected: &[f64]) {
         assert_eq!(peaks.len(), expected.len(), "peaks {peaks:?}");
         for (p, e) in peaks.iter().zip(expected) {
-            assert!((p - e).abs() <= RDF_BIN_OVER_L, "peak {p} vs {e}; {peaks:?}");
+            assert!(
+                (p - e).abs() <= RDF_BIN_OVER_L,
+                "peak {p} vs {e}; {peaks:?}"
+            );
         }
     }
 
@@ -365,8 +373,8 @@ mod tests {
         let pts: Vec<[f64; 3]> = (0..n)
             .flat_map(|i| (0..n).map(move |j| [(i as f64 + 0.5) * a, (j as f64 + 0.5) * a, 0.3]))
             .collect();
-        let res = radial_distribution(&pts, &planar(n as f64 * a, n as f64 * a, 10.0 * a), a)
-            .unwrap();
+        let res =
+            radial_distribution(&pts, &planar(n as f64 * a, n as f64 * a, 10.0 * a), a).unwrap();
         // References: centres ≥ 10 a from each side: i + 0.5 ∈ [10, 30] →
         // i = 10..=29, 20 per axis.
         assert_eq!(res.n_reference, 400);
@@ -374,7 +382,10 @@ mod tests {
         // Four neighbours at r = a fall into one bin: G = 4 / (2π r Δr ρ)
         // with ρ = 1/a², r = a (bin centre within half a bin): ≈ 63.7.
         let b = res.rdf.g.iter().cloned().fold(0.0, f64::max);
-        assert!((b - 4.0 / (2.0 * std::f64::consts::PI * 0.01)).abs() < 1.0, "{b}");
+        assert!(
+            (b - 4.0 / (2.0 * std::f64::consts::PI * 0.01)).abs() < 1.0,
+            "{b}"
+        );
     }
 
     /// Hexagonal lattice of spacing L: shells at 1, √3, 2.
@@ -435,16 +446,24 @@ mod tests {
     }
 
     /// Uniform random (Poisson) points: G ≈ 1 for r/L > 0.5, bin by bin
-    /// within 5 σ and on average within 0.01, where σ_b = 1/sqrt(μ_b) is
-    /// the Poisson spread of a bin with μ_b = N_ref ρ shell_b expected
-    /// pairs (≈ 5000 at r = 0.5 L in 2D below, so σ ≈ 1.4 %).
+    /// within 5 σ and on average within 0.01. A bin expects
+    /// μ_b = N_ref ρ shell_b pairs (≈ 5000 at r = 0.5 L in 2D below); the
+    /// count is Poisson, except that a pair of two references is counted
+    /// from both ends, which at most doubles the variance: σ_b =
+    /// sqrt(2/μ_b) (≈ 2 % at r = 0.5 L).
     #[test]
     fn poisson_points_2d() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let (w, h, l) = (40.0, 40.0, 1.0);
         let n = 32_000;
         let pts: Vec<[f64; 3]> = (0..n)
-            .map(|_| [rng.gen_range(0.0..w), rng.gen_range(0.0..h), rng.gen_range(0.0..1.0)])
+            .map(|_| {
+                [
+                    rng.gen_range(0.0..w),
+                    rng.gen_range(0.0..h),
+                    rng.gen_range(0.0..1.0),
+                ]
+            })
             .collect();
         let res = radial_distribution(&pts, &planar(w, h, 10.0 * l), l).unwrap();
         check_poisson(&res, false, l);
@@ -456,7 +475,10 @@ mod tests {
         let (radius, height, l) = (6.0, 30.0, 1.0);
         let mut pts = Vec::new();
         while pts.len() < 60_000 {
-            let (x, z) = (rng.gen_range(-radius..radius), rng.gen_range(-radius..radius));
+            let (x, z) = (
+                rng.gen_range(-radius..radius),
+                rng.gen_range(-radius..radius),
+            );
             if f64::hypot(x, z) <= radius {
                 pts.push([x, rng.gen_range(0.0..height), z]);
             }
@@ -486,14 +508,18 @@ mod tests {
                 2.0 * std::f64::consts::PI * r * 0.01 * l
             };
             let mu = res.n_reference as f64 * res.number_density * shell;
-            let sigma = 1.0 / mu.sqrt();
+            let sigma = (2.0 / mu).sqrt();
             assert!((g - 1.0).abs() < 5.0 * sigma, "G({x}) = {g}, σ = {sigma}");
             sum += g;
             m += 1;
         }
         let mean = sum / m as f64;
         assert!((mean - 1.0).abs() < 0.01, "mean G = {mean}");
-        assert!(res.peaks_over_l.len() <= 1, "noise peaks {:?}", res.peaks_over_l);
+        assert!(
+            res.peaks_over_l.len() <= 1,
+            "noise peaks {:?}",
+            res.peaks_over_l
+        );
     }
 
     /// Wall exclusion: an interior square lattice of spacing L (the only
@@ -531,7 +557,11 @@ mod tests {
         // reference and the 0.7 L shell shows up first.
         let all = radial_distribution(&pts, &planar(w, w, 0.0), l).unwrap();
         assert_eq!(all.n_reference, n_band + 400);
-        assert!((all.peaks_over_l[0] - 0.7).abs() <= 0.01, "{:?}", all.peaks_over_l);
+        assert!(
+            (all.peaks_over_l[0] - 0.7).abs() <= 0.01,
+            "{:?}",
+            all.peaks_over_l
+        );
     }
 
     #[test]

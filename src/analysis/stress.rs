@@ -158,16 +158,27 @@ mod tests {
             particle([0.0, 0.02, 0.0], v),
             particle([0.0, 0.04, 0.0], v),
         ]);
-        packing
-            .contacts
-            .push(particle_contact(0, 1, [0.0, 0.01, 0.0], [0.0, 1.0, 0.0], 5.0));
-        packing
-            .contacts
-            .push(particle_contact(1, 2, [0.0, 0.03, 0.0], [0.0, 1.0, 0.0], 2.0));
+        packing.contacts.push(particle_contact(
+            0,
+            1,
+            [0.0, 0.01, 0.0],
+            [0.0, 1.0, 0.0],
+            5.0,
+        ));
+        packing.contacts.push(particle_contact(
+            1,
+            2,
+            [0.0, 0.03, 0.0],
+            [0.0, 1.0, 0.0],
+            2.0,
+        ));
         packing
             .contacts
             .push(wall_contact(0, 0, [0.0, -0.01, 0.0], [0.0, 1.0, 0.0], 5.0));
-        let i1: Vec<f64> = particle_stress(&packing).iter().map(first_invariant).collect();
+        let i1: Vec<f64> = particle_stress(&packing)
+            .iter()
+            .map(first_invariant)
+            .collect();
         assert!(i1.iter().all(|v| *v < 0.0));
         let i = normalise_by_mean(&i1).unwrap();
         let mean = i.iter().sum::<f64>() / 3.0;
@@ -183,10 +194,20 @@ mod tests {
         assert!(particle_stress(&empty).is_empty());
         // Zero volume, out-of-range contact index, NaN force: zeros, no NaN.
         let mut p = crate::analysis::test_support::packing(vec![particle([0.0; 3], 0.0)]);
-        p.contacts
-            .push(particle_contact(0, 7, [0.0, 0.01, 0.0], [0.0, 1.0, 0.0], 1.0));
-        p.contacts
-            .push(wall_contact(0, 0, [0.0, -0.01, 0.0], [0.0, 1.0, 0.0], f64::NAN));
+        p.contacts.push(particle_contact(
+            0,
+            7,
+            [0.0, 0.01, 0.0],
+            [0.0, 1.0, 0.0],
+            1.0,
+        ));
+        p.contacts.push(wall_contact(
+            0,
+            0,
+            [0.0, -0.01, 0.0],
+            [0.0, 1.0, 0.0],
+            f64::NAN,
+        ));
         let s = particle_stress(&p);
         assert_eq!(s[0], Matrix3::zeros());
         // Normalising all-zero invariants fails with a reason.

@@ -1,3 +1,6 @@
 //! The campaign layer: campaign files, the job queue and its store, workers.
 
+pub mod queue;
 pub mod spec;
+pub mod store;
+pub mod worker;

@@ -343,7 +343,7 @@ impl<'a> Locator<'a> {
 
     /// `file:line` of the value at `path` (or of the deepest part found).
     fn at(&self, path: &[PathStep]) -> String {
-        let offset = DeTable::parse(self.text).ok().and_then(|root| {
+        let offset = DeTable::parse(self.text).ok().map(|root| {
             let mut span = root.span().start;
             let mut value: Option<&DeValue> = None;
             let mut table = Some(root.get_ref());
@@ -364,7 +364,7 @@ impl<'a> Locator<'a> {
                     _ => None,
                 };
             }
-            Some(span)
+            span
         });
         let line = offset.map(|o| self.text[..o.min(self.text.len())].matches('\n').count() + 1);
         match line {

@@ -25,10 +25,12 @@ pub struct ContactGeometry {
 /// radius `ra`) and `b`, or `None` when they do not overlap.
 ///
 /// The overlap always comes from the closest points of the two segments, so
-/// the normal force is continuous when the 2° rule switches on; the rule only
-/// moves the contact point to the middle of the overlapping stretch (on the
-/// line halfway between the axes) and makes the normal perpendicular to the
-/// axis of `a`. Coincident closest points fall back to a deterministic
+/// the spring part of the normal force is continuous when the 2° rule
+/// switches on; the rule only moves the contact point to the middle of the
+/// overlapping stretch (on the line halfway between the axes) and makes the
+/// normal perpendicular to the axis of `a`. The damping part sees the
+/// normal velocity at the moved point and can jump (measured in
+/// `tests/physics_contacts.rs`: 13 % of Fn for a rolling cross). Coincident closest points fall back to a deterministic
 /// normal ([`fallback_normal`]), never NaN.
 pub fn contact_element_element(
     a0: &Vector3<f64>,

@@ -38,6 +38,9 @@ pub struct RunOptions {
     pub fresh: bool,
     /// Draw a progress bar (terminal) instead of log lines.
     pub progress_bar: bool,
+    /// Treat the death of this parent process like SIGTERM (checkpoint and
+    /// stop): a run started by a worker must not outlive it.
+    pub parent_pid: Option<u32>,
 }
 
 impl RunOptions {
@@ -58,6 +61,7 @@ impl RunOptions {
             checkpoint_every: Duration::from_secs(300),
             fresh: false,
             progress_bar: std::io::stderr().is_terminal(),
+            parent_pid: None,
         }
     }
 }
@@ -112,7 +116,11 @@ pub fn execute(
             break;
         }
         let wall = previous_wall + started.elapsed().as_secs_f64();
-        if interrupt.load(Ordering::Relaxed) {
+        write_progress(&options.out_dir, &run);
+        let orphaned = options
+            .parent_pid
+            .is_some_and(|p| std::os::unix::process::parent_id() != p);
+        if interrupt.load(Ordering::Relaxed) || orphaned {
             write_checkpoint(&checkpoint_path, &hash, &run.checkpoint(wall))?;
             progress.finish(&format!(
                 "interrupted; checkpoint {}",
@@ -277,6 +285,26 @@ fn write_outputs(dir: &Path, packing: &Packing, result: &Value) -> Result<(), Ru
     save_contacts_csv(packing, &csv).map_err(err(csv))?;
     let result_path = dir.join("result.json");
     write_json(&result_path, result).map_err(err(result_path))
+}
+
+/// `progress.json` in the run directory, for workers: phase, fraction,
+/// simulated time, step. Written at most every two seconds.
+fn write_progress(dir: &Path, run: &PackingRun) {
+    use std::sync::Mutex;
+    static LAST: Mutex<Option<Instant>> = Mutex::new(None);
+    let Ok(mut last) = LAST.lock() else { return };
+    if last.is_some_and(|t| t.elapsed() < Duration::from_secs(2)) {
+        return;
+    }
+    *last = Some(Instant::now());
+    let progress = json!({
+        "phase": run.state.phase.name(),
+        "fraction": run.progress(),
+        "sim_time_s": run.sim.time,
+        "step": run.sim.step,
+    });
+    // Progress is advisory: a failed write must not stop the run.
+    let _ = write_json(&dir.join("progress.json"), &progress);
 }
 
 /// Write JSON to a temporary file and rename it into place.

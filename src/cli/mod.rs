@@ -1,6 +1,8 @@
 //! Subcommands of `campaign`, mapped onto library calls. Errors a user can
 //! fix (bad input) exit with code 2, failures of a run with code 1.
 
+mod queue;
+
 use std::process::ExitCode;
 
 use std::io::{BufWriter, Write};
@@ -32,6 +34,18 @@ enum Command {
     Simulate(SimulateArgs),
     /// One packing run of the study: fill, settle, compress, write results.
     Run(Box<RunArgs>),
+    /// Queue a campaign file's runs and (unless --detach) work them off.
+    Submit(queue::SubmitArgs),
+    /// Progress of campaigns: counts, running runs, failures.
+    Status(queue::StatusArgs),
+    /// Work off queued runs of the database.
+    Worker(queue::WorkerArgs),
+    /// Cancel a campaign's queued and running runs.
+    Cancel(queue::NameArgs),
+    /// Queue a campaign's failed (and cancelled) runs again.
+    Retry(queue::RetryArgs),
+    /// The campaigns of the database.
+    List(queue::DbArgs),
 }
 
 #[derive(Debug, Args)]
@@ -113,6 +127,9 @@ struct RunArgs {
     /// Ignore an existing checkpoint and start over.
     #[arg(long)]
     fresh: bool,
+    /// Checkpoint and stop when the parent process dies (used by workers).
+    #[arg(long, hide = true)]
+    exit_with_parent: bool,
 }
 
 #[derive(Debug, Args)]
@@ -196,6 +213,12 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Shape(args) => shape(args).map(|()| ExitCode::SUCCESS),
         Command::Simulate(args) => simulate(args).map(|()| ExitCode::SUCCESS),
         Command::Run(args) => run(*args),
+        Command::Submit(args) => queue::submit(args),
+        Command::Status(args) => queue::status(args),
+        Command::Worker(args) => queue::worker(args),
+        Command::Cancel(args) => queue::cancel(args),
+        Command::Retry(args) => queue::retry(args),
+        Command::List(args) => queue::list(args),
     }
 }
 
@@ -352,6 +375,9 @@ fn run(args: RunArgs) -> Result<ExitCode> {
         checkpoint: args.checkpoint.clone(),
         checkpoint_every: std::time::Duration::from_secs_f64(args.checkpoint_every),
         fresh: args.fresh,
+        parent_pid: args
+            .exit_with_parent
+            .then(std::os::unix::process::parent_id),
         ..RunOptions::new(&args.out)
     };
     let interrupt = interrupt_flag().context("cannot install the SIGINT/SIGTERM handler")?;

@@ -1,0 +1,556 @@
+//! Analysis of a compressed packing (SPEC §6; Conzelmann et al., Phys.
+//! Rev. E 102, 062902, 2020): contact-force distribution `P(f)` and its
+//! tail exponent k (Eq. 2) and Mueth form (Eq. 1), shape type A/B,
+//! particle stresses (Eq. 8) and `P(i)`, the radial distribution function
+//! (Eqs. 9–10), packing fraction, coordination number and rattlers.
+//!
+//! Pure computation: no I/O. Nothing is ever NaN: a quantity that cannot
+//! be computed is `None` and [`Analysis::notes`] says why, under the
+//! field's name.
+//!
+//! - [`forces`]: histograms and normalisation;
+//! - [`fit`]: the fits of Eqs. 1 and 2 and the shape type;
+//! - [`stress`]: Eq. 8;
+//! - [`rdf`]: Eqs. 9–10;
+//! - [`structure`]: domain extent, packing fraction, Z, rattlers.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::dem::packing::Packing;
+use crate::run::spec::Domain;
+
+pub mod fit;
+pub mod forces;
+pub mod rdf;
+pub mod stress;
+pub mod structure;
+#[cfg(test)]
+pub(crate) mod test_support;
+
+pub use fit::{
+    MleFit, Mueth, ShapeType, TailFit, fit_mueth, shape_type, tail_exponent, tail_exponent_mle,
+};
+pub use forces::{Histogram, force_histogram, normalise_by_mean};
+pub use rdf::{Rdf, RdfGeometry, RdfResult, radial_distribution, rdf_peaks};
+pub use stress::{first_invariant, particle_stress, principal_stresses};
+pub use structure::{
+    DomainExtent, coordination_number, cross_in_plane_area, domain_extent, packing_fraction,
+    rattler_fraction,
+};
+
+/// What the analysis needs besides the packing.
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq)]
+pub struct AnalysisInput {
+    pub domain: Domain,
+    /// Nominal particle length L [m] (d_p for spheres): unit of `r/L` and
+    /// of the RDF wall margins.
+    pub nominal_length: f64,
+    /// Nominal element diameter d_p [m]; used only where a particle record
+    /// lacks its element radius.
+    pub diameter: f64,
+}
+
+/// Results of [`analyze`], ready for `result.json`.
+#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+pub struct Analysis {
+    /// `P(f)`, `f = F_n/⟨F_n⟩` over particle–particle contacts with
+    /// `F_n > 0`: 50 bins of 0.2 on [0, 10], probability density.
+    pub pf_hist: Histogram,
+    /// The same for wall contacts, normalised by their own mean.
+    pub pf_wall_hist: Option<Histogram>,
+    /// `P(i)`, `i = I_1/⟨I_1⟩` over all particles, same bins.
+    pub pi_hist: Histogram,
+    /// Tail exponent of Eq. 2 by weighted least squares [-].
+    pub k: Option<f64>,
+    /// 95 % confidence interval of `k` [-].
+    pub k_ci95: Option<[f64; 2]>,
+    /// Standard error of `k` [-].
+    pub k_stderr: Option<f64>,
+    /// Unbinned maximum-likelihood k of the exponential truncated to
+    /// [1, 10] [-].
+    pub k_mle: Option<f64>,
+    /// Fit of Eq. 1.
+    pub mueth: Option<Mueth>,
+    /// Shape of `P(f)`: "A" or "B".
+    pub shape_type: Option<ShapeType>,
+    /// `G(r)` at `r/L` = 0.005, 0.015, …, 2.995; both vectors empty when
+    /// no particle qualifies as a reference.
+    pub rdf: Rdf,
+    /// First (up to) three peak positions of G, `r/L` [-].
+    pub rdf_peaks_over_l: Vec<f64>,
+    /// Number of RDF reference particles (`N_10L`, Eq. 10).
+    pub n_rdf_reference: usize,
+    /// Packing fraction φ [-].
+    pub packing_fraction: Option<f64>,
+    /// Mean number of distinct force-carrying particle neighbours [-].
+    pub coordination_number: Option<f64>,
+    /// Fraction of particles with fewer than D + 1 force-carrying
+    /// partners (walls included) [-].
+    pub rattler_fraction: Option<f64>,
+    /// Largest `f` [-].
+    pub f_max: Option<f64>,
+    /// Largest `i` [-].
+    pub i_max: Option<f64>,
+    /// Particle–particle contacts with `F_n > 0`.
+    pub n_force_contacts: usize,
+    /// Why a field is null (or a histogram empty), keyed by the field's
+    /// name, e.g. `{"k": "only 3 tail bins (f > 1) with counts (need 5)"}`.
+    pub notes: BTreeMap<String, String>,
+    /// Per-particle normalised first stress invariant `i` (for the VTK
+    /// output), in particle order; empty when `⟨I_1⟩` vanishes. Not
+    /// serialised.
+    #[serde(skip)]
+    pub stress_invariant: Vec<f64>,
+}
+
+/// Largest of finite values, if any.
+fn max_of(values: &[f64]) -> Option<f64> {
+    values
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .reduce(f64::max)
+}
+
+/// Analyse a packing (SPEC §6). Never panics and never produces NaN; each
+/// quantity that cannot be computed is `None` with its reason in `notes`.
+pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
+    let mut notes = BTreeMap::new();
+    let mut note = |key: &str, why: String| {
+        notes.insert(key.to_string(), why);
+    };
+
+    // --- P(f) over particle–particle contacts with Fn > 0 (SPEC §6).
+    let carrying =
+        |c: &&crate::dem::scene::ContactRecord| c.normal_force > 0.0 && c.normal_force.is_finite();
+    let fn_particles: Vec<f64> = packing
+        .contacts
+        .iter()
+        .filter(|c| c.j.is_some())
+        .filter(carrying)
+        .map(|c| c.normal_force)
+        .collect();
+    let fn_walls: Vec<f64> = packing
+        .contacts
+        .iter()
+        .filter(|c| c.j.is_none())
+        .filter(carrying)
+        .map(|c| c.normal_force)
+        .collect();
+    let n_force_contacts = fn_particles.len();
+    let f = match normalise_by_mean(&fn_particles) {
+        Ok(f) => f,
+        Err(e) => {
+            let why = if fn_particles.is_empty() {
+                "no particle–particle contact carries force (Fn > 0)".to_string()
+            } else {
+                e
+            };
+            for key in ["pf_hist", "k", "k_mle", "mueth", "shape_type", "f_max"] {
+                note(key, why.clone());
+            }
+            Vec::new()
+        }
+    };
+    let pf_hist = force_histogram(&f);
+    let pf_wall_hist = match normalise_by_mean(&fn_walls) {
+        Ok(fw) => Some(force_histogram(&fw)),
+        Err(e) => {
+            let why = if fn_walls.is_empty() {
+                "no wall contact carries force (Fn > 0)".to_string()
+            } else {
+                e
+            };
+            note("pf_wall_hist", why);
+            None
+        }
+    };
+
+    let (mut k, mut k_ci95, mut k_stderr, mut k_mle, mut mueth, mut shape) =
+        (None, None, None, None, None, None);
+    let f_max = max_of(&f);
+    if !f.is_empty() {
+        match tail_exponent(&pf_hist) {
+            Ok(t) => {
+                k = Some(t.k);
+                k_ci95 = Some(t.ci95);
+                k_stderr = Some(t.stderr);
+            }
+            Err(e) => {
+                note("k", e.clone());
+                note("k_ci95", e.clone());
+                note("k_stderr", e);
+            }
+        }
+        match tail_exponent_mle(&f) {
+            Ok(m) => k_mle = Some(m.k),
+            Err(e) => note("k_mle", e),
+        }
+        match fit_mueth(&pf_hist) {
+            Ok(m) => mueth = Some(m),
+            Err(e) => note("mueth", e),
+        }
+        match shape_type(&pf_hist) {
+            Ok(s) => shape = Some(s),
+            Err(e) => note("shape_type", e),
+        }
+    }
+
+    // --- Particle stresses (Eq. 8) and P(i).
+    let i1: Vec<f64> = particle_stress(packing)
+        .iter()
+        .map(first_invariant)
+        .collect();
+    let stress_invariant = match normalise_by_mean(&i1) {
+        Ok(i) => i,
+        Err(e) => {
+            let why = if i1.is_empty() {
+                "no particle".to_string()
+            } else {
+                format!("first stress invariant: {e}")
+            };
+            note("pi_hist", why.clone());
+            note("i_max", why);
+            Vec::new()
+        }
+    };
+    let pi_hist = force_histogram(&stress_invariant);
+    let i_max = max_of(&stress_invariant);
+
+    // --- Domain, RDF, packing fraction.
+    let length_ok = input.nominal_length.is_finite() && input.nominal_length > 0.0;
+    let extent = domain_extent(&packing.walls);
+    let positions: Vec<[f64; 3]> = packing.particles.iter().map(|p| p.position).collect();
+    let rdf_result = if !length_ok {
+        Err(format!(
+            "nominal length L = {} m must be positive",
+            input.nominal_length
+        ))
+    } else {
+        extent.clone().and_then(|e| {
+            let geo = structure::rdf_geometry(input.domain, &e, input.nominal_length)?;
+            radial_distribution(&positions, &geo, input.nominal_length)
+        })
+    };
+    let (rdf, rdf_peaks_over_l, n_rdf_reference) = match rdf_result {
+        Ok(r) => {
+            if r.peaks_over_l.len() < rdf::PEAKS_REPORTED {
+                note(
+                    "rdf_peaks_over_l",
+                    format!(
+                        "only {} peaks with G > {} (need {})",
+                        r.peaks_over_l.len(),
+                        rdf::PEAK_MIN_G,
+                        rdf::PEAKS_REPORTED
+                    ),
+                );
+            }
+            (r.rdf, r.peaks_over_l, r.n_reference)
+        }
+        Err(e) => {
+            note("rdf", e.clone());
+            note("rdf_peaks_over_l", e);
+            (Rdf::default(), Vec::new(), 0)
+        }
+    };
+    let packing_fraction =
+        match extent.and_then(|e| packing_fraction(packing, input.domain, &e, input.diameter)) {
+            Ok(phi) => Some(phi),
+            Err(e) => {
+                note("packing_fraction", e);
+                None
+            }
+        };
+    let coordination_number = match coordination_number(packing) {
+        Ok(z) => Some(z),
+        Err(e) => {
+            note("coordination_number", e);
+            None
+        }
+    };
+    let rattler_fraction = match rattler_fraction(packing, input.domain) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            note("rattler_fraction", e);
+            None
+        }
+    };
+
+    Analysis {
+        pf_hist,
+        pf_wall_hist,
+        pi_hist,
+        k,
+        k_ci95,
+        k_stderr,
+        k_mle,
+        mueth,
+        shape_type: shape,
+        rdf,
+        rdf_peaks_over_l,
+        n_rdf_reference,
+        packing_fraction,
+        coordination_number,
+        rattler_fraction,
+        f_max,
+        i_max,
+        n_force_contacts,
+        notes,
+        stress_invariant,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_support::{box_walls, packing, particle, particle_contact, wall_contact};
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn input(domain: Domain) -> AnalysisInput {
+        AnalysisInput {
+            domain,
+            nominal_length: 0.005,
+            diameter: 0.005,
+        }
+    }
+
+    /// No float in the serialised analysis is NaN or infinite (serde_json
+    /// writes those as null, so check the structure itself).
+    fn assert_finite(a: &Analysis) {
+        let mut all: Vec<f64> = Vec::new();
+        for h in [Some(&a.pf_hist), a.pf_wall_hist.as_ref(), Some(&a.pi_hist)]
+            .into_iter()
+            .flatten()
+        {
+            all.extend(&h.bin_centres);
+            all.extend(&h.densities);
+        }
+        all.extend(&a.rdf.g);
+        all.extend(&a.rdf.r_over_l);
+        all.extend(&a.rdf_peaks_over_l);
+        all.extend(&a.stress_invariant);
+        all.extend(
+            [
+                a.k,
+                a.k_stderr,
+                a.k_mle,
+                a.packing_fraction,
+                a.coordination_number,
+                a.rattler_fraction,
+                a.f_max,
+                a.i_max,
+            ]
+            .into_iter()
+            .flatten(),
+        );
+        all.extend(a.k_ci95.into_iter().flatten());
+        if let Some(m) = &a.mueth {
+            all.extend([m.a, m.b, m.beta, m.a_se, m.b_se, m.beta_se]);
+        }
+        assert!(all.iter().all(|v| v.is_finite()), "{a:?}");
+        // And it round-trips through JSON (stress_invariant is skipped).
+        let json = serde_json::to_string(a).unwrap();
+        let back: Analysis = serde_json::from_str(&json).unwrap();
+        // serde_json's default float parser may differ in the last ulp.
+        assert_eq!(back.k.is_some(), a.k.is_some());
+        if let (Some(x), Some(y)) = (back.k, a.k) {
+            assert!((x - y).abs() <= 1e-12 * y.abs());
+        }
+        assert_eq!(back.notes, a.notes);
+        assert_eq!(back.pf_hist.counts, a.pf_hist.counts);
+        assert!(back.stress_invariant.is_empty());
+    }
+
+    #[test]
+    fn empty_packing() {
+        let a = analyze(&packing(vec![]), &input(Domain::TwoD));
+        assert_finite(&a);
+        assert_eq!(a.n_force_contacts, 0);
+        for key in [
+            "pf_hist",
+            "pf_wall_hist",
+            "pi_hist",
+            "k",
+            "k_mle",
+            "mueth",
+            "shape_type",
+            "rdf",
+            "packing_fraction",
+            "coordination_number",
+            "rattler_fraction",
+            "f_max",
+            "i_max",
+        ] {
+            assert!(
+                a.notes.contains_key(key),
+                "missing note {key}: {:?}",
+                a.notes
+            );
+        }
+        assert!(a.k.is_none() && a.mueth.is_none() && a.shape_type.is_none());
+        assert!(a.rdf.g.is_empty() && a.rdf.r_over_l.is_empty());
+    }
+
+    /// One particle in a box, resting on the floor: no particle contact,
+    /// no RDF reference (too close to the walls), everything that needs
+    /// contacts is None with a reason.
+    #[test]
+    fn single_particle() {
+        let mut p = packing(vec![particle([0.01, 0.0025, 0.0], 6.5e-8)]);
+        p.walls = box_walls(0.15, 0.3, None);
+        p.contacts
+            .push(wall_contact(0, 0, [0.01, 0.0, 0.0], [0.0, 1.0, 0.0], 0.1));
+        let a = analyze(&p, &input(Domain::TwoD));
+        assert_finite(&a);
+        assert!(a.notes["pf_hist"].contains("no particle–particle contact"));
+        assert!(
+            a.notes["rdf"].contains("no particle is 10.000 L"),
+            "{}",
+            a.notes["rdf"]
+        );
+        assert_eq!(a.n_rdf_reference, 0);
+        assert!(a.pf_wall_hist.is_some());
+        assert_eq!(a.coordination_number, Some(0.0));
+        assert_eq!(a.rattler_fraction, Some(1.0));
+        // One stressed particle: i = 1.
+        assert_eq!(a.stress_invariant, vec![1.0]);
+        assert_eq!(a.i_max, Some(1.0));
+        // Disc area π d²/4 over 0.15 × 0.3 m².
+        let phi = std::f64::consts::PI * 0.25 * 0.005f64.powi(2) / (0.15 * 0.3);
+        assert!((a.packing_fraction.unwrap() - phi).abs() < 1e-15);
+    }
+
+    /// All forces equal: f ≡ 1, a single occupied bin: no tail fit, no MLE,
+    /// no Mueth fit, each with its reason; the peak at f ≈ 1 is type A.
+    #[test]
+    fn all_forces_equal() {
+        let n = 20;
+        let parts: Vec<_> = (0..n)
+            .map(|i| particle([0.01 * i as f64, 0.1, 0.0], 6.5e-8))
+            .collect();
+        let mut p = packing(parts);
+        p.walls = box_walls(0.3, 0.3, None);
+        for i in 0..n - 1 {
+            let x = 0.01 * i as f64 + 0.005;
+            p.contacts.push(particle_contact(
+                i,
+                i + 1,
+                [x, 0.1, 0.0],
+                [1.0, 0.0, 0.0],
+                2.5,
+            ));
+        }
+        let a = analyze(&p, &input(Domain::TwoD));
+        assert_finite(&a);
+        assert_eq!(a.n_force_contacts, n - 1);
+        assert!(a.k.is_none() && a.k_ci95.is_none() && a.k_stderr.is_none());
+        assert!(a.notes["k"].contains("tail bins"), "{}", a.notes["k"]);
+        assert!(a.k_mle.is_none() && a.notes.contains_key("k_mle"));
+        assert!(a.mueth.is_none() && a.notes.contains_key("mueth"));
+        assert_eq!(a.f_max, Some(1.0));
+        assert_eq!(a.pf_hist.counts.iter().sum::<u64>(), (n - 1) as u64);
+    }
+
+    /// A 2D packing on a hexagonal lattice (spacing L) filling a 30 L × 40 L
+    /// box, with exponentially distributed contact forces (k = 1.3) on the
+    /// lattice bonds: the RDF peaks at 1, √3, 2, k is recovered, P(f) is
+    /// type B, Z counts the six neighbours of an interior site.
+    #[test]
+    fn synthetic_lattice_packing() {
+        let l = 0.005;
+        let (w, h) = (30.0 * l, 40.0 * l);
+        let dy = l * 3f64.sqrt() / 2.0;
+        let (nx, ny) = (30, (h / dy) as usize);
+        let mut parts = Vec::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                let shift = if j % 2 == 0 { 0.25 } else { 0.75 };
+                parts.push(particle(
+                    [(i as f64 + shift) * l, (j as f64 + 0.5) * dy, 0.0],
+                    6.5e-8,
+                ));
+            }
+        }
+        let mut p = packing(parts);
+        p.walls = box_walls(w, h, None);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let idx = |i: usize, j: usize| j * nx + i;
+        for j in 0..ny {
+            for i in 0..nx {
+                // Right, and the two upper neighbours of the hexagonal lattice.
+                let mut nb = vec![];
+                if i + 1 < nx {
+                    nb.push(idx(i + 1, j));
+                }
+                if j + 1 < ny {
+                    let (left, right) = if j % 2 == 0 {
+                        (i.checked_sub(1), Some(i))
+                    } else {
+                        (Some(i), Some(i + 1))
+                    };
+                    for q in [left, right].into_iter().flatten() {
+                        if q < nx {
+                            nb.push(idx(q, j + 1));
+                        }
+                    }
+                }
+                for k in nb {
+                    let (a, b) = (p.particles[idx(i, j)].position, p.particles[k].position);
+                    let d = [b[0] - a[0], b[1] - a[1], 0.0];
+                    let norm = d[0].hypot(d[1]);
+                    assert!((norm / l - 1.0).abs() < 1e-9);
+                    let fn_ = -(1.0 - rng.r#gen::<f64>()).ln() / 1.3;
+                    let mid = [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.0];
+                    p.contacts.push(particle_contact(
+                        idx(i, j),
+                        k,
+                        mid,
+                        [d[0] / norm, d[1] / norm, 0.0],
+                        fn_,
+                    ));
+                }
+            }
+        }
+        let a = analyze(&p, &input(Domain::TwoD));
+        assert_finite(&a);
+        assert_eq!(a.rdf_peaks_over_l.len(), 3);
+        for (x, e) in a.rdf_peaks_over_l.iter().zip([1.0, 3f64.sqrt(), 2.0]) {
+            assert!((x - e).abs() <= 0.01, "{:?}", a.rdf_peaks_over_l);
+        }
+        assert!(a.n_rdf_reference > 0);
+        // f = Fn/⟨Fn⟩ of an exponential is again exponential, with k ≈ 1.
+        let k = a.k.unwrap();
+        let ci = a.k_ci95.unwrap();
+        assert!(ci[0] < k && k < ci[1]);
+        assert!((k - 1.0).abs() < 0.15, "k = {k}");
+        assert!((a.k_mle.unwrap() - 1.0).abs() < 0.15);
+        assert_eq!(a.shape_type, Some(ShapeType::B));
+        // Z: 3 bonds per site minus the boundary ones, times 2 over N; < 6.
+        let z = a.coordination_number.unwrap();
+        assert!((z - 2.0 * a.n_force_contacts as f64 / p.particles.len() as f64).abs() < 1e-12);
+        assert!(z > 5.0 && z < 6.0, "Z = {z}");
+        // ⟨i⟩ = 1.
+        let mean_i = a.stress_invariant.iter().sum::<f64>() / a.stress_invariant.len() as f64;
+        assert!((mean_i - 1.0).abs() < 1e-12);
+        assert!(a.packing_fraction.unwrap() > 0.0);
+    }
+
+    #[test]
+    fn bad_input_and_walls() {
+        let mut p = packing(vec![particle([0.1, 0.1, 0.0], 6.5e-8)]);
+        let mut inp = input(Domain::ThreeD);
+        inp.nominal_length = f64::NAN;
+        let a = analyze(&p, &inp);
+        assert_finite(&a);
+        assert!(a.notes["rdf"].contains("nominal length"));
+        assert!(a.notes["packing_fraction"].contains("no bottom and top"));
+        // A box where a 3D cylinder is expected.
+        p.walls = box_walls(0.2, 0.2, None);
+        let a = analyze(&p, &input(Domain::ThreeD));
+        assert!(a.notes["rdf"].contains("cylinder"));
+        assert!(a.notes["packing_fraction"].contains("cylinder"));
+    }
+}

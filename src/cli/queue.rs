@@ -1,0 +1,377 @@
+//! `campaign submit | status | worker | cancel | retry | list`: the
+//! campaign queue's commands.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use serde_json::json;
+
+use super::usage;
+use crate::campaign::spec::load_campaign;
+use crate::campaign::store::{CampaignStatus, Store, StoreError};
+use crate::campaign::worker::{WorkerConfig, run_worker};
+
+/// Database location shared by the queue commands.
+#[derive(Debug, Args, Clone)]
+pub struct DbArgs {
+    /// Campaign database (SQLite file).
+    #[arg(long, env = "CAMPAIGN_DB", default_value = "campaign.db")]
+    pub db: PathBuf,
+}
+
+/// Worker settings shared by `worker` and `submit`.
+#[derive(Debug, Args, Clone)]
+pub struct PoolArgs {
+    /// Runs at once (default: cores / threads per run).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Threads per run (default: the campaign's threads_per_run).
+    #[arg(long)]
+    pub threads_per_run: Option<usize>,
+    /// Where run directories go (default: runs/ beside the database).
+    #[arg(long)]
+    pub runs_dir: Option<PathBuf>,
+    /// Lease length [s]; a worker silent this long loses its runs.
+    #[arg(long, default_value_t = 60.0)]
+    pub lease_seconds: f64,
+    /// First retry delay after a failure [s], doubled per attempt.
+    #[arg(long, default_value_t = 10.0)]
+    pub retry_backoff: f64,
+    /// Wall time between checkpoints of a run [s].
+    #[arg(long, default_value_t = 120.0)]
+    pub checkpoint_every: f64,
+}
+
+#[derive(Debug, Args)]
+pub struct SubmitArgs {
+    /// Campaign file (TOML).
+    pub file: PathBuf,
+    #[command(flatten)]
+    pub db: DbArgs,
+    /// Only queue the runs; do not start workers here.
+    #[arg(long)]
+    pub detach: bool,
+    /// Submit under this name instead of the file's (for a changed spec).
+    #[arg(long)]
+    pub new_name: Option<String>,
+    #[command(flatten)]
+    pub pool: PoolArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    /// Campaign (all if absent).
+    pub name: Option<String>,
+    #[command(flatten)]
+    pub db: DbArgs,
+    /// One JSON object instead of tables.
+    #[arg(long)]
+    pub json: bool,
+    /// Refresh every two seconds until interrupted.
+    #[arg(long)]
+    pub watch: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct WorkerArgs {
+    #[command(flatten)]
+    pub db: DbArgs,
+    /// Stop when no run is queued or running.
+    #[arg(long)]
+    pub exit_when_empty: bool,
+    /// Only work on this campaign.
+    #[arg(long)]
+    pub campaign: Option<String>,
+    #[command(flatten)]
+    pub pool: PoolArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct NameArgs {
+    /// Campaign name.
+    pub name: String,
+    #[command(flatten)]
+    pub db: DbArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct RetryArgs {
+    /// Campaign name.
+    pub name: String,
+    #[command(flatten)]
+    pub db: DbArgs,
+    /// Only failed runs (default: failed and cancelled).
+    #[arg(long)]
+    pub failed: bool,
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")
+}
+
+/// Store errors a user can act on exit with 2.
+fn store_error(e: StoreError) -> anyhow::Error {
+    match e {
+        StoreError::Sql { .. } | StoreError::Migrate { .. } => e.into(),
+        other => usage(other),
+    }
+}
+
+fn worker_config(pool: &PoolArgs, db: &Path) -> Result<WorkerConfig> {
+    let binary = std::env::current_exe().context("cannot find the campaign binary")?;
+    let runs_dir = pool.runs_dir.clone().unwrap_or_else(|| {
+        db.parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."))
+            .join("runs")
+    });
+    for (name, v) in [
+        ("--lease-seconds", pool.lease_seconds),
+        ("--retry-backoff", pool.retry_backoff),
+        ("--checkpoint-every", pool.checkpoint_every),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(usage(format!(
+                "{name} must be a positive number of seconds"
+            )));
+        }
+    }
+    let mut config = WorkerConfig::new(runs_dir, binary);
+    config.threads_per_run = pool.threads_per_run;
+    if let Some(t) = pool.threads_per_run {
+        if t == 0 {
+            return Err(usage("--threads-per-run must be at least 1"));
+        }
+        let cores = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(2);
+        config.jobs = (cores / t).max(1);
+    }
+    if let Some(j) = pool.jobs {
+        if j == 0 {
+            return Err(usage("--jobs must be at least 1"));
+        }
+        config.jobs = j;
+    }
+    config.lease_ms = (pool.lease_seconds * 1000.0) as i64;
+    config.backoff_base_ms = (pool.retry_backoff * 1000.0) as i64;
+    config.checkpoint_every_s = pool.checkpoint_every;
+    Ok(config)
+}
+
+pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
+    let campaign = load_campaign(&args.file).map_err(usage)?;
+    let name = args
+        .new_name
+        .clone()
+        .unwrap_or_else(|| campaign.name.clone());
+    let rt = runtime()?;
+    rt.block_on(async {
+        let store = Store::open_for_writing(&args.db.db)
+            .await
+            .map_err(store_error)?;
+        let summary = store.submit(&campaign, &name).await.map_err(store_error)?;
+        eprintln!(
+            "campaign '{}': {} runs added, {} already present (database {})",
+            summary.campaign,
+            summary.added,
+            summary.already_present,
+            args.db.db.display()
+        );
+        if args.detach {
+            store.close().await;
+            return Ok(ExitCode::SUCCESS);
+        }
+        let mut config = worker_config(&args.pool, &args.db.db)?;
+        if args.pool.threads_per_run.is_none() && args.pool.jobs.is_none() {
+            let cores = std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(2);
+            config.jobs = (cores / campaign.threads_per_run).max(1);
+        }
+        config.exit_when_empty = true;
+        config.campaign = Some(name.clone());
+        let worked = run_worker(&store, &config).await.map_err(store_error)?;
+        let status = store.status(Some(&name)).await.map_err(store_error)?;
+        print_status(&status);
+        store.close().await;
+        let unfinished = status.iter().any(|c| c.queued + c.running > 0);
+        if unfinished {
+            eprintln!(
+                "stopped with runs left: run `campaign submit {}` or `campaign worker` to continue",
+                args.file.display()
+            );
+        }
+        let failed = worked.failed > 0 || status.iter().any(|c| c.failed > 0);
+        Ok(if failed || unfinished {
+            ExitCode::from(1)
+        } else {
+            ExitCode::SUCCESS
+        })
+    })
+}
+
+pub fn worker(args: WorkerArgs) -> Result<ExitCode> {
+    let rt = runtime()?;
+    rt.block_on(async {
+        let store = Store::open_existing(&args.db.db)
+            .await
+            .map_err(store_error)?;
+        let mut config = worker_config(&args.pool, &args.db.db)?;
+        config.exit_when_empty = args.exit_when_empty;
+        config.campaign = args.campaign.clone();
+        let summary = run_worker(&store, &config).await.map_err(store_error)?;
+        eprintln!(
+            "worker stopped: {} done, {} failed, {} interrupted, {} leases lost",
+            summary.done, summary.failed, summary.interrupted, summary.lost
+        );
+        store.close().await;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+pub fn status(args: StatusArgs) -> Result<ExitCode> {
+    let rt = runtime()?;
+    rt.block_on(async {
+        let store = Store::open_existing(&args.db.db)
+            .await
+            .map_err(store_error)?;
+        loop {
+            let status = store
+                .status(args.name.as_deref())
+                .await
+                .map_err(store_error)?;
+            if args.json {
+                println!("{}", json!({ "campaigns": status }));
+            } else {
+                if args.watch {
+                    print!("\x1b[2J\x1b[H");
+                }
+                print_status(&status);
+            }
+            if !args.watch {
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_secs(2)).await;
+        }
+        store.close().await;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+pub fn cancel(args: NameArgs) -> Result<ExitCode> {
+    let rt = runtime()?;
+    rt.block_on(async {
+        let store = open_writable_existing(&args.db.db).await?;
+        let n = store.cancel(&args.name).await.map_err(store_error)?;
+        println!("cancelled {n} runs of '{}'", args.name);
+        store.close().await;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+pub fn retry(args: RetryArgs) -> Result<ExitCode> {
+    let rt = runtime()?;
+    rt.block_on(async {
+        let store = open_writable_existing(&args.db.db).await?;
+        let n = store
+            .retry(&args.name, args.failed)
+            .await
+            .map_err(store_error)?;
+        println!("queued {n} runs of '{}' again", args.name);
+        store.close().await;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+pub fn list(db: DbArgs) -> Result<ExitCode> {
+    let rt = runtime()?;
+    rt.block_on(async {
+        let store = Store::open_existing(&db.db).await.map_err(store_error)?;
+        let status = store.status(None).await.map_err(store_error)?;
+        println!(
+            "{:<24} {:>6} {:>6} {:>7} {:>6} {:>6} {:>9}",
+            "campaign", "total", "queued", "running", "done", "failed", "cancelled"
+        );
+        for c in &status {
+            println!(
+                "{:<24} {:>6} {:>6} {:>7} {:>6} {:>6} {:>9}",
+                c.name, c.total, c.queued, c.running, c.done, c.failed, c.cancelled
+            );
+        }
+        store.close().await;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+/// Writing commands on a database that must already exist.
+async fn open_writable_existing(path: &Path) -> Result<Store> {
+    if !path.exists() {
+        return Err(store_error(StoreError::Missing(path.to_path_buf())));
+    }
+    Store::open_for_writing(path).await.map_err(store_error)
+}
+
+/// Counts per campaign and domain, running runs with progress, failures.
+pub fn print_status(status: &[CampaignStatus]) {
+    for c in status {
+        println!(
+            "{}: {} runs — {} done, {} running, {} queued, {} failed, {} cancelled",
+            c.name, c.total, c.done, c.running, c.queued, c.failed, c.cancelled
+        );
+        let mut domains: Vec<&str> = c.runs.iter().map(|r| r.domain.as_str()).collect();
+        domains.dedup();
+        let mut seen = std::collections::BTreeSet::new();
+        for d in domains.into_iter().filter(|d| seen.insert(*d)) {
+            let of = |s: &str| {
+                c.runs
+                    .iter()
+                    .filter(|r| r.domain == d && r.state == s)
+                    .count()
+            };
+            let total = c.runs.iter().filter(|r| r.domain == d).count();
+            println!(
+                "  {d:<12} {total:>4} runs: {} done, {} running, {} queued, {} failed",
+                of("done"),
+                of("running"),
+                of("queued"),
+                of("failed")
+            );
+        }
+        for r in c.runs.iter().filter(|r| r.state == "running") {
+            println!(
+                "  running  {} {} Ψ={} seed {}: {} {:.0}%{}{}",
+                r.domain,
+                r.shape,
+                r.psi,
+                r.seed,
+                r.phase.as_deref().unwrap_or("starting"),
+                100.0 * r.fraction.unwrap_or(0.0),
+                r.eta_s
+                    .map(|e| format!(", ETA {e:.0} s"))
+                    .unwrap_or_default(),
+                r.lease_owner
+                    .as_deref()
+                    .map(|o| format!(" on {o}"))
+                    .unwrap_or_default()
+            );
+        }
+        for r in c.runs.iter().filter(|r| r.state == "failed") {
+            println!(
+                "  failed   {} {} Ψ={} seed {} after {} attempts: {}",
+                r.domain,
+                r.shape,
+                r.psi,
+                r.seed,
+                r.attempts,
+                r.last_error.as_deref().unwrap_or("no error recorded")
+            );
+        }
+    }
+}

@@ -43,7 +43,7 @@ pub struct TailFit {
     pub stderr: f64,
     /// 95 % confidence interval of k: `k ± t_{0.975, n−2} · stderr` [-].
     pub ci95: [f64; 2],
-    /// Amplitude A of `A e^{−k f}` [-].
+    /// Amplitude A of `A e^{−k f}` (corrected for the bin average) [-].
     pub amplitude: f64,
     /// Bins used.
     pub n_bins: usize,
@@ -174,7 +174,14 @@ fn tail_exponent_opts(hist: &Histogram, min_count: u64, reweight: bool) -> Resul
     let stderr = (chi2 / dof as f64 / sxx).sqrt();
     let t = student_t_975(dof)?;
     let k = -slope;
-    let amplitude = intercept.exp();
+    // The bins hold averages of A e^{−k f}: A e^{−k f_b} sinh(k Δ/2)/(k Δ/2).
+    let half = 0.5 * k * hist.bin_width;
+    let bin_average = if half.abs() > 1e-8 {
+        half.sinh() / half
+    } else {
+        1.0
+    };
+    let amplitude = intercept.exp() / bin_average;
     let fit = TailFit {
         k,
         stderr,
@@ -264,7 +271,7 @@ pub fn tail_exponent_mle(values: &[f64]) -> Result<MleFit, String> {
     }
     let k = 0.5 * (lo + hi);
     let var = truncated_variance(k, span);
-    if !(var > 0.0) || !k.is_finite() {
+    if var.is_nan() || var <= 0.0 || !k.is_finite() {
         return Err("maximum-likelihood k has no finite Fisher information".into());
     }
     Ok(MleFit {
@@ -282,23 +289,6 @@ pub fn mueth_density(f: f64, a: f64, b: f64, beta: f64) -> f64 {
 /// Fewest non-empty bins [`fit_mueth`] accepts (3 parameters, 2 dof).
 pub const MIN_MUETH_BINS: usize = 5;
 
-/// Fit of paper Eq. 1 to the densities of `hist` by Levenberg–Marquardt.
-///
-/// Bins with a non-zero count enter with the Poisson variance of their
-/// density, `σ_b² = μ_b / (N Δf)²` (`N` = `hist.total`), and the fit
-/// minimises `χ² = Σ (P_b − a (1 − b e^{−f_b²}) e^{−β f_b})² / σ_b²`. As
-/// in [`tail_exponent`], `μ_b` is first the observed count and then the
-/// expected count `N Δf · P_fit(f_b)` of the current fit, iterated to
-/// convergence (observed-count weights bias the fit low where counts are
-/// small). The first pass starts from several `(b, β)` guesses (with `a`
-/// solved linearly) and keeps the lowest χ². Standard errors are the
-/// square roots of the diagonal of `s² (JᵀJ)⁻¹`, `s² = χ²/(n_bins − 3)`
-/// (the covariance scaled by the reduced χ², so that a misfitting form
-/// gets honest errors). At least [`MIN_MUETH_BINS`] non-empty bins.
-pub fn fit_mueth(hist: &Histogram) -> Result<Mueth, String> {
-    fit_mueth_opts(hist, true)
-}
-
 /// Points of a weighted fit: `(f, P, 1/σ)`.
 type Weighted = Vec<(f64, f64, f64)>;
 
@@ -308,8 +298,8 @@ const GAUSS5: [(f64, f64); 5] = [
     (0.0, 0.568_888_888_888_888_9),
     (-0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
     (0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
-    (-0.906_179_845_938_664_0, 0.236_926_885_056_189_1),
-    (0.906_179_845_938_664_0, 0.236_926_885_056_189_1),
+    (-0.906_179_845_938_664, 0.236_926_885_056_189_1),
+    (0.906_179_845_938_664, 0.236_926_885_056_189_1),
 ];
 
 /// Bin average of Eq. 1 over `[f − w/2, f + w/2]` and of its gradient in
@@ -388,7 +378,26 @@ fn mueth_lm(pts: &Weighted, w: f64, mut p: Vector3<f64>) -> Option<(Vector3<f64>
     Some((p, c))
 }
 
-fn fit_mueth_opts(hist: &Histogram, reweight: bool) -> Result<Mueth, String> {
+/// Fit of paper Eq. 1 to the densities of `hist` by Levenberg–Marquardt.
+///
+/// A histogram density is the *average* of P over its bin, so the model
+/// of bin `b` is the bin average of `a (1 − b e^{−f²}) e^{−β f}`
+/// (5-point Gauss–Legendre); at the centre instead, the curvature of the
+/// form biases b and β by about half a standard error at 5·10⁴ contacts.
+/// Bins with a non-zero count enter with the Poisson variance of their
+/// density, `σ_b² = μ_b / (N Δf)²` (`N` = `hist.total`), and the fit
+/// minimises `χ² = Σ (P_b − model_b)² / σ_b²`. As in [`tail_exponent`],
+/// `μ_b` is first the observed count and then the expected count
+/// `N Δf · model_b` of the current fit, iterated to convergence
+/// (observed-count weights bias the fit where counts are small). The
+/// first pass starts from several `(b, β)` guesses (with `a` solved
+/// linearly) and keeps the lowest χ². Standard errors are the square roots
+/// of the diagonal of `s² (JᵀJ)⁻¹`, `s² = χ²/(n_bins − 3)` (the covariance
+/// scaled by the reduced χ², so that a misfitting form gets honest
+/// errors). At least [`MIN_MUETH_BINS`] non-empty bins. The module tests
+/// measure the errors: over 100 samples the standardised errors of
+/// a, b, β have mean ≈ 0 and RMS ≈ 1.
+pub fn fit_mueth(hist: &Histogram) -> Result<Mueth, String> {
     let width = hist.bin_width;
     let norm = hist.total as f64 * width;
     // (f, density, observed count) of the non-empty bins.
@@ -401,7 +410,7 @@ fn fit_mueth_opts(hist: &Histogram, reweight: bool) -> Result<Mueth, String> {
         .map(|((f, d), c)| (*f, *d, *c as f64))
         .collect();
     let n = bins.len();
-    if n < MIN_MUETH_BINS || !(norm > 0.0) {
+    if n < MIN_MUETH_BINS || norm.is_nan() || norm <= 0.0 {
         return Err(format!(
             "only {n} non-empty bins (need {MIN_MUETH_BINS} for 3 parameters)"
         ));
@@ -433,27 +442,26 @@ fn fit_mueth_opts(hist: &Histogram, reweight: bool) -> Result<Mueth, String> {
     let Some((mut p, mut c)) = best else {
         return Err("Mueth fit found no finite starting point".into());
     };
-    if reweight {
-        for _ in 0..50 {
-            // Expected counts of the fit; a bin the fit puts at or below
-            // zero keeps its observed count.
-            pts = bins
-                .iter()
-                .map(|&(f, y, obs)| {
-                    let mu = norm * mueth_bin(f, width, &p).0;
-                    let mu = if mu.is_finite() && mu > 0.0 { mu } else { obs };
-                    (f, y, norm / mu.sqrt())
-                })
-                .collect();
-            let Some((q, cq)) = mueth_lm(&pts, width, p) else {
-                break;
-            };
-            let moved = (q - p).norm() <= 1e-10 * (1.0 + p.norm());
-            p = q;
-            c = cq;
-            if moved {
-                break;
-            }
+    // Reweight with the fit's expected counts until it settles.
+    for _ in 0..50 {
+        // Expected counts of the fit; a bin the fit puts at or below
+        // zero keeps its observed count.
+        pts = bins
+            .iter()
+            .map(|&(f, y, obs)| {
+                let mu = norm * mueth_bin(f, width, &p).0;
+                let mu = if mu.is_finite() && mu > 0.0 { mu } else { obs };
+                (f, y, norm / mu.sqrt())
+            })
+            .collect();
+        let Some((q, cq)) = mueth_lm(&pts, width, p) else {
+            break;
+        };
+        let settled = (q - p).norm() <= 1e-10 * (1.0 + p.norm());
+        p = q;
+        c = cq;
+        if settled {
+            break;
         }
     }
     let (jtj, _) = mueth_normal(&pts, width, &p);
@@ -635,7 +643,7 @@ mod tests {
 
     #[test]
     fn tail_fit_exact_on_noiseless_histogram() {
-        // Counts n_b = round(N Δf · 2 e^{−1.5 f_b}) with N = 1e15: ln P is
+        // Counts n_b = N Δf × (bin average of 2 e^{−1.5 f}), N = 1e15: ln P is
         // linear to ~1e-14, so k = 1.5, A = 2 and a (near) zero-width
         // interval; all 45 bins with centres > 1 enter.
         let mut h = force_histogram(&[]);
@@ -643,7 +651,9 @@ mod tests {
         let norm = h.total as f64 * h.bin_width;
         for b in 0..h.counts.len() {
             let f = h.bin_centres[b];
-            h.counts[b] = (norm * 2.0 * (-1.5 * f).exp()).round() as u64;
+            // Bin average of 2 e^{−1.5 f}: the centre value × sinh(0.15)/0.15.
+            let avg = 2.0 * (-1.5 * f).exp() * 0.15f64.sinh() / 0.15;
+            h.counts[b] = (norm * avg).round() as u64;
             h.densities[b] = h.counts[b] as f64 / norm;
         }
         let fit = tail_exponent(&h).unwrap();
@@ -745,35 +755,39 @@ mod tests {
         }
     }
 
+    /// The standard errors of [`fit_mueth`] are calibrated: over 100
+    /// samples of 50 000 values (b = 0.75, β = 1.5, Mueth et al.'s
+    /// values) the standardised errors `(p̂ − p)/se` have |mean| < 0.3
+    /// (sd of a mean of 100 unit normals: 0.1) and RMS in [0.8, 1.25].
+    /// (Measured: means ≈ 0.01, RMS 0.98–1.03; with the model taken at the
+    /// bin centres and observed-count weights the means were 0.5–0.7 and
+    /// the RMS 1.2–1.3.)
     #[test]
-    #[ignore]
-    fn diag_mueth() {
-        for &(b, beta) in &[(0.75, 1.5), (0.5, 1.2), (0.9, 2.0)] {
-            let a = mueth_a(b, beta);
-            for &rw in &[false, true] {
-                let mut z = [0.0f64; 3];
-                let mut z2 = [0.0f64; 3];
-                let m = 100;
-                for t in 0..m {
-                    let mut rng = ChaCha8Rng::seed_from_u64(9000 + t);
-                    let f = mueth_samples(&mut rng, b, beta, 50_000);
-                    let r = fit_mueth_opts(&force_histogram(&f), rw).unwrap();
-                    let zz = [
-                        (r.a - a) / r.a_se,
-                        (r.b - b) / r.b_se,
-                        (r.beta - beta) / r.beta_se,
-                    ];
-                    for i in 0..3 {
-                        z[i] += zz[i] / m as f64;
-                        z2[i] += zz[i] * zz[i] / m as f64;
-                    }
-                }
-                eprintln!(
-                    "b {b} β {beta} reweight {rw}: mean z {:.2?} rms z {:.2?}",
-                    z,
-                    z2.map(f64::sqrt)
-                );
+    fn mueth_errors_are_calibrated() {
+        let (b, beta) = (0.75, 1.5);
+        let a = mueth_a(b, beta);
+        let m = 100;
+        let mut z = [0.0f64; 3];
+        let mut z2 = [0.0f64; 3];
+        for t in 0..m {
+            let mut rng = ChaCha8Rng::seed_from_u64(9000 + t);
+            let f = mueth_samples(&mut rng, b, beta, 50_000);
+            let r = fit_mueth(&force_histogram(&f)).unwrap();
+            let zz = [
+                (r.a - a) / r.a_se,
+                (r.b - b) / r.b_se,
+                (r.beta - beta) / r.beta_se,
+            ];
+            for i in 0..3 {
+                z[i] += zz[i] / m as f64;
+                z2[i] += zz[i] * zz[i] / m as f64;
             }
+        }
+        let rms = z2.map(f64::sqrt);
+        eprintln!("Mueth (a, b, β): mean z {z:.3?}, rms z {rms:.3?}");
+        for i in 0..3 {
+            assert!(z[i].abs() < 0.3, "mean z {z:?}");
+            assert!((0.8..1.25).contains(&rms[i]), "rms z {rms:?}");
         }
     }
 

@@ -105,8 +105,10 @@ impl RdfGeometry {
                 radial_margin,
                 ..
             } => {
-                if !(axial_margin.is_finite() && axial_margin >= 0.0)
-                    || !(radial_margin.is_finite() && radial_margin >= 0.0)
+                if !(axial_margin.is_finite()
+                    && axial_margin >= 0.0
+                    && radial_margin.is_finite()
+                    && radial_margin >= 0.0)
                 {
                     return Err("reference margins are not valid".into());
                 }
@@ -323,7 +325,7 @@ pub fn rdf_peaks(rdf: &Rdf) -> Vec<f64> {
         if out.len() == PEAKS_REPORTED {
             break;
         }
-        if !(g[b] > PEAK_MIN_G) {
+        if g[b].is_nan() || g[b] <= PEAK_MIN_G {
             continue;
         }
         let lo = b.saturating_sub(PEAK_HALF_WINDOW);

@@ -61,13 +61,13 @@ fn shape_geometry(c: &mut Criterion) {
     group.finish();
 }
 
-/// Stars dropped from a loose lattice into a box `side × 4 side × side`
-/// and settled under gravity for `settle_steps`: a dense, contact-rich
-/// scene.
-fn settled_stars(n_side: usize, threads: usize, settle_steps: u64) -> Simulation {
+/// 1024 stars on a loose lattice in a box `side × 2 side × side` (8 × 16 × 8
+/// sites), not yet settled.
+fn star_lattice(threads: usize) -> Simulation {
     let template =
         Arc::new(ShapeTemplate::from_sphericity(ShapeKind::Star, 0.53, PAPER_DIAMETER).unwrap());
     let pitch = template.length() * 1.05;
+    let n_side = 8;
     let side = pitch * n_side as f64;
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut particles = Vec::new();
@@ -111,25 +111,48 @@ fn settled_stars(n_side: usize, threads: usize, settle_steps: u64) -> Simulation
         skin: None,
         threads,
     };
-    let mut sim = Simulation::new(settings, particles).unwrap();
-    sim.run(settle_steps).unwrap();
-    sim
+    Simulation::new(settings, particles).unwrap()
+}
+
+/// The lattice poured under ten-fold gravity (to fall quickly), then
+/// relaxed under normal gravity: a dense, contact-rich packing, returned
+/// as a simulation on `threads` threads.
+fn settled_stars(threads: &[usize]) -> Vec<Simulation> {
+    let mut pour = star_lattice(2);
+    pour.settings.gravity = Vector3::new(0.0, -98.1, 0.0);
+    pour.run(60_000).unwrap();
+    pour.settings.gravity = Vector3::new(0.0, -9.81, 0.0);
+    pour.run(20_000).unwrap();
+    let state = pour.dynamic_state();
+    threads
+        .iter()
+        .map(|&t| {
+            let mut sim = star_lattice(t);
+            sim.restore(state.clone()).unwrap();
+            sim
+        })
+        .collect()
 }
 
 fn dense_stars(c: &mut Criterion) {
     let mut group = c.benchmark_group("dense_stars");
     group.sample_size(10);
-    for threads in [1, 2] {
-        let mut sim = settled_stars(8, threads, 20_000);
-        let n = sim.len() as u64;
-        group.throughput(Throughput::Elements(n));
+    let sims = settled_stars(&[1, 2]);
+    let contacts = sims[0].pair_contacts_active().count();
+    eprintln!(
+        "dense_stars: {} stars, {contacts} element contacts",
+        sims[0].len()
+    );
+    for (mut sim, threads) in sims.into_iter().zip([1, 2]) {
+        group.throughput(Throughput::Elements(sim.len() as u64));
         group.bench_with_input(
             BenchmarkId::new("contact_pass", threads),
             &threads,
             |b, _| b.iter(|| sim.recompute_contacts()),
         );
+        let pool = sim.pool();
         group.bench_with_input(BenchmarkId::new("step", threads), &threads, |b, _| {
-            b.iter(|| sim.step().unwrap())
+            pool.install(|| b.iter(|| sim.step().unwrap()))
         });
     }
     group.finish();

@@ -142,3 +142,73 @@ fn spec_file_and_flags_combine() {
     let err = String::from_utf8_lossy(&out.get_output().stderr).to_string();
     assert!(err.contains("bad.toml") && err.contains("domain"), "{err}");
 }
+
+#[test]
+fn result_carries_the_analysis_and_analyze_rewrites_it() {
+    let dir = scratch("analysis");
+    Command::cargo_bin("campaign")
+        .unwrap()
+        .args(TINY)
+        .args([
+            "--settle",
+            "early-stop",
+            "--settle-tolerance",
+            "1e-8",
+            "--out",
+        ])
+        .arg(&dir)
+        .assert()
+        .success();
+    let r = result(&dir);
+    for key in [
+        "pf_hist",
+        "pi_hist",
+        "k",
+        "k_ci95",
+        "k_mle",
+        "mueth",
+        "shape_type",
+        "rdf",
+        "rdf_peaks_over_l",
+        "n_rdf_reference",
+        "packing_fraction",
+        "coordination_number",
+        "rattler_fraction",
+        "f_max",
+        "i_max",
+    ] {
+        assert!(r.get(key).is_some(), "result.json lacks {key}");
+    }
+    for hist in ["pf_hist", "pi_hist"] {
+        assert_eq!(r[hist]["bin_centres"].as_array().unwrap().len(), 50);
+        assert_eq!(r[hist]["densities"].as_array().unwrap().len(), 50);
+    }
+    // 16 particles in a 3 L cylinder: no particle is 10 L from the ends.
+    assert_eq!(r["n_rdf_reference"], 0);
+    assert!(r["notes"]["rdf"].as_str().is_some());
+    let vtu = std::fs::read_to_string(dir.join("packing.vtu")).unwrap();
+    assert!(vtu.contains("stress_invariant"));
+
+    // Re-analysis from the files reproduces the analysis.
+    std::fs::write(dir.join("result.json"), {
+        let mut stale = r.clone();
+        stale["k"] = Value::from(-1.0);
+        serde_json::to_vec(&stale).unwrap()
+    })
+    .unwrap();
+    Command::cargo_bin("campaign")
+        .unwrap()
+        .arg("analyze")
+        .arg(&dir)
+        .assert()
+        .success();
+    assert_eq!(result(&dir)["k"], r["k"]);
+    assert_eq!(result(&dir)["pf_hist"], r["pf_hist"]);
+    let out = Command::cargo_bin("campaign")
+        .unwrap()
+        .arg("analyze")
+        .arg(scratch("nothing-here"))
+        .assert()
+        .code(2);
+    assert!(String::from_utf8_lossy(&out.get_output().stderr).contains("result.json"));
+}

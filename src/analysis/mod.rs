@@ -148,7 +148,16 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
             } else {
                 e
             };
-            for key in ["pf_hist", "k", "k_mle", "mueth", "shape_type", "f_max"] {
+            for key in [
+                "pf_hist",
+                "k",
+                "k_ci95",
+                "k_stderr",
+                "k_mle",
+                "mueth",
+                "shape_type",
+                "f_max",
+            ] {
                 note(key, why.clone());
             }
             Vec::new()
@@ -536,6 +545,52 @@ mod tests {
         let mean_i = a.stress_invariant.iter().sum::<f64>() / a.stress_invariant.len() as f64;
         assert!((mean_i - 1.0).abs() < 1e-12);
         assert!(a.packing_fraction.unwrap() > 0.0);
+    }
+
+    /// A 3D cylinder (R = 8 L, H = 30 L) filled with a simple cubic
+    /// lattice of spacing L: `analyze` picks the cylinder geometry (10 L
+    /// from bottom and top, 3 L from the wall), finds the peaks at 1, √2,
+    /// √3 and φ = N V / (π R² H).
+    #[test]
+    fn cylinder_lattice_packing() {
+        let l = 0.005;
+        let (radius, height) = (8.0 * l, 30.0 * l);
+        let v = 1e-8;
+        let mut parts = Vec::new();
+        for ix in -8..=8_i32 {
+            for iz in -8..=8_i32 {
+                let (x, z) = (ix as f64 * l, iz as f64 * l);
+                if x.hypot(z) <= radius - 0.5 * l {
+                    for iy in 0..30 {
+                        parts.push(particle([x, (iy as f64 + 0.5) * l, z], v));
+                    }
+                }
+            }
+        }
+        let n = parts.len();
+        let mut p = packing(parts);
+        p.walls = super::test_support::cylinder_walls(radius, height);
+        let a = analyze(&p, &input(Domain::ThreeD));
+        assert_finite(&a);
+        assert_eq!(a.rdf_peaks_over_l.len(), 3, "{:?}", a.notes);
+        for (x, e) in a
+            .rdf_peaks_over_l
+            .iter()
+            .zip([1.0, 2f64.sqrt(), 3f64.sqrt()])
+        {
+            assert!((x - e).abs() <= 0.01, "{:?}", a.rdf_peaks_over_l);
+        }
+        // 10 layers (iy = 10..=19) of the columns within 5 L of the axis.
+        let columns = (-5..=5_i32)
+            .flat_map(|i| (-5..=5_i32).map(move |j| i * i + j * j))
+            .filter(|&r2| r2 <= 25)
+            .count();
+        assert_eq!(a.n_rdf_reference, 10 * columns);
+        let phi = n as f64 * v / (std::f64::consts::PI * radius * radius * height);
+        assert!((a.packing_fraction.unwrap() - phi).abs() < 1e-12);
+        // No contacts: no force statistics, every particle a rattler.
+        assert_eq!(a.rattler_fraction, Some(1.0));
+        assert!(a.notes.contains_key("k"));
     }
 
     #[test]

@@ -15,7 +15,9 @@ use serde_json::json;
 use crate::dem::scene_file::{SceneError, SceneSpec};
 use crate::dem::shape::{PAPER_DIAMETER, ShapeTemplate, critical_sphericity};
 use crate::geometry::ShapeKind;
-use crate::run::execute::{RunError, RunOptions, RunOutcome, execute, interrupt_flag};
+use crate::run::execute::{
+    ReanalysisError, RunError, RunOptions, RunOutcome, execute, interrupt_flag, reanalyze,
+};
 use crate::run::spec::{Domain, ParticleCount, RunSpec, SettleRule};
 
 /// DEM packings of spherocylinder clusters and campaigns of them.
@@ -34,6 +36,8 @@ enum Command {
     Simulate(SimulateArgs),
     /// One packing run of the study: fill, settle, compress, write results.
     Run(Box<RunArgs>),
+    /// Redo the analysis of a finished run from its files.
+    Analyze(AnalyzeArgs),
     /// Queue a campaign file's runs and (unless --detach) work them off.
     Submit(queue::SubmitArgs),
     /// Progress of campaigns: counts, running runs, failures.
@@ -133,6 +137,12 @@ struct RunArgs {
 }
 
 #[derive(Debug, Args)]
+struct AnalyzeArgs {
+    /// Output directory of a finished `campaign run`.
+    dir: PathBuf,
+}
+
+#[derive(Debug, Args)]
 struct SimulateArgs {
     /// Scene file (JSON; see README).
     scene: PathBuf,
@@ -213,6 +223,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Shape(args) => shape(args).map(|()| ExitCode::SUCCESS),
         Command::Simulate(args) => simulate(args).map(|()| ExitCode::SUCCESS),
         Command::Run(args) => run(*args),
+        Command::Analyze(args) => analyze(args),
         Command::Submit(args) => queue::submit(args),
         Command::Status(args) => queue::status(args),
         Command::Worker(args) => queue::worker(args),
@@ -400,6 +411,22 @@ fn run(args: RunArgs) -> Result<ExitCode> {
             Ok(ExitCode::from(EXIT_INTERRUPTED))
         }
         Err(e @ (RunError::Refused(_) | RunError::Checkpoint(_))) => Err(usage(e)),
+        Err(e) => Err(e.into()),
+    }
+}
+
+fn analyze(args: AnalyzeArgs) -> Result<ExitCode> {
+    match reanalyze(&args.dir) {
+        Ok(result) => {
+            eprintln!(
+                "analysis of {} rewritten: k = {}, {} force contacts",
+                args.dir.display(),
+                result["k"],
+                result["n_force_contacts"]
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e @ (ReanalysisError::Read { .. } | ReanalysisError::Parse { .. })) => Err(usage(e)),
         Err(e) => Err(e.into()),
     }
 }

@@ -169,15 +169,17 @@ fn particle_measure(domain: Domain, t: &ShapeTemplate) -> f64 {
     }
 }
 
-/// Packing-fraction estimate for `auto` N: loose for low sphericity, so the
-/// packing tends to come out taller than needed rather than shorter.
+/// Packing-fraction estimate for `auto` N, on the high side: a packing
+/// denser than estimated comes out shorter than planned, so the estimate
+/// must not undershoot for the height ≥ 2 × width rule to hold. Crosses at
+/// Ψ = 0.754 pack at φ ≈ 0.79 in 2D (measured); low-sphericity stars pack
+/// far looser than `0.64 sqrt(Ψ)`, which costs particles but keeps the rule.
 fn packing_fraction_estimate(domain: Domain, psi: f64) -> f64 {
-    let dense = match domain {
-        Domain::TwoD => 0.80,
-        Domain::ThreeD => 0.60,
-        _ => 0.50,
-    };
-    dense * psi.powf(1.5)
+    match domain {
+        Domain::TwoD => 0.85,
+        Domain::ThreeD => 0.64 * psi.sqrt(),
+        _ => 0.60 * psi.sqrt(),
+    }
 }
 
 /// SPEC §5.4: N such that the compressed packing is about twice as high as

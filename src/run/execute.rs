@@ -12,6 +12,7 @@ use serde_json::{Value, json};
 
 use super::protocol::{PackingRun, Phase, RunCheckpoint, SpecRefused};
 use super::spec::RunSpec;
+use crate::analysis::{Analysis, AnalysisInput, analyze};
 use crate::dem::checkpoint::{
     CheckpointError, SpecHash, hex, read_checkpoint, spec_hash, write_checkpoint,
 };
@@ -140,8 +141,10 @@ pub fn execute(
     let steps_here = run.sim.step - start_step;
     let rate = (run.sim.len() as f64 * steps_here as f64) / attempt_wall.max(1e-9);
     let packing = Packing::of(&run.sim);
-    let result = result_json(&run, &packing, &hash, previous_wall, rate);
-    write_outputs(&options.out_dir, &packing, &result)?;
+    let mut result = result_json(&run, &packing, &hash, previous_wall, rate);
+    let analysis = analyze(&packing, &analysis_input(&run.spec, run.template.length()));
+    merge_analysis(&mut result, &analysis);
+    write_outputs(&options.out_dir, &packing, &analysis, &result)?;
     if checkpoint_path.exists() {
         std::fs::remove_file(&checkpoint_path).map_err(|source| RunError::Output {
             path: checkpoint_path.clone(),
@@ -269,16 +272,50 @@ fn result_json(
     })
 }
 
-fn write_outputs(dir: &Path, packing: &Packing, result: &Value) -> Result<(), RunError> {
+/// What the analysis needs of a run's spec.
+pub fn analysis_input(spec: &RunSpec, nominal_length: f64) -> AnalysisInput {
+    AnalysisInput {
+        domain: spec.domain,
+        nominal_length,
+        diameter: spec.material.diameter,
+    }
+}
+
+/// Copy the analysis fields into `result.json`'s object (replacing older
+/// ones).
+pub fn merge_analysis(result: &mut Value, analysis: &Analysis) {
+    if let (Some(target), Ok(Value::Object(fields))) =
+        (result.as_object_mut(), serde_json::to_value(analysis))
+    {
+        target.extend(fields);
+    }
+}
+
+fn write_outputs(
+    dir: &Path,
+    packing: &Packing,
+    analysis: &Analysis,
+    result: &Value,
+) -> Result<(), RunError> {
+    let path = dir.join("packing.json");
+    let value = serde_json::to_value(packing).unwrap_or(Value::Null);
+    write_json(&path, &value).map_err(|source| RunError::Output { path, source })?;
+    write_analysis_outputs(dir, packing, analysis, result)
+}
+
+/// `packing.vtu` (with the per-particle stress invariant when there is
+/// one), `contacts.vtp`, `contacts.csv` and `result.json`.
+pub fn write_analysis_outputs(
+    dir: &Path,
+    packing: &Packing,
+    analysis: &Analysis,
+    result: &Value,
+) -> Result<(), RunError> {
     let err = |path: PathBuf| move |source| RunError::Output { path, source };
-    let packing_path = dir.join("packing.json");
-    write_json(
-        &packing_path,
-        &serde_json::to_value(packing).unwrap_or(Value::Null),
-    )
-    .map_err(err(packing_path))?;
     let vtu = dir.join("packing.vtu");
-    save_packing_vtu(packing, None, &vtu).map_err(err(vtu))?;
+    let invariant = (analysis.stress_invariant.len() == packing.particles.len())
+        .then_some(&analysis.stress_invariant[..]);
+    save_packing_vtu(packing, invariant, &vtu).map_err(err(vtu))?;
     let vtp = dir.join("contacts.vtp");
     save_contacts_vtp(packing, &vtp).map_err(err(vtp))?;
     let csv = dir.join("contacts.csv");
@@ -387,4 +424,53 @@ pub fn interrupt_flag() -> std::io::Result<Arc<AtomicBool>> {
         signal_hook::flag::register(signal, flag.clone())?;
     }
     Ok(flag)
+}
+
+/// Why `campaign analyze` cannot redo a run's analysis.
+#[derive(Debug, thiserror::Error)]
+pub enum ReanalysisError {
+    #[error(
+        "cannot read {path}: {source} (is this the output directory of a finished `campaign run`?)"
+    )]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path} is not valid: {source}")]
+    Parse {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
+    #[error(transparent)]
+    Write(#[from] RunError),
+}
+
+/// Redo the analysis of a finished run from its files (`packing.json`,
+/// `result.json`) and rewrite `result.json` and the VTK/CSV files.
+pub fn reanalyze(dir: &Path) -> Result<Value, ReanalysisError> {
+    let read = |name: &str| -> Result<Value, ReanalysisError> {
+        let path = dir.join(name);
+        let text = std::fs::read_to_string(&path).map_err(|source| ReanalysisError::Read {
+            path: path.clone(),
+            source,
+        })?;
+        serde_json::from_str(&text).map_err(|source| ReanalysisError::Parse { path, source })
+    };
+    let mut result = read("result.json")?;
+    let packing: Packing =
+        serde_json::from_value(read("packing.json")?).map_err(|source| ReanalysisError::Parse {
+            path: dir.join("packing.json"),
+            source,
+        })?;
+    let spec: RunSpec = serde_json::from_value(result["spec"].clone()).map_err(|source| {
+        ReanalysisError::Parse {
+            path: dir.join("result.json"),
+            source,
+        }
+    })?;
+    let length = result["aspect_ratio"].as_f64().unwrap_or(1.0) * spec.material.diameter;
+    let analysis = analyze(&packing, &analysis_input(&spec, length));
+    merge_analysis(&mut result, &analysis);
+    write_analysis_outputs(dir, &packing, &analysis, &result)?;
+    Ok(result)
 }

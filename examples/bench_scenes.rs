@@ -1,0 +1,156 @@
+//! Throughput of the three standard scenes of `scripts/bench.sh`, in
+//! particle-steps per second: `cargo run --release --example bench_scenes --
+//! SCENE THREADS REPEATS [STEPS]` with SCENE one of
+//!
+//! - `spheres`: 7,452 monodisperse spheres (d = 5 mm, SPEC Table I) on the
+//!   simple-cubic lattice of pitch 5.2 mm inside x, z ∈ [3, 97] mm,
+//!   y ∈ [3, 120] mm of a frictionless 0.1 × 0.5 × 0.1 m box, settled 60,000
+//!   steps, then timed;
+//! - `stars`: 2,000 stars of Ψ = 0.53 poured into a cylinder of 10 L and
+//!   settled (the packing protocol with the early-stop rule);
+//! - `crosses`: 2,000 crosses of Ψ = 0.585 settled in a 2D box of 30 L.
+//!
+//! The settled state is cached in `target/bench-cache/` so repeats and
+//! thread counts time the same packing. Prints one line per repeat:
+//! `SCENE THREADS N STEPS SECONDS RATE`, and the peak resident memory.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use granular_campaign::dem::checkpoint::{read_checkpoint, spec_hash, write_checkpoint};
+use granular_campaign::dem::material::Material;
+use granular_campaign::dem::scene::{DynamicState, ParticleInit, Settings, Simulation};
+use granular_campaign::dem::shape::{PAPER_DIAMETER, ShapeTemplate};
+use granular_campaign::dem::walls::Wall;
+use granular_campaign::geometry::ShapeKind;
+use granular_campaign::run::protocol::PackingRun;
+use granular_campaign::run::spec::{Domain, ParticleCount, RunSpec, SettleRule};
+
+fn sphere_box(threads: usize) -> Simulation {
+    let template =
+        Arc::new(ShapeTemplate::from_aspect_ratio(ShapeKind::Sphere, 1.0, PAPER_DIAMETER).unwrap());
+    let pitch = 0.0052;
+    let sites = |lo: f64, hi: f64| -> Vec<f64> {
+        (1..)
+            .map(|k| k as f64 * pitch)
+            .skip_while(|&x| x < lo)
+            .take_while(|&x| x <= hi)
+            .collect()
+    };
+    let (xs, ys) = (sites(0.003, 0.097), sites(0.003, 0.120));
+    let mut particles = Vec::new();
+    for &y in &ys {
+        for &z in &xs {
+            for &x in &xs {
+                particles.push(ParticleInit {
+                    template: template.clone(),
+                    scale: 1.0,
+                    position: Vector3::new(x, y, z),
+                    orientation: UnitQuaternion::identity(),
+                    velocity: Vector3::zeros(),
+                    angular_velocity: Vector3::zeros(),
+                    fixed: false,
+                });
+            }
+        }
+    }
+    let plane = |p: [f64; 3], n: [f64; 3]| Wall::Plane {
+        point: Vector3::from(p),
+        normal: Vector3::from(n),
+        velocity: Vector3::zeros(),
+    };
+    let walls = vec![
+        plane([0.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
+        plane([0.0, 0.5, 0.0], [0.0, -1.0, 0.0]),
+        plane([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
+        plane([0.1, 0.0, 0.0], [-1.0, 0.0, 0.0]),
+        plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+        plane([0.0, 0.0, 0.1], [0.0, 0.0, -1.0]),
+    ];
+    let settings = Settings {
+        material: Material::paper(),
+        gravity: Vector3::new(0.0, -9.81, 0.0),
+        dt: 2e-6,
+        planar: false,
+        walls,
+        bounds: None,
+        skin: None,
+        threads,
+    };
+    Simulation::new(settings, particles).unwrap()
+}
+
+fn packing_spec(scene: &str) -> RunSpec {
+    let (domain, psi) = match scene {
+        "stars" => (Domain::ThreeD, 0.53),
+        _ => (Domain::TwoD, 0.585),
+    };
+    let mut spec = RunSpec::paper(domain, psi, 1);
+    spec.n = ParticleCount::Count(2000);
+    spec.settle = SettleRule::EarlyStop;
+    spec.settle_tolerance = 1e-9;
+    spec
+}
+
+/// The scene in its settled state, on `threads` threads.
+fn settled(scene: &str, threads: usize) -> Simulation {
+    let cache = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench-cache");
+    std::fs::create_dir_all(&cache).unwrap();
+    let path = cache.join(format!("{scene}.ckpt"));
+    let key = spec_hash(format!("bench-{scene}-v1").as_bytes());
+    let build = |t: usize| -> Simulation {
+        match scene {
+            "spheres" => sphere_box(t),
+            _ => PackingRun::new(&packing_spec(scene), t).unwrap().sim,
+        }
+    };
+    let mut sim = build(threads);
+    if let Ok(state) = read_checkpoint::<DynamicState>(&path, &key) {
+        sim.restore(state).unwrap();
+        return sim;
+    }
+    eprintln!("settling {scene} once (cached in {})", path.display());
+    match scene {
+        "spheres" => sim.run(60_000).unwrap(),
+        _ => {
+            let mut run = PackingRun::new(&packing_spec(scene), 2).unwrap();
+            while run.state.compress_start.is_none() {
+                run.advance(1000).unwrap();
+            }
+            sim.restore(run.sim.dynamic_state()).unwrap();
+        }
+    }
+    write_checkpoint(&path, &key, &sim.dynamic_state()).unwrap();
+    sim
+}
+
+fn peak_rss_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let scene = args.first().map(String::as_str).unwrap_or("spheres");
+    let threads: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1);
+    let repeats: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(5);
+    let steps: u64 = args.get(3).and_then(|a| a.parse().ok()).unwrap_or(10_000);
+    for _ in 0..repeats {
+        let mut sim = settled(scene, threads);
+        let start = Instant::now();
+        sim.run(steps).unwrap();
+        let seconds = start.elapsed().as_secs_f64();
+        let rate = sim.len() as f64 * steps as f64 / seconds;
+        println!(
+            "{scene} {threads} {} {steps} {seconds:.4} {rate:.0}",
+            sim.len()
+        );
+    }
+    if let Some(kib) = peak_rss_kib() {
+        println!("# peak RSS {kib} KiB");
+    }
+}

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Throughput of the three standard scenes (see examples/bench_scenes.rs) on 1
+# and 2 threads: median, min and max particle-steps per second over REPEATS
+# runs (default 5), and peak memory per particle.
+#   scripts/bench.sh [REPEATS] [STEPS]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+repeats=${1:-5}
+steps=${2:-10000}
+cargo build --release --quiet --example bench_scenes
+bin=target/release/examples/bench_scenes
+echo "# $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), $(nproc) cores"
+printf "%-8s %7s %6s %14s %14s %14s %10s\n" scene threads N median_rate min_rate max_rate bytes/part
+for scene in spheres stars crosses; do
+  "$bin" "$scene" 1 1 100 > /dev/null   # settle once, cached
+  for threads in 1 2; do
+    out=$("$bin" "$scene" "$threads" "$repeats" "$steps")
+    echo "$out" | python3 - "$scene" "$threads" <<'PY'
+import sys, statistics
+lines = sys.stdin.read().splitlines()
+rows = [l.split() for l in lines if not l.startswith("#")]
+rss = [int(l.split()[3]) for l in lines if l.startswith("# peak RSS")]
+rates = [float(r[5]) for r in rows]
+n = int(rows[0][2])
+per_particle = rss[0] * 1024 / n if rss else float("nan")
+print(f"{sys.argv[1]:<8} {sys.argv[2]:>7} {n:>6} {statistics.median(rates):>14.0f} {min(rates):>14.0f} {max(rates):>14.0f} {per_particle:>10.0f}")
+PY
+  done
+done

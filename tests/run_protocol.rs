@@ -57,10 +57,15 @@ fn every_domain_completes_with_the_target_force() {
 #[test]
 fn held_packing_balances_its_weight() {
     // At rest, with frictionless side walls (horizontal normals), vertical
-    // momentum balance gives: bottom force = top force + total weight.
+    // momentum balance gives: bottom force = top force + total weight. The
+    // hold must last until the packing is at rest: these 16-particle
+    // packings rearrange after the wall stops (the 3D one relaxes off the
+    // top wall entirely, leaving bottom = weight), and 0.02–0.1 s was
+    // measured to be too short for that (kinetic energy 9e-6 and 1e-6 J;
+    // 2e-14 J after 0.3 s).
     for domain in [Domain::TwoD, Domain::ThreeD] {
         let mut spec = tiny(domain, 2);
-        spec.hold_time = 0.02;
+        spec.hold_time = 0.3;
         let mut run = PackingRun::new(&spec, 2).unwrap();
         run.run_to_end().unwrap();
         let weight: f64 = run.sim.properties.iter().map(|p| p.mass * 9.81).sum();

@@ -29,11 +29,16 @@ impl PrincipalFrame {
     /// Diagonalise a symmetric inertia tensor. A tensor that is already
     /// diagonal keeps its axes (identity rotation), so crosses keep their
     /// plane normal as axis 3.
+    ///
+    /// Moments equal to within [`ISOTROPY_TOLERANCE`] (a star's cubic
+    /// symmetry makes its tensor isotropic; the quadrature leaves ~1e-10 of
+    /// noise) are set to their mean, so [`drift_rotation`] can use the
+    /// exact rotation of an isotropic body.
     pub fn of(inertia: &Matrix3<f64>) -> Self {
         let off = inertia[(0, 1)].abs() + inertia[(0, 2)].abs() + inertia[(1, 2)].abs();
         if off == 0.0 {
             return PrincipalFrame {
-                moments: inertia.diagonal(),
+                moments: snap_isotropic(inertia.diagonal()),
                 body_from_principal: UnitQuaternion::identity(),
             };
         }
@@ -44,9 +49,22 @@ impl PrincipalFrame {
         }
         let rotation = nalgebra::Rotation3::from_matrix_unchecked(axes);
         PrincipalFrame {
-            moments: eigen.eigenvalues,
+            moments: snap_isotropic(eigen.eigenvalues),
             body_from_principal: UnitQuaternion::from_rotation_matrix(&rotation),
         }
+    }
+}
+
+/// Relative spread of principal moments below which a body counts as
+/// isotropic.
+pub const ISOTROPY_TOLERANCE: f64 = 1e-8;
+
+fn snap_isotropic(m: Vector3<f64>) -> Vector3<f64> {
+    let (lo, hi) = (m.min(), m.max());
+    if hi - lo <= ISOTROPY_TOLERANCE * hi {
+        Vector3::repeat(m.mean())
+    } else {
+        m
     }
 }
 
@@ -62,6 +80,9 @@ pub fn drift_rotation(
     dt: f64,
     planar: bool,
 ) -> UnitQuaternion<f64> {
+    if moments.x == moments.y && moments.y == moments.z {
+        return isotropic_drift(q, l, moments.x, dt);
+    }
     let mut q = *q.quaternion();
     let mut pi = UnitQuaternion::new_unchecked(q).inverse_transform_vector(l);
     if planar {
@@ -75,6 +96,25 @@ pub fn drift_rotation(
         rotate_about(&mut q, &mut pi, 0, moments[0], h);
     }
     UnitQuaternion::from_quaternion(q)
+}
+
+/// Exact torque-free drift of an isotropic body: ω = L/I is constant in
+/// the world frame, so the body turns by `|L| dt / I` about `L`. (In planar
+/// mode `L` lies along `z`, so this stays a rotation about `z`.)
+#[inline]
+fn isotropic_drift(
+    q: &UnitQuaternion<f64>,
+    l: &Vector3<f64>,
+    moment: f64,
+    dt: f64,
+) -> UnitQuaternion<f64> {
+    let angle = l.norm() * dt / moment;
+    if angle == 0.0 {
+        return *q;
+    }
+    let (s, c) = (0.5 * angle).sin_cos();
+    let turn = Quaternion::from_parts(c, l * (s / l.norm()));
+    UnitQuaternion::from_quaternion(turn * q.quaternion())
 }
 
 /// Turn the body by `h π_k / I_k` about principal axis `k`: the orientation
@@ -138,6 +178,20 @@ mod tests {
             q = drift_rotation(&q, &l, &moments, 1e-3, false);
         }
         let expected = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 1.0);
+        assert!(q.angle_to(&expected) < 1e-12);
+    }
+
+    #[test]
+    fn isotropic_drift_is_the_exact_rotation() {
+        // ω = L/I = (0.3, −0.2, 0.9)/2 rad/s for 1 s in 1000 steps.
+        let moments = Vector3::repeat(2.0);
+        let l = Vector3::new(0.3, -0.2, 0.9);
+        let start = UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3);
+        let mut q = start;
+        for _ in 0..1000 {
+            q = drift_rotation(&q, &l, &moments, 1e-3, false);
+        }
+        let expected = UnitQuaternion::from_scaled_axis(l / 2.0) * start;
         assert!(q.angle_to(&expected) < 1e-12);
     }
 

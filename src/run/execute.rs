@@ -151,6 +151,10 @@ pub fn execute(
             source,
         })?;
     }
+    let _ = write_json(
+        &options.out_dir.join("progress.json"),
+        &json!({"phase": "done", "fraction": 1.0, "sim_time_s": run.sim.time, "step": run.sim.step}),
+    );
     progress.finish("done");
     Ok(RunOutcome::Completed(result))
 }

@@ -50,6 +50,8 @@ enum Command {
     Retry(queue::RetryArgs),
     /// The campaigns of the database.
     List(queue::DbArgs),
+    /// k(Ψ) per domain with fits, Ψ_crit, figures and tables of a campaign.
+    Report(queue::ReportArgs),
 }
 
 #[derive(Debug, Args)]
@@ -230,6 +232,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Cancel(args) => queue::cancel(args),
         Command::Retry(args) => queue::retry(args),
         Command::List(args) => queue::list(args),
+        Command::Report(args) => queue::report(args),
     }
 }
 

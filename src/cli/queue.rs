@@ -9,6 +9,7 @@ use clap::Args;
 use serde_json::json;
 
 use super::usage;
+use crate::campaign::report::{ReportError, report_campaign, terminal_summary};
 use crate::campaign::spec::load_campaign;
 use crate::campaign::store::{CampaignStatus, Store, StoreError};
 use crate::campaign::worker::{WorkerConfig, run_worker};
@@ -86,6 +87,17 @@ pub struct WorkerArgs {
     pub campaign: Option<String>,
     #[command(flatten)]
     pub pool: PoolArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// Campaign (all if absent).
+    pub name: Option<String>,
+    #[command(flatten)]
+    pub db: DbArgs,
+    /// Output folder (default report/NAME/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -200,6 +212,7 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
         let worked = run_worker(&store, &config).await.map_err(store_error)?;
         let status = store.status(Some(&name)).await.map_err(store_error)?;
         print_status(&status);
+        write_report(&store, &name, &default_report_dir(&name)).await?;
         store.close().await;
         let unfinished = status.iter().any(|c| c.queued + c.running > 0);
         if unfinished {
@@ -308,6 +321,53 @@ pub fn list(db: DbArgs) -> Result<ExitCode> {
         store.close().await;
         Ok(ExitCode::SUCCESS)
     })
+}
+
+pub fn report(args: ReportArgs) -> Result<ExitCode> {
+    let rt = runtime()?;
+    rt.block_on(async {
+        let store = Store::open_existing(&args.db.db)
+            .await
+            .map_err(store_error)?;
+        let names = match &args.name {
+            Some(n) => vec![n.clone()],
+            None => store.campaign_names().await.map_err(store_error)?,
+        };
+        if names.is_empty() {
+            return Err(usage(format!(
+                "{} has no campaigns: submit one first",
+                args.db.db.display()
+            )));
+        }
+        if args.out.is_some() && names.len() > 1 {
+            return Err(usage(
+                "--out needs a campaign NAME when the database has several campaigns",
+            ));
+        }
+        for name in &names {
+            let out = args.out.clone().unwrap_or_else(|| default_report_dir(name));
+            write_report(&store, name, &out).await?;
+        }
+        store.close().await;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+fn default_report_dir(name: &str) -> PathBuf {
+    Path::new("report").join(name)
+}
+
+/// Write a campaign's report and print its summary.
+async fn write_report(store: &Store, name: &str, out: &Path) -> Result<()> {
+    let report = report_campaign(store, name, out)
+        .await
+        .map_err(|e| match e {
+            ReportError::Store(s) => store_error(s),
+            other => other.into(),
+        })?;
+    print!("{}", terminal_summary(&report));
+    eprintln!("report written to {}", out.display());
+    Ok(())
 }
 
 /// Writing commands on a database that must already exist.

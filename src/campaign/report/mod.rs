@@ -1,0 +1,314 @@
+//! The campaign report (SPEC §7; Conzelmann et al., Phys. Rev. E 102,
+//! 062902, 2020, Figs. 5–8): per (domain, shape, Ψ) aggregates over seeds,
+//! fits of k(Ψ) across sphericity with Ψ_crit, the paper's values beside
+//! ours, figures, tables and tidy CSV files.
+//!
+//! The core is pure: [`build_report`] turns `result.json` values and the
+//! queue's run list into a [`Report`]; [`write_report`] writes its files;
+//! [`report_campaign`] does both from a [`Store`]. It works on partial
+//! campaigns: runs not done are listed with their state and last error.
+//!
+//! - [`records`]: reading one `result.json`;
+//! - [`aggregate`]: means, spreads, pooled k, pooled histograms;
+//! - [`fits`]: linear, paper-form and breakpoint fits across Ψ;
+//! - [`paper`]: the paper's values and the analytic distances;
+//! - [`tables`]: markdown/HTML tables and the terminal summary;
+//! - [`files`]: CSV, JSON, markdown and HTML outputs;
+//! - [`figures`]: the PNG and SVG figures.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use serde_json::Value;
+
+use super::store::{RunStatus, Store, StoreError};
+
+pub mod aggregate;
+pub mod figures;
+pub mod files;
+pub mod fits;
+pub mod paper;
+pub mod records;
+pub mod tables;
+#[cfg(test)]
+mod tests;
+
+pub use aggregate::PsiPoint;
+pub use files::{ReportFiles, write_report};
+pub use fits::{BreakpointFit, FitPoint, LinearFit, PaperFormFit, Param};
+pub use paper::PaperValues;
+pub use tables::{markdown_tables, terminal_summary};
+
+use aggregate::{Series, aggregate_point, group_series};
+use fits::{BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, fit_breakpoint, fit_linear, fit_paper_form};
+use records::{RunRecord, read_records};
+
+/// Ψ_crit from the breakpoint fit.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PsiCrit {
+    /// Fitted breakpoint [-].
+    pub value: Option<f64>,
+    /// Bootstrap 95 % interval [-].
+    pub ci95: Option<[f64; 2]>,
+    /// The whole hinge fit.
+    pub fit: Option<BreakpointFit>,
+}
+
+/// One (domain, shape) of the campaign: its points and fits across Ψ.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DomainReport {
+    pub domain: String,
+    pub shape: String,
+    /// One point per Ψ, increasing.
+    pub points: Vec<PsiPoint>,
+    pub linear_fit: Option<LinearFit>,
+    pub paper_form_fit: Option<PaperFormFit>,
+    pub psi_crit: PsiCrit,
+    /// Geometric Ψ_crit of the shape (`docs/physics.md`) [-].
+    pub psi_crit_geometric: Option<f64>,
+    /// What the paper reports for this entry.
+    pub paper: PaperValues,
+    /// Why a fit is null (or a caveat), keyed by the field's name.
+    pub notes: BTreeMap<String, String>,
+}
+
+impl DomainReport {
+    /// The per-run points of k(Ψ) the fits use.
+    pub fn fit_points(series: &Series<'_>) -> Vec<FitPoint> {
+        series
+            .by_psi
+            .iter()
+            .flatten()
+            .filter_map(|r| r.k.map(|k| FitPoint { psi: r.psi, k }))
+            .collect()
+    }
+}
+
+/// A run that has no result (yet).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MissingRun {
+    pub run_key: String,
+    pub domain: String,
+    pub shape: String,
+    pub psi: f64,
+    pub seed: i64,
+    /// queued, running, failed, cancelled, or "done" without a result.
+    pub state: String,
+    pub attempts: i64,
+    pub last_error: Option<String>,
+}
+
+/// A finished run whose tail exponent is null, with the analysis' reason.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunWithoutK {
+    pub domain: String,
+    pub shape: String,
+    pub psi: f64,
+    pub seed: Option<i64>,
+    pub reason: String,
+}
+
+/// How many runs the campaign has, by state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct RunCounts {
+    /// Runs in the queue (or results, without a queue).
+    pub total: usize,
+    pub done: usize,
+    pub queued: usize,
+    pub running: usize,
+    pub failed: usize,
+    pub cancelled: usize,
+    /// Results the report read.
+    pub results: usize,
+}
+
+/// The campaign report; `summary.json` is its JSON.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    pub campaign: String,
+    pub counts: RunCounts,
+    /// One entry per (domain, shape), in the paper's order.
+    pub domains: Vec<DomainReport>,
+    /// Runs without a result.
+    pub missing: Vec<MissingRun>,
+    /// Finished runs whose k is null.
+    pub without_k: Vec<RunWithoutK>,
+    /// Results that could not be read, with why.
+    pub skipped: Vec<String>,
+}
+
+/// Why [`report_campaign`] failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("cannot write the report to {dir}: {source}")]
+    Write {
+        dir: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// The fit, or `None` with its reason noted under `key`.
+fn keep<T>(notes: &mut BTreeMap<String, String>, key: &str, r: Result<T, String>) -> Option<T> {
+    r.map_err(|why| notes.insert(key.to_string(), why)).ok()
+}
+
+/// Aggregate, fit and compare one (domain, shape).
+fn domain_report(series: &Series<'_>) -> DomainReport {
+    let points: Vec<PsiPoint> = series
+        .by_psi
+        .iter()
+        .map(|runs| aggregate_point(&series.shape, runs))
+        .collect();
+    let fit_points = DomainReport::fit_points(series);
+    let mut notes = BTreeMap::new();
+    let linear_fit = keep(&mut notes, "linear_fit", fit_linear(&fit_points));
+    let paper_form_fit = keep(&mut notes, "paper_form_fit", fit_paper_form(&fit_points));
+    let hinge = keep(
+        &mut notes,
+        "psi_crit",
+        fit_breakpoint(&fit_points, BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED),
+    );
+    if hinge.as_ref().is_some_and(|h| h.slope.value <= 0.0) {
+        notes.insert(
+            "psi_crit".into(),
+            "k does not decrease below the breakpoint (slope ≤ 0): no transition".into(),
+        );
+    }
+    if paper_form_fit.as_ref().is_some_and(|f| f.a.se.is_none()) {
+        notes.insert(
+            "paper_form_fit".into(),
+            "singular covariance: the exponent B is not determined by the data".into(),
+        );
+    }
+    DomainReport {
+        domain: series.domain.clone(),
+        shape: series.shape.clone(),
+        points,
+        linear_fit,
+        paper_form_fit,
+        psi_crit: PsiCrit {
+            value: hinge.as_ref().map(|h| h.psi_crit),
+            ci95: hinge.as_ref().and_then(|h| h.bootstrap.ci95),
+            fit: hinge,
+        },
+        psi_crit_geometric: paper::geometric_psi_crit(&series.shape),
+        paper: paper::paper_values(&series.domain, &series.shape),
+        notes,
+    }
+}
+
+/// Counts by state from the queue's runs (from the results alone when
+/// there is no run list).
+fn run_counts(runs: &[RunStatus], results: usize) -> RunCounts {
+    let count = |s: &str| runs.iter().filter(|r| r.state == s).count();
+    if runs.is_empty() {
+        return RunCounts {
+            total: results,
+            done: results,
+            results,
+            ..RunCounts::default()
+        };
+    }
+    RunCounts {
+        total: runs.len(),
+        done: count("done"),
+        queued: count("queued"),
+        running: count("running"),
+        failed: count("failed"),
+        cancelled: count("cancelled"),
+        results,
+    }
+}
+
+/// Runs not done, and done runs without a result (when the results carry
+/// their run keys).
+fn missing_runs(runs: &[RunStatus], records: &[RunRecord]) -> Vec<MissingRun> {
+    let keys: BTreeSet<&str> = records.iter().filter_map(|r| r.key.as_deref()).collect();
+    runs.iter()
+        .filter(|r| r.state != "done" || (!keys.is_empty() && !keys.contains(r.run_key.as_str())))
+        .map(|r| MissingRun {
+            run_key: r.run_key.clone(),
+            domain: r.domain.clone(),
+            shape: r.shape.clone(),
+            psi: r.psi,
+            seed: r.seed,
+            state: if r.state == "done" {
+                "done (no result)".into()
+            } else {
+                r.state.clone()
+            },
+            attempts: r.attempts,
+            last_error: r.last_error.clone(),
+        })
+        .collect()
+}
+
+fn runs_without_k(records: &[RunRecord]) -> Vec<RunWithoutK> {
+    records
+        .iter()
+        .filter(|r| r.k.is_none())
+        .map(|r| RunWithoutK {
+            domain: r.domain.clone(),
+            shape: r.shape.clone(),
+            psi: r.psi,
+            seed: r.seed,
+            reason: r
+                .notes
+                .get("k")
+                .cloned()
+                .unwrap_or_else(|| "k is null".into()),
+        })
+        .collect()
+}
+
+/// Build the report of campaign `campaign` from its runs' `result.json`
+/// values and the queue's run list (empty when unknown). Pure; never
+/// panics, never NaN: what cannot be computed is null with a reason.
+pub fn build_report(campaign: &str, results: &[Value], runs: &[RunStatus]) -> Report {
+    let (records, skipped) = read_records(results);
+    let domains = group_series(&records).iter().map(domain_report).collect();
+    Report {
+        campaign: campaign.to_string(),
+        counts: run_counts(runs, records.len()),
+        domains,
+        missing: missing_runs(runs, &records),
+        without_k: runs_without_k(&records),
+        skipped,
+    }
+}
+
+/// Report campaign `name` from the store into `out_dir` (created if
+/// needed): reads the results and the run list, builds and writes.
+pub async fn report_campaign(
+    store: &Store,
+    name: &str,
+    out_dir: &Path,
+) -> Result<Report, ReportError> {
+    let results: Vec<Value> = store
+        .results(name)
+        .await?
+        .into_iter()
+        .map(|(key, mut v)| {
+            if let Some(obj) = v.as_object_mut() {
+                obj.entry("run_key").or_insert(Value::String(key));
+            }
+            v
+        })
+        .collect();
+    let runs = store
+        .status(Some(name))
+        .await?
+        .into_iter()
+        .next()
+        .map(|c| c.runs)
+        .unwrap_or_default();
+    let report = build_report(name, &results, &runs);
+    write_report(&report, &results, out_dir).map_err(|source| ReportError::Write {
+        dir: out_dir.to_path_buf(),
+        source,
+    })?;
+    Ok(report)
+}

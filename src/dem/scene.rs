@@ -487,7 +487,11 @@ impl Simulation {
                 let [a0, a1] = &segs[ea];
                 let [b0, b1] = &segs[eb];
                 let Some(g) = contact_element_element(a0, a1, radii[ea], b0, b1, radii[eb]) else {
-                    *slot = PairContact::default();
+                    // Closed slots are always the default: most candidates
+                    // stay closed, so skip rewriting them.
+                    if slot.active {
+                        *slot = PairContact::default();
+                    }
                     return;
                 };
                 let (i, j) = (owner[ea] as usize, owner[eb] as usize);
@@ -537,7 +541,9 @@ impl Simulation {
                 let wall = &walls[cand.wall as usize];
                 let [s0, s1] = &segs[e];
                 let Some(g) = wall.contact(s0, s1, radii[e]) else {
-                    *slot = WallContact::default();
+                    if slot.active {
+                        *slot = WallContact::default();
+                    }
                     return;
                 };
                 let p = owner[e] as usize;

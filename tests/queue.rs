@@ -427,3 +427,46 @@ fn smoke_campaign_end_to_end() {
     assert_eq!(c["done"], c["total"]);
     assert_eq!(c["total"], 8);
 }
+
+#[test]
+fn database_of_a_newer_schema_is_refused_untouched() {
+    let dir = scratch("newer");
+    let db = dir.join("c.db");
+    let file = tiny_campaign(&dir, "newer", 1, "");
+    Command::cargo_bin("campaign")
+        .unwrap()
+        .args(["submit", "--detach", "--db"])
+        .arg(&db)
+        .arg(&file)
+        .assert()
+        .success();
+    // Pretend a later build applied migration 999.
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", db.display())).await.unwrap();
+        sqlx::query(
+            "INSERT INTO _sqlx_migrations (version, description, success, checksum, execution_time) VALUES (999, 'future', 1, x'00', 0)",
+        )
+        .execute(&pool)
+        .await
+        .unwrap();
+        pool.close().await;
+    });
+    let before = std::fs::read(&db).unwrap();
+    for args in [
+        vec!["status"],
+        vec!["worker", "--exit-when-empty"],
+        vec!["cancel", "newer"],
+    ] {
+        let out = Command::cargo_bin("campaign")
+            .unwrap()
+            .args(&args)
+            .arg("--db")
+            .arg(&db)
+            .assert()
+            .code(2);
+        let err = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+        assert!(err.contains("newer than this build"), "{args:?}: {err}");
+    }
+    assert_eq!(std::fs::read(&db).unwrap(), before);
+}

@@ -9,7 +9,7 @@ use clap::Args;
 use serde_json::json;
 
 use super::usage;
-use crate::campaign::report::{ReportError, report_campaign, terminal_summary};
+use crate::campaign::report::{ReportError, report_campaign_with_runs, terminal_summary};
 use crate::campaign::spec::load_campaign;
 use crate::campaign::store::{CampaignStatus, Store, StoreError};
 use crate::campaign::worker::{WorkerConfig, run_worker};
@@ -135,14 +135,20 @@ fn store_error(e: StoreError) -> anyhow::Error {
     }
 }
 
+/// Run directories live in `runs/` beside the database by default.
+fn default_runs_dir(db: &Path) -> PathBuf {
+    db.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .join("runs")
+}
+
 fn worker_config(pool: &PoolArgs, db: &Path) -> Result<WorkerConfig> {
     let binary = std::env::current_exe().context("cannot find the campaign binary")?;
-    let runs_dir = pool.runs_dir.clone().unwrap_or_else(|| {
-        db.parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."))
-            .join("runs")
-    });
+    let runs_dir = pool
+        .runs_dir
+        .clone()
+        .unwrap_or_else(|| default_runs_dir(db));
     for (name, v) in [
         ("--lease-seconds", pool.lease_seconds),
         ("--retry-backoff", pool.retry_backoff),
@@ -359,7 +365,8 @@ fn default_report_dir(name: &str) -> PathBuf {
 
 /// Write a campaign's report and print its summary.
 async fn write_report(store: &Store, name: &str, out: &Path) -> Result<()> {
-    let report = report_campaign(store, name, out)
+    let runs_dir = default_runs_dir(store.path());
+    let report = report_campaign_with_runs(store, name, out, Some(&runs_dir))
         .await
         .map_err(|e| match e {
             ReportError::Store(s) => store_error(s),

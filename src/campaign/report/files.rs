@@ -241,9 +241,20 @@ pub fn write_report(
     results: &[Value],
     out_dir: &Path,
 ) -> std::io::Result<ReportFiles> {
+    write_report_with_packing(report, results, out_dir, None)
+}
+
+/// [`write_report`], plus paper Fig. 4b when a 2D packing with its stress
+/// invariants is given.
+pub fn write_report_with_packing(
+    report: &Report,
+    results: &[Value],
+    out_dir: &Path,
+    stress: Option<&super::figures::StressSnapshot>,
+) -> std::io::Result<ReportFiles> {
     std::fs::create_dir_all(out_dir)?;
     let (records, _) = read_records(results);
-    let figures = write_figures(report, out_dir).map_err(std::io::Error::other)?;
+    let figures = write_figures(report, out_dir, stress).map_err(std::io::Error::other)?;
     let write = |name: &str, text: &str| -> std::io::Result<PathBuf> {
         let path = out_dir.join(name);
         std::fs::write(&path, text)?;

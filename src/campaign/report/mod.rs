@@ -287,6 +287,18 @@ pub async fn report_campaign(
     name: &str,
     out_dir: &Path,
 ) -> Result<Report, ReportError> {
+    report_campaign_with_runs(store, name, out_dir, None).await
+}
+
+/// [`report_campaign`], and when `runs_dir` holds the run directories
+/// (`runs_dir/<campaign>/<key>`), paper Fig. 4b from the first finished 2D
+/// run whose `packing.json` is there.
+pub async fn report_campaign_with_runs(
+    store: &Store,
+    name: &str,
+    out_dir: &Path,
+    runs_dir: Option<&Path>,
+) -> Result<Report, ReportError> {
     let results: Vec<Value> = store
         .results(name)
         .await?
@@ -306,9 +318,49 @@ pub async fn report_campaign(
         .map(|c| c.runs)
         .unwrap_or_default();
     let report = build_report(name, &results, &runs);
-    write_report(&report, &results, out_dir).map_err(|source| ReportError::Write {
-        dir: out_dir.to_path_buf(),
-        source,
-    })?;
+    let stress = runs_dir.and_then(|dir| stress_snapshot(dir, name, &results));
+    files::write_report_with_packing(&report, &results, out_dir, stress.as_ref()).map_err(
+        |source| ReportError::Write {
+            dir: out_dir.to_path_buf(),
+            source,
+        },
+    )?;
     Ok(report)
+}
+
+/// The first finished 2D run's packing with its stress invariants, if its
+/// files are there.
+fn stress_snapshot(
+    runs_dir: &Path,
+    campaign: &str,
+    results: &[Value],
+) -> Option<figures::StressSnapshot> {
+    results.iter().find_map(|r| {
+        if r.get("domain")?.as_str()? != "2d" {
+            return None;
+        }
+        let key = r.get("run_key")?.as_str()?;
+        let dir = crate::campaign::worker::run_dir(runs_dir, campaign, key);
+        let packing: crate::dem::packing::Packing =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("packing.json")).ok()?).ok()?;
+        let spec: crate::run::spec::RunSpec =
+            serde_json::from_value(r.get("spec")?.clone()).ok()?;
+        let length = r.get("aspect_ratio")?.as_f64()? * spec.material.diameter;
+        let analysis = crate::analysis::analyze(
+            &packing,
+            &crate::run::execute::analysis_input(&spec, length),
+        );
+        (analysis.stress_invariant.len() == packing.particles.len()).then(|| {
+            figures::StressSnapshot {
+                label: format!(
+                    "2D {} Ψ = {:.3}, seed {}",
+                    spec.shape(),
+                    spec.psi,
+                    spec.seed
+                ),
+                invariant: analysis.stress_invariant,
+                packing,
+            }
+        })
+    })
 }

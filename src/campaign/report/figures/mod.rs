@@ -19,9 +19,12 @@ use super::{DomainReport, Report};
 
 mod distributions;
 mod k_psi;
+mod stress;
 
 use distributions::{pf_figure, pi_figure, rdf_figure};
 use k_psi::KPsiFigure;
+use stress::StressFigure;
+pub use stress::StressSnapshot;
 
 /// Figure size in pixels (PNG) and user units (SVG).
 pub const FIGURE_SIZE: (u32, u32) = (1000, 700);
@@ -64,6 +67,8 @@ fn de<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> String 
 trait Figure {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
 }
+
+const STRESS_CAPTION: &str = "One 2D packing, each cross drawn as its two arms and coloured by its normalised first stress invariant i = I₁/⟨I₁⟩ (paper Eq. 8; dark: unloaded, ochre: i ≥ 3).";
 
 /// Draw `fig` to `<dir>/<name>.png` and `.svg`.
 fn render(fig: &impl Figure, dir: &Path, name: &str) -> Result<(PathBuf, PathBuf, String), String> {
@@ -181,7 +186,11 @@ pooled over seeds, log scale.";
 
 /// Write every figure of the report into `dir`: `k_psi`, then `pf_`,
 /// `rdf_` and `pi_<domain>` per domain.
-pub fn write_figures(report: &Report, dir: &Path) -> Result<Vec<FigureFile>, String> {
+pub fn write_figures(
+    report: &Report,
+    dir: &Path,
+    stress: Option<&StressSnapshot>,
+) -> Result<Vec<FigureFile>, String> {
     let k_fig = KPsiFigure {
         entries: report.domains.iter().collect(),
     };
@@ -217,6 +226,15 @@ pub fn write_figures(report: &Report, dir: &Path) -> Result<Vec<FigureFile>, Str
             format!("pi_{stem}"),
             format!("P(i), {domain}"),
             PI_CAPTION,
+        )?);
+    }
+    if let Some(snapshot) = stress {
+        out.push(figure_file(
+            &StressFigure { snapshot },
+            dir,
+            "packing_stress_2d".into(),
+            format!("Stress invariant, {}", snapshot.label),
+            STRESS_CAPTION,
         )?);
     }
     Ok(out)

@@ -171,17 +171,8 @@ async fn fill(
         };
         if claim.attempt > claim.max_attempts {
             // Its last attempt died with its worker: do not start another.
-            let error =
-                "the worker running the last attempt disappeared (lease expired)".to_string();
-            store
-                .finish(
-                    claim.id,
-                    &claim.lease_token,
-                    &Outcome::Failed(error),
-                    None,
-                    config.backoff_base_ms,
-                )
-                .await?;
+            let error = "the worker running the last attempt disappeared (lease expired)";
+            fail_claim(store, config, &claim, error.to_string()).await?;
             continue;
         }
         let dir = run_dir(&config.runs_dir, &claim.campaign, &claim.run_key);
@@ -207,18 +198,29 @@ async fn fill(
             }
             Err(e) => {
                 let error = format!("cannot start the run in {}: {e}", dir.display());
-                store
-                    .finish(
-                        claim.id,
-                        &claim.lease_token,
-                        &Outcome::Failed(error),
-                        None,
-                        config.backoff_base_ms,
-                    )
-                    .await?;
+                fail_claim(store, config, &claim, error).await?;
             }
         }
     }
+    Ok(())
+}
+
+/// End a claimed attempt that never started a child as failed.
+async fn fail_claim(
+    store: &Store,
+    config: &WorkerConfig,
+    claim: &ClaimedRun,
+    error: String,
+) -> Result<(), StoreError> {
+    store
+        .finish(
+            claim.id,
+            &claim.lease_token,
+            &Outcome::Failed(error),
+            None,
+            config.backoff_base_ms,
+        )
+        .await?;
     Ok(())
 }
 

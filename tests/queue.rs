@@ -1,6 +1,8 @@
-//! The campaign queue through the binary: concurrent workers, killed
-//! workers, signals, retries, idempotent submission, validation that leaves
-//! the database untouched.
+//! The campaign queue through the binary, on both database engines:
+//! concurrent workers, killed workers, signals, retries, idempotent
+//! submission, validation that leaves the database untouched.
+
+mod support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Process, Stdio};
@@ -8,16 +10,31 @@ use std::time::{Duration, Instant};
 
 use assert_cmd::Command;
 use serde_json::Value;
+use support::TestDb;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("gc-queue-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+on_both_backends!(
+    eight_workers_drain_200_runs_exactly_once,
+    killed_worker_is_replaced_and_the_run_resumes_bit_identically,
+    sigterm_requeues_without_burning_an_attempt,
+    slurm_warning_signal_requeues_without_burning_an_attempt,
+    always_failing_run_fails_after_max_attempts_with_its_error,
+    resubmission_is_idempotent_and_growth_adds_only_new_runs,
+    invalid_campaign_files_name_the_place_and_leave_the_database_alone,
+    smoke_campaign_end_to_end,
+    database_of_a_newer_schema_is_refused_untouched,
+    worker_stops_claiming_when_a_run_would_outlast_its_deadline,
+);
 
 fn campaign_bin() -> PathBuf {
     assert_cmd::cargo::cargo_bin("campaign")
+}
+
+/// `campaign` against the test's database (through CAMPAIGN_DB), run in
+/// its scratch folder (so run directories and reports land there).
+fn campaign(db: &TestDb, dir: &Path) -> Command {
+    let mut c = Command::cargo_bin("campaign").unwrap();
+    c.env("CAMPAIGN_DB", db.arg()).current_dir(dir);
+    c
 }
 
 /// Runs of three spheres in a 2d box 3 d wide, compressed to 1 N: each is a
@@ -34,76 +51,61 @@ fn tiny_campaign(dir: &Path, name: &str, seeds: usize, extra: &str) -> PathBuf {
     path
 }
 
-fn status(db: &Path) -> Value {
-    let out = Command::cargo_bin("campaign")
-        .unwrap()
-        .args(["status", "--json", "--db"])
-        .arg(db)
+fn status(db: &TestDb, dir: &Path) -> Value {
+    let out = campaign(db, dir)
+        .args(["status", "--json"])
         .assert()
         .success();
     serde_json::from_slice(&out.get_output().stdout).unwrap()
 }
 
-fn sqlite_count(db: &Path, sql: &str) -> i64 {
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    rt.block_on(async {
-        let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", db.display()))
-            .await
-            .unwrap();
-        let n: i64 = sqlx::query_scalar(sql).fetch_one(&pool).await.unwrap();
-        pool.close().await;
-        n
-    })
+fn submit_detached(db: &TestDb, dir: &Path, file: &Path) {
+    campaign(db, dir)
+        .args(["submit", "--detach"])
+        .arg(file)
+        .assert()
+        .success();
 }
 
-fn worker(db: &Path, extra: &[&str]) -> Child {
+fn worker(db: &TestDb, dir: &Path, extra: &[&str]) -> Child {
     Process::new(campaign_bin())
-        .args(["worker", "--exit-when-empty", "--jobs", "1", "--db"])
-        .arg(db)
+        .args(["worker", "--exit-when-empty", "--jobs", "1"])
         .args(extra)
+        .env("CAMPAIGN_DB", db.arg())
+        .current_dir(dir)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap()
 }
 
-#[test]
-fn four_workers_drain_200_runs_exactly_once() {
-    let dir = scratch("drain");
-    let db = dir.join("c.db");
-    let file = tiny_campaign(&dir, "drain", 200, "");
-    Command::cargo_bin("campaign")
-        .unwrap()
-        .args(["submit", "--detach", "--db"])
-        .arg(&db)
-        .arg(&file)
-        .assert()
-        .success();
-    let workers: Vec<Child> = (0..4).map(|_| worker(&db, &[])).collect();
+/// Eight workers, one run at a time each, on a 2-core machine: every run
+/// completes exactly once.
+fn eight_workers_drain_200_runs_exactly_once(db: &TestDb, dir: &Path) {
+    let file = tiny_campaign(dir, "drain", 200, "");
+    submit_detached(db, dir, &file);
+    let workers: Vec<Child> = (0..8).map(|_| worker(db, dir, &[])).collect();
     for w in workers {
         let out = w.wait_with_output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(out.status.success(), "{err}");
         assert!(!err.contains("locked"), "{err}");
     }
-    let s = status(&db);
+    let s = status(db, dir);
     assert_eq!(s["campaigns"][0]["done"], 200);
     // Exactly once: one successful attempt and one result per run, every
     // attempt closed.
-    assert_eq!(sqlite_count(&db, "SELECT COUNT(*) FROM results"), 200);
+    assert_eq!(db.count("SELECT COUNT(*) FROM results"), 200);
     assert_eq!(
-        sqlite_count(&db, "SELECT COUNT(*) FROM attempts WHERE outcome = 'done'"),
+        db.count("SELECT COUNT(*) FROM attempts WHERE outcome = 'done'"),
         200
     );
     assert_eq!(
-        sqlite_count(&db, "SELECT COUNT(*) FROM attempts WHERE ended_at IS NULL"),
+        db.count("SELECT COUNT(*) FROM attempts WHERE ended_at IS NULL"),
         0
     );
-    assert_eq!(
-        sqlite_count(&db, "SELECT COUNT(*) FROM runs WHERE attempts != 1"),
-        0
-    );
-    assert!(sqlite_count(&db, "SELECT COUNT(DISTINCT worker_id) FROM attempts") >= 2);
+    assert_eq!(db.count("SELECT COUNT(*) FROM runs WHERE attempts != 1"), 0);
+    assert!(db.count("SELECT COUNT(DISTINCT worker_id) FROM attempts") >= 2);
 }
 
 /// A run that lasts a few seconds (paper settling rule), checkpointed
@@ -143,32 +145,25 @@ fn final_hash(dir: &Path) -> Value {
     r["final_state_hash"].clone()
 }
 
-#[test]
-fn killed_worker_is_replaced_and_the_run_resumes_bit_identically() {
-    // Reference: the same run, uninterrupted, by one worker.
-    let reference = scratch("reference");
+/// SIGKILL a worker mid-run: its lease expires, a second worker reclaims the
+/// run and resumes it from the checkpoint to the same final state as an
+/// uninterrupted run.
+fn killed_worker_is_replaced_and_the_run_resumes_bit_identically(db: &TestDb, dir: &Path) {
+    // Reference: the same run, uninterrupted, by one worker (always SQLite).
+    let reference = dir.join("reference");
+    std::fs::create_dir_all(&reference).unwrap();
     let file = slow_campaign(&reference, "slow");
-    Command::cargo_bin("campaign")
-        .unwrap()
-        .args(["submit", "--db"])
-        .arg(reference.join("c.db"))
+    campaign(&TestDb::sqlite(&reference), &reference)
+        .arg("submit")
         .arg(&file)
         .assert()
         .success();
     let expected = final_hash(&reference);
 
-    let dir = scratch("killed");
-    let db = dir.join("c.db");
-    let file = slow_campaign(&dir, "slow");
-    Command::cargo_bin("campaign")
-        .unwrap()
-        .args(["submit", "--detach", "--db"])
-        .arg(&db)
-        .arg(&file)
-        .assert()
-        .success();
+    let file = slow_campaign(dir, "slow");
+    submit_detached(db, dir, &file);
     let args = ["--lease-seconds", "2", "--checkpoint-every", "0.3"];
-    let mut first = worker(&db, &args);
+    let mut first = worker(db, dir, &args);
     let runs = dir.join("runs").join("slow");
     wait_for("a checkpoint", Duration::from_secs(60), || {
         std::fs::read_dir(&runs)
@@ -179,47 +174,37 @@ fn killed_worker_is_replaced_and_the_run_resumes_bit_identically() {
     });
     first.kill().unwrap(); // SIGKILL: no chance to clean up
     first.wait().unwrap();
-    let second = worker(&db, &args);
+    let second = worker(db, dir, &args);
     let out = second.wait_with_output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(status(&db)["campaigns"][0]["done"], 1);
-    assert_eq!(final_hash(&dir), expected);
+    assert_eq!(status(db, dir)["campaigns"][0]["done"], 1);
+    assert_eq!(final_hash(dir), expected);
     // The dead worker's attempt is closed as expired; the run took 2 attempts.
     assert_eq!(
-        sqlite_count(
-            &db,
-            "SELECT COUNT(*) FROM attempts WHERE outcome = 'lease-expired'"
-        ),
+        db.count("SELECT COUNT(*) FROM attempts WHERE outcome = 'lease-expired'"),
         1
     );
-    assert_eq!(sqlite_count(&db, "SELECT attempts FROM runs"), 2);
+    assert_eq!(db.count("SELECT attempts FROM runs"), 2);
 }
 
-#[test]
-fn sigterm_requeues_without_burning_an_attempt() {
-    let dir = scratch("sigterm");
-    let db = dir.join("c.db");
-    let file = slow_campaign(&dir, "slow");
-    Command::cargo_bin("campaign")
-        .unwrap()
-        .args(["submit", "--detach", "--db"])
-        .arg(&db)
-        .arg(&file)
-        .assert()
-        .success();
-    let w = worker(&db, &[]);
+/// Send `signal` to a worker running the slow run: it checkpoints and
+/// hands the run back, queued, with its attempt not counted.
+fn signal_requeues(db: &TestDb, dir: &Path, signal: &str) {
+    let file = slow_campaign(dir, "slow");
+    submit_detached(db, dir, &file);
+    let w = worker(db, dir, &[]);
     wait_for("the run to start", Duration::from_secs(30), || {
-        status(&db)["campaigns"][0]["running"] == 1
+        status(db, dir)["campaigns"][0]["running"] == 1
     });
     std::thread::sleep(Duration::from_millis(500));
     let pid = w.id().to_string();
     assert!(
         Process::new("kill")
-            .args(["-TERM", &pid])
+            .args([signal, &pid])
             .status()
             .unwrap()
             .success()
@@ -230,38 +215,39 @@ fn sigterm_requeues_without_burning_an_attempt() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let s = status(&db);
+    let s = status(db, dir);
     let run = &s["campaigns"][0]["runs"][0];
     assert_eq!(run["state"], "queued", "{s}");
     assert_eq!(run["attempts"], 0, "{s}");
     assert_eq!(
-        sqlite_count(
-            &db,
-            "SELECT COUNT(*) FROM attempts WHERE outcome = 'interrupted'"
-        ),
+        db.count("SELECT COUNT(*) FROM attempts WHERE outcome = 'interrupted'"),
         1
     );
 }
 
-#[test]
-fn always_failing_run_fails_after_max_attempts_with_its_error() {
-    let dir = scratch("failing");
-    let db = dir.join("c.db");
+fn sigterm_requeues_without_burning_an_attempt(db: &TestDb, dir: &Path) {
+    signal_requeues(db, dir, "-TERM");
+}
+
+/// Slurm's `--signal=B:USR1@…` warning before the time limit.
+fn slurm_warning_signal_requeues_without_burning_an_attempt(db: &TestDb, dir: &Path) {
+    signal_requeues(db, dir, "-USR1");
+}
+
+fn always_failing_run_fails_after_max_attempts_with_its_error(db: &TestDb, dir: &Path) {
     // A wall pushing towards 10 MN crushes three spheres: the overlap guard
     // (half an element diameter) stops every attempt.
-    let file = tiny_campaign(&dir, "failing", 1, "compression_speed = 50.0\n");
+    let file = tiny_campaign(dir, "failing", 1, "compression_speed = 50.0\n");
     let text = std::fs::read_to_string(&file)
         .unwrap()
         .replace("target_force = 1.0", "target_force = 1e7");
     std::fs::write(&file, text).unwrap();
-    Command::cargo_bin("campaign")
-        .unwrap()
-        .args(["submit", "--retry-backoff", "0.1", "--db"])
-        .arg(&db)
+    campaign(db, dir)
+        .args(["submit", "--retry-backoff", "0.1"])
         .arg(&file)
         .assert()
         .code(1);
-    let s = status(&db);
+    let s = status(db, dir);
     let run = &s["campaigns"][0]["runs"][0];
     assert_eq!(run["state"], "failed");
     assert_eq!(run["attempts"], 2);
@@ -269,25 +255,15 @@ fn always_failing_run_fails_after_max_attempts_with_its_error() {
         run["last_error"].as_str().unwrap().contains("overlap"),
         "{s}"
     );
-    let out = Command::cargo_bin("campaign")
-        .unwrap()
-        .args(["status", "--db"])
-        .arg(&db)
-        .assert()
-        .success();
+    let out = campaign(db, dir).arg("status").assert().success();
     assert!(String::from_utf8_lossy(&out.get_output().stdout).contains("overlap"));
 }
 
-#[test]
-fn resubmission_is_idempotent_and_growth_adds_only_new_runs() {
-    let dir = scratch("idempotent");
-    let db = dir.join("c.db");
-    let file = tiny_campaign(&dir, "grow", 2, "");
+fn resubmission_is_idempotent_and_growth_adds_only_new_runs(db: &TestDb, dir: &Path) {
+    let file = tiny_campaign(dir, "grow", 2, "");
     let submit = |file: &Path| {
-        let out = Command::cargo_bin("campaign")
-            .unwrap()
-            .args(["submit", "--detach", "--db"])
-            .arg(&db)
+        let out = campaign(db, dir)
+            .args(["submit", "--detach"])
             .arg(file)
             .assert()
             .success();
@@ -295,41 +271,28 @@ fn resubmission_is_idempotent_and_growth_adds_only_new_runs() {
     };
     assert!(submit(&file).contains("2 runs added"));
     assert!(submit(&file).contains("0 runs added, 2 already present"));
-    let grown = tiny_campaign(&dir, "grow", 3, "");
+    let grown = tiny_campaign(dir, "grow", 3, "");
     assert!(submit(&grown).contains("1 runs added, 2 already present"));
     // A changed spec under the same name is refused; --new-name takes it.
-    let changed = tiny_campaign(&dir, "grow", 3, "compression_speed = 0.3\n");
-    let out = Command::cargo_bin("campaign")
-        .unwrap()
-        .args(["submit", "--detach", "--db"])
-        .arg(&db)
+    let changed = tiny_campaign(dir, "grow", 3, "compression_speed = 0.3\n");
+    let out = campaign(db, dir)
+        .args(["submit", "--detach"])
         .arg(&changed)
         .assert()
         .code(2);
     assert!(String::from_utf8_lossy(&out.get_output().stderr).contains("--new-name"));
-    Command::cargo_bin("campaign")
-        .unwrap()
-        .args(["submit", "--detach", "--new-name", "grow2", "--db"])
-        .arg(&db)
+    campaign(db, dir)
+        .args(["submit", "--detach", "--new-name", "grow2"])
         .arg(&changed)
         .assert()
         .success();
-    assert_eq!(status(&db)["campaigns"].as_array().unwrap().len(), 2);
+    assert_eq!(status(db, dir)["campaigns"].as_array().unwrap().len(), 2);
 }
 
-#[test]
-fn invalid_campaign_files_name_the_place_and_leave_the_database_alone() {
-    let dir = scratch("invalid");
-    let db = dir.join("c.db");
-    let good = tiny_campaign(&dir, "base", 1, "");
-    Command::cargo_bin("campaign")
-        .unwrap()
-        .args(["submit", "--detach", "--db"])
-        .arg(&db)
-        .arg(&good)
-        .assert()
-        .success();
-    let before = std::fs::read(&db).unwrap();
+fn invalid_campaign_files_name_the_place_and_leave_the_database_alone(db: &TestDb, dir: &Path) {
+    let good = tiny_campaign(dir, "base", 1, "");
+    submit_detached(db, dir, &good);
+    let before = db.fingerprint();
     let cases: &[(&str, &str)] = &[
         (
             "name = \"x\"\nseeds = 1\n[[domain]]\ndomain = \"2d\"\npsi = [1.7]\n",
@@ -364,10 +327,8 @@ fn invalid_campaign_files_name_the_place_and_leave_the_database_alone() {
     for (k, (text, expected)) in cases.iter().enumerate() {
         let path = dir.join(format!("bad{k}.toml"));
         std::fs::write(&path, text).unwrap();
-        let out = Command::cargo_bin("campaign")
-            .unwrap()
-            .args(["submit", "--detach", "--db"])
-            .arg(&db)
+        let out = campaign(db, dir)
+            .args(["submit", "--detach"])
             .arg(&path)
             .assert()
             .code(2);
@@ -380,17 +341,13 @@ fn invalid_campaign_files_name_the_place_and_leave_the_database_alone() {
             err.contains(&format!("bad{k}.toml")),
             "case {k} does not name the file: {err}"
         );
-        assert_eq!(
-            std::fs::read(&db).unwrap(),
-            before,
-            "case {k} changed the database"
-        );
+        assert_eq!(db.fingerprint(), before, "case {k} changed the database");
     }
 }
 
 #[test]
-fn missing_database_and_unknown_campaign_are_user_errors() {
-    let dir = scratch("missing");
+fn missing_sqlite_database_and_unknown_campaign_are_user_errors() {
+    let dir = support::scratch("missing");
     for args in [
         vec!["status"],
         vec!["worker"],
@@ -410,63 +367,106 @@ fn missing_database_and_unknown_campaign_are_user_errors() {
     assert!(!dir.join("none.db").exists());
 }
 
+/// A server that does not answer and a database without the queue's
+/// tables are named, with what to do, and nothing is created.
 #[test]
-fn smoke_campaign_end_to_end() {
-    let dir = scratch("smoke");
-    let db = dir.join("c.db");
-    Command::cargo_bin("campaign")
+fn postgres_connection_problems_are_user_errors() {
+    let dir = support::scratch("pg-errors");
+    // Port 9 (discard) on this machine: nothing listens there.
+    let out = Command::cargo_bin("campaign")
         .unwrap()
-        .args(["submit", "--db"])
-        .arg(&db)
+        .args(["status", "--db", "postgres://u:hunter2@127.0.0.1:9/none"])
+        .current_dir(&dir)
+        .assert()
+        .code(2);
+    let err = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert!(
+        err.contains("cannot connect to the database postgres://u:***@127.0.0.1:9/none"),
+        "{err}"
+    );
+    assert!(!err.contains("hunter2"), "the password is printed: {err}");
+    let Some(db) = TestDb::postgres("empty") else {
+        return;
+    };
+    for args in [vec!["status"], vec!["worker", "--exit-when-empty"]] {
+        let out = campaign(&db, &dir).args(&args).assert().code(2);
+        let err = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+        assert!(
+            err.contains("holds no campaign queue yet"),
+            "{args:?}: {err}"
+        );
+    }
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM information_schema.tables WHERE table_schema = 'public'"),
+        0
+    );
+}
+
+fn smoke_campaign_end_to_end(db: &TestDb, dir: &Path) {
+    campaign(db, dir)
+        .arg("submit")
         .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/smoke.toml"))
         .assert()
         .success();
-    let s = status(&db);
+    let s = status(db, dir);
     let c = &s["campaigns"][0];
     assert_eq!(c["name"], "smoke");
     assert_eq!(c["done"], c["total"]);
     assert_eq!(c["total"], 8);
+    assert!(dir.join("report/smoke/k_vs_psi.png").exists() || dir.join("report/smoke").exists());
 }
 
-#[test]
-fn database_of_a_newer_schema_is_refused_untouched() {
-    let dir = scratch("newer");
-    let db = dir.join("c.db");
-    let file = tiny_campaign(&dir, "newer", 1, "");
-    Command::cargo_bin("campaign")
-        .unwrap()
-        .args(["submit", "--detach", "--db"])
-        .arg(&db)
-        .arg(&file)
-        .assert()
-        .success();
-    // Pretend a later build applied migration 999.
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    rt.block_on(async {
-        let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", db.display())).await.unwrap();
-        sqlx::query(
-            "INSERT INTO _sqlx_migrations (version, description, success, checksum, execution_time) VALUES (999, 'future', 1, x'00', 0)",
-        )
-        .execute(&pool)
-        .await
-        .unwrap();
-        pool.close().await;
-    });
-    let before = std::fs::read(&db).unwrap();
+fn database_of_a_newer_schema_is_refused_untouched(db: &TestDb, dir: &Path) {
+    let file = tiny_campaign(dir, "newer", 1, "");
+    submit_detached(db, dir, &file);
+    db.pretend_newer_schema();
+    let before = db.fingerprint();
     for args in [
         vec!["status"],
         vec!["worker", "--exit-when-empty"],
         vec!["cancel", "newer"],
     ] {
-        let out = Command::cargo_bin("campaign")
-            .unwrap()
-            .args(&args)
-            .arg("--db")
-            .arg(&db)
-            .assert()
-            .code(2);
+        let out = campaign(db, dir).args(&args).assert().code(2);
         let err = String::from_utf8_lossy(&out.get_output().stderr).to_string();
         assert!(err.contains("newer than this build"), "{args:?}: {err}");
     }
-    assert_eq!(std::fs::read(&db).unwrap(), before);
+    assert_eq!(db.fingerprint(), before);
+}
+
+/// With a deadline, a worker claims nothing once the campaign's median
+/// finished run (made 1000 s long here) would not end before it, and leaves
+/// the rest queued for the next allocation.
+fn worker_stops_claiming_when_a_run_would_outlast_its_deadline(db: &TestDb, dir: &Path) {
+    // One finished run, so the worker has a wall time to judge by; then
+    // the campaign grows by two runs.
+    let file = tiny_campaign(dir, "deadline", 1, "");
+    campaign(db, dir)
+        .arg("submit")
+        .arg(&file)
+        .assert()
+        .success();
+    let file = tiny_campaign(dir, "deadline", 3, "");
+    submit_detached(db, dir, &file);
+    db.execute("UPDATE results SET wall_time_s = 1000");
+    let queued_before = db.count("SELECT COUNT(*) FROM runs WHERE state = 'queued'");
+    assert!(queued_before >= 1);
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs();
+    let out = Process::new(campaign_bin())
+        .args(["worker", "--jobs", "1", "--exit-when-empty", "--deadline"])
+        .arg((now + 600).to_string())
+        .env("CAMPAIGN_DB", db.arg())
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("not claiming more runs"), "{err}");
+    assert!(err.contains("a run takes about 1000 s"), "{err}");
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM runs WHERE state = 'queued'"),
+        queued_before
+    );
 }

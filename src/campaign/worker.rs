@@ -1,7 +1,9 @@
 //! The worker pool: claims runs from the store, executes each as a child
 //! process of this binary (`campaign run …`, so a crash kills one attempt,
 //! not the worker), heartbeats their leases, records outcomes, and on
-//! SIGINT/SIGTERM lets the children checkpoint and hands their runs back.
+//! SIGINT/SIGTERM/SIGUSR1 (Slurm's time-limit warning) lets the children
+//! checkpoint and hands their runs back. With a deadline (the end of a
+//! Slurm allocation) it stops claiming once a run would not fit.
 
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
@@ -39,6 +41,10 @@ pub struct WorkerConfig {
     pub binary: PathBuf,
     /// Print a line per started and finished run.
     pub verbose: bool,
+    /// Unix ms after which no run may still be going (the end of a batch
+    /// allocation, less the warning time): no run is claimed once the
+    /// median finished run would not end before it.
+    pub deadline_ms: Option<i64>,
 }
 
 impl WorkerConfig {
@@ -59,6 +65,7 @@ impl WorkerConfig {
             checkpoint_every_s: 120.0,
             binary,
             verbose: true,
+            deadline_ms: None,
         }
     }
 }
@@ -89,30 +96,26 @@ pub fn run_dir(runs_dir: &Path, campaign: &str, run_key: &str) -> PathBuf {
 /// Work until stopped (signal) or, with `exit_when_empty`, until nothing is
 /// left to do.
 pub async fn run_worker(store: &Store, config: &WorkerConfig) -> Result<WorkerSummary, StoreError> {
-    let identity = WorkerIdentity {
-        id: format!(
-            "{}-{}-{}",
-            hostname(),
-            std::process::id(),
-            &uuid::Uuid::new_v4().to_string()[..8]
-        ),
-        host: hostname(),
-        pid: std::process::id(),
-    };
+    let identity = identity();
     store.worker_heartbeat(&identity, config.jobs).await?;
     let mut sigterm = signal(SignalKind::terminate()).ok();
     let mut sigint = signal(SignalKind::interrupt()).ok();
+    let mut sigusr1 = signal(SignalKind::user_defined1()).ok();
     let mut active: Vec<Active> = Vec::new();
     let mut summary = WorkerSummary::default();
     let mut stopping = false;
+    let mut out_of_time = false;
     let heartbeat_every = Duration::from_millis((config.lease_ms / 4).max(100) as u64);
     let mut last_heartbeat = Instant::now();
     loop {
-        if !stopping {
-            fill(store, config, &identity, &mut active).await?;
+        if !stopping && !out_of_time {
+            out_of_time = !time_for_another_run(store, config).await?;
+            if !out_of_time {
+                fill(store, config, &identity, &mut active).await?;
+            }
         }
         if active.is_empty() {
-            if stopping {
+            if stopping || out_of_time {
                 break;
             }
             if config.exit_when_empty && !store.has_pending(config.campaign.as_deref()).await? {
@@ -123,6 +126,10 @@ pub async fn run_worker(store: &Store, config: &WorkerConfig) -> Result<WorkerSu
             _ = tokio::time::sleep(Duration::from_millis(200)) => {}
             _ = recv(&mut sigterm) => stopping = true,
             _ = recv(&mut sigint) => stopping = true,
+            _ = recv(&mut sigusr1) => {
+                eprintln!("time-limit warning (SIGUSR1): checkpointing the runs and handing them back");
+                stopping = true;
+            }
         }
         if stopping {
             for a in &active {
@@ -148,10 +155,56 @@ async fn recv(s: &mut Option<tokio::signal::unix::Signal>) {
     }
 }
 
+/// This worker: host (the Slurm node name under Slurm), pid, and the Slurm
+/// array task it is, from the environment Slurm gives a batch job.
+fn identity() -> WorkerIdentity {
+    let env = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
+    let host = env("SLURMD_NODENAME").unwrap_or_else(hostname);
+    let slurm_job = match (env("SLURM_ARRAY_JOB_ID"), env("SLURM_ARRAY_TASK_ID")) {
+        (Some(job), Some(task)) => Some(format!("{job}_{task}")),
+        _ => env("SLURM_JOB_ID"),
+    };
+    WorkerIdentity {
+        id: format!(
+            "{host}-{}-{}",
+            std::process::id(),
+            &uuid::Uuid::new_v4().to_string()[..8]
+        ),
+        host,
+        pid: std::process::id(),
+        slurm_job,
+    }
+}
+
 fn hostname() -> String {
     hostname::get()
         .map(|h| h.to_string_lossy().to_string())
         .unwrap_or_else(|_| "unknown-host".into())
+}
+
+/// Whether a run claimed now would end before the deadline, judged by the
+/// median wall time of the finished runs (unknown before the first one
+/// finishes: then it is tried). A run that does not fit after all is
+/// checkpointed at the time-limit warning and resumed by the next job.
+async fn time_for_another_run(store: &Store, config: &WorkerConfig) -> Result<bool, StoreError> {
+    let Some(deadline) = config.deadline_ms else {
+        return Ok(true);
+    };
+    let left_s = (deadline - super::store::now_ms()) as f64 / 1000.0;
+    let expected = store
+        .expected_run_seconds(config.campaign.as_deref())
+        .await?;
+    let fits = left_s > 0.0 && expected.is_none_or(|e| e < left_s);
+    if !fits {
+        eprintln!(
+            "not claiming more runs: {:.0} s left before the deadline{}",
+            left_s.max(0.0),
+            expected
+                .map(|e| format!(", a run takes about {e:.0} s"))
+                .unwrap_or_default()
+        );
+    }
+    Ok(fits)
 }
 
 /// Claim runs until `jobs` are active or none is claimable.

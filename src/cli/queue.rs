@@ -11,15 +11,16 @@ use serde_json::json;
 use super::usage;
 use crate::campaign::report::{ReportError, report_campaign_with_runs, terminal_summary};
 use crate::campaign::spec::load_campaign;
-use crate::campaign::store::{CampaignStatus, Store, StoreError};
+use crate::campaign::store::{CampaignStatus, DbLocation, Store, StoreError};
 use crate::campaign::worker::{WorkerConfig, run_worker};
 
 /// Database location shared by the queue commands.
 #[derive(Debug, Args, Clone)]
 pub struct DbArgs {
-    /// Campaign database (SQLite file).
+    /// Campaign database: a SQLite file, or a postgres://USER@HOST:PORT/DB
+    /// URL for a database shared by many machines.
     #[arg(long, env = "CAMPAIGN_DB", default_value = "campaign.db")]
-    pub db: PathBuf,
+    pub db: DbLocation,
 }
 
 /// Worker settings shared by `worker` and `submit`.
@@ -31,7 +32,8 @@ pub struct PoolArgs {
     /// Threads per run (default: the campaign's threads_per_run).
     #[arg(long)]
     pub threads_per_run: Option<usize>,
-    /// Where run directories go (default: runs/ beside the database).
+    /// Where run directories go (default: runs/ beside a SQLite database,
+    /// ./runs for PostgreSQL).
     #[arg(long)]
     pub runs_dir: Option<PathBuf>,
     /// Lease length [s]; a worker silent this long loses its runs.
@@ -85,6 +87,11 @@ pub struct WorkerArgs {
     /// Only work on this campaign.
     #[arg(long)]
     pub campaign: Option<String>,
+    /// Unix time [s] by which every run must have ended (the end of a batch
+    /// allocation): no run is claimed that the campaign's median finished
+    /// run says would not fit.
+    #[arg(long)]
+    pub deadline: Option<i64>,
     #[command(flatten)]
     pub pool: PoolArgs,
 }
@@ -119,7 +126,7 @@ pub struct RetryArgs {
     pub failed: bool,
 }
 
-fn runtime() -> Result<tokio::runtime::Runtime> {
+pub(super) fn runtime() -> Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -128,27 +135,19 @@ fn runtime() -> Result<tokio::runtime::Runtime> {
 }
 
 /// Store errors a user can act on exit with 2.
-fn store_error(e: StoreError) -> anyhow::Error {
+pub(super) fn store_error(e: StoreError) -> anyhow::Error {
     match e {
         StoreError::Sql { .. } | StoreError::Migrate { .. } => e.into(),
         other => usage(other),
     }
 }
 
-/// Run directories live in `runs/` beside the database by default.
-fn default_runs_dir(db: &Path) -> PathBuf {
-    db.parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."))
-        .join("runs")
-}
-
-fn worker_config(pool: &PoolArgs, db: &Path) -> Result<WorkerConfig> {
+fn worker_config(pool: &PoolArgs, db: &DbLocation) -> Result<WorkerConfig> {
     let binary = std::env::current_exe().context("cannot find the campaign binary")?;
     let runs_dir = pool
         .runs_dir
         .clone()
-        .unwrap_or_else(|| default_runs_dir(db));
+        .unwrap_or_else(|| db.default_runs_dir());
     for (name, v) in [
         ("--lease-seconds", pool.lease_seconds),
         ("--retry-backoff", pool.retry_backoff),
@@ -197,10 +196,7 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
         let summary = store.submit(&campaign, &name).await.map_err(store_error)?;
         eprintln!(
             "campaign '{}': {} runs added, {} already present (database {})",
-            summary.campaign,
-            summary.added,
-            summary.already_present,
-            args.db.db.display()
+            summary.campaign, summary.added, summary.already_present, args.db.db
         );
         if args.detach {
             store.close().await;
@@ -245,6 +241,7 @@ pub fn worker(args: WorkerArgs) -> Result<ExitCode> {
         let mut config = worker_config(&args.pool, &args.db.db)?;
         config.exit_when_empty = args.exit_when_empty;
         config.campaign = args.campaign.clone();
+        config.deadline_ms = args.deadline.map(|s| s.saturating_mul(1000));
         let summary = run_worker(&store, &config).await.map_err(store_error)?;
         eprintln!(
             "worker stopped: {} done, {} failed, {} interrupted, {} leases lost",
@@ -342,7 +339,7 @@ pub fn report(args: ReportArgs) -> Result<ExitCode> {
         if names.is_empty() {
             return Err(usage(format!(
                 "{} has no campaigns: submit one first",
-                args.db.db.display()
+                args.db.db
             )));
         }
         if args.out.is_some() && names.len() > 1 {
@@ -365,7 +362,7 @@ fn default_report_dir(name: &str) -> PathBuf {
 
 /// Write a campaign's report and print its summary.
 async fn write_report(store: &Store, name: &str, out: &Path) -> Result<()> {
-    let runs_dir = default_runs_dir(store.path());
+    let runs_dir = store.location().default_runs_dir();
     let report = report_campaign_with_runs(store, name, out, Some(&runs_dir))
         .await
         .map_err(|e| match e {
@@ -378,11 +375,11 @@ async fn write_report(store: &Store, name: &str, out: &Path) -> Result<()> {
 }
 
 /// Writing commands on a database that must already exist.
-async fn open_writable_existing(path: &Path) -> Result<Store> {
-    if !path.exists() {
-        return Err(store_error(StoreError::Missing(path.to_path_buf())));
+pub(super) async fn open_writable_existing(db: &DbLocation) -> Result<Store> {
+    if !db.may_exist() {
+        return Err(store_error(StoreError::Missing(db.clone())));
     }
-    Store::open_for_writing(path).await.map_err(store_error)
+    Store::open_for_writing(db).await.map_err(store_error)
 }
 
 /// Counts per campaign and domain, running runs with progress, failures.

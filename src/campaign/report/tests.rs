@@ -123,6 +123,8 @@ fn status(
         sim_time_s: None,
         eta_s: None,
         lease_owner: None,
+        host: None,
+        slurm_job: None,
         last_error: error.map(str::to_string),
     }
 }
@@ -638,12 +640,15 @@ async fn report_campaign_from_the_store() {
     std::fs::create_dir_all(&dir).unwrap();
     let text = "name = \"rep\"\nseeds = 2\nmax_attempts = 1\n[defaults]\nn = 16\n[[domain]]\ndomain = \"2d\"\nshape = \"cross\"\npsi = [0.96, 0.754, 0.585]\n";
     let campaign = parse_campaign(text, Path::new("rep.toml")).unwrap();
-    let store = Store::open_for_writing(&dir.join("c.db")).await.unwrap();
+    let store = Store::open_for_writing(&dir.join("c.db").as_path().into())
+        .await
+        .unwrap();
     store.submit(&campaign, "rep").await.unwrap();
     let worker = WorkerIdentity {
         id: "w".into(),
         host: "h".into(),
         pid: 1,
+        slurm_job: None,
     };
     let claimed = store.claim(&worker, 5, 60_000, Some("rep")).await.unwrap();
     for (i, c) in claimed.iter().enumerate() {

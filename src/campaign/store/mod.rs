@@ -1,28 +1,27 @@
-//! The campaign database (SQLite through sqlx). Every SQL statement of the
-//! project lives here; the decisions come from [`super::queue`].
+//! The campaign database: one store, two engines (SQLite embedded, or a
+//! shared PostgreSQL server for clusters) through sqlx's `Any` driver. Every
+//! SQL statement of the project lives here and in [`backend`]; the
+//! decisions come from [`super::queue`], shared by both engines.
 //!
-//! Practice: WAL journal, `synchronous = NORMAL`, `busy_timeout` 30 s and
-//! foreign keys, all set through the connect options so every pooled
-//! connection has them; every write transaction starts `BEGIN IMMEDIATE`;
-//! the claim is one `UPDATE … RETURNING` statement; heartbeats and
-//! completions filter on the lease token. Migrations run only in
-//! [`Store::open_for_writing`] (submit, cancel, retry), never in workers.
+//! Practice: every write transaction starts with [`Backend::begin_write`]
+//! (SQLite `BEGIN IMMEDIATE`); the claim is one `UPDATE … RETURNING`
+//! statement (on PostgreSQL over `FOR UPDATE SKIP LOCKED` rows); heartbeats
+//! and completions filter on the lease token. Migrations run only in
+//! [`Store::open_for_writing`] (submit, cancel, retry, slurm), never in
+//! workers; on PostgreSQL sqlx holds an advisory lock while migrating, so
+//! concurrent submissions cannot race them.
 
-use std::path::{Path, PathBuf};
-use std::time::Duration;
+pub mod backend;
 
 use serde::Serialize;
-use sqlx::sqlite::{
-    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
-};
-use sqlx::{Row, Sqlite, Transaction};
+use sqlx::any::AnyRow;
+use sqlx::{Any, AnyPool, Row, Transaction};
+
+pub use backend::{Backend, DbLocation};
 
 use super::queue::{Outcome, RunState, RunTicket, after_attempt};
 use super::spec::Campaign;
 use crate::run::spec::RunSpec;
-
-/// The embedded migrations.
-pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("migrations/sqlite");
 
 /// Why a store operation failed.
 #[derive(Debug, thiserror::Error)]
@@ -30,38 +29,46 @@ pub enum StoreError {
     #[error(
         "no campaign database at {0}: submit a campaign first (campaign submit FILE) or pass --db PATH"
     )]
-    Missing(PathBuf),
+    Missing(DbLocation),
     #[error(
-        "the database {path} has schema version {found}, newer than this build's {known}: use a newer campaign binary"
+        "the database {0} holds no campaign queue yet: submit a campaign first (campaign submit FILE --db {0})"
+    )]
+    Empty(DbLocation),
+    #[error(
+        "the database {db} has schema version {found}, newer than this build's {known}: use a newer campaign binary"
     )]
     NewerSchema {
-        path: PathBuf,
+        db: DbLocation,
         found: i64,
         known: i64,
     },
     #[error(
-        "the database {path} has schema version {found}, older than this build's {known}: run any writing command (campaign submit, cancel or retry) to upgrade it"
+        "the database {db} has schema version {found}, older than this build's {known}: run any writing command (campaign submit, cancel or retry) to upgrade it"
     )]
     OlderSchema {
-        path: PathBuf,
+        db: DbLocation,
         found: i64,
         known: i64,
     },
-    #[error("no campaign named '{name}' in {path}{}", known_names(.known))]
+    #[error("no campaign named '{name}' in {db}{}", known_names(.known))]
     UnknownCampaign {
         name: String,
-        path: PathBuf,
+        db: DbLocation,
         known: Vec<String>,
     },
     #[error(
         "campaign '{name}' already exists with a different specification (runs that were submitted are missing from the new file): submit it with --new-name NAME, or restore the original file"
     )]
     ChangedSpec { name: String },
-    #[error("cannot use the database {path}: {source}")]
-    Sql { path: PathBuf, source: sqlx::Error },
-    #[error("cannot migrate the database {path}: {source}")]
+    #[error(
+        "cannot connect to the database {db}: {source}: check that the server runs and that the URL's host, port, user and database are right (passwords go in ~/.pgpass)"
+    )]
+    Unreachable { db: DbLocation, source: sqlx::Error },
+    #[error("cannot use the database {db}: {source}")]
+    Sql { db: DbLocation, source: sqlx::Error },
+    #[error("cannot migrate the database {db}: {source}")]
     Migrate {
-        path: PathBuf,
+        db: DbLocation,
         source: sqlx::migrate::MigrateError,
     },
 }
@@ -108,8 +115,11 @@ pub struct RunProgress {
 #[derive(Debug, Clone)]
 pub struct WorkerIdentity {
     pub id: String,
+    /// Host name (the Slurm node under Slurm).
     pub host: String,
     pub pid: u32,
+    /// `JOBID_TASK` of the Slurm array task this worker is, if any.
+    pub slurm_job: Option<String>,
 }
 
 /// Result of a submission.
@@ -137,7 +147,23 @@ pub struct RunStatus {
     pub sim_time_s: Option<f64>,
     pub eta_s: Option<f64>,
     pub lease_owner: Option<String>,
+    /// Host of the run's latest attempt.
+    pub host: Option<String>,
+    /// Slurm array task (`JOBID_TASK`) of the run's latest attempt.
+    pub slurm_job: Option<String>,
     pub last_error: Option<String>,
+}
+
+/// A Slurm job array submitted for a campaign.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SlurmJob {
+    pub job_id: String,
+    pub workers: i64,
+    pub time_limit_s: i64,
+    pub partition: Option<String>,
+    pub account: Option<String>,
+    /// Unix ms.
+    pub submitted_at: i64,
 }
 
 /// A campaign as shown by `status` and `list`.
@@ -151,74 +177,78 @@ pub struct CampaignStatus {
     pub failed: usize,
     pub cancelled: usize,
     pub runs: Vec<RunStatus>,
+    pub slurm_jobs: Vec<SlurmJob>,
 }
 
 /// The campaign database.
 #[derive(Debug, Clone)]
 pub struct Store {
-    pool: SqlitePool,
-    path: PathBuf,
+    pool: AnyPool,
+    db: DbLocation,
 }
 
-impl Store {
-    fn options(path: &Path, create: bool) -> SqliteConnectOptions {
-        SqliteConnectOptions::new()
-            .filename(path)
-            .create_if_missing(create)
-            .journal_mode(SqliteJournalMode::Wal)
-            .synchronous(SqliteSynchronous::Normal)
-            .busy_timeout(Duration::from_secs(30))
-            .foreign_keys(true)
-    }
+type Tx = Transaction<'static, Any>;
 
-    async fn connect(path: &Path, create: bool) -> Result<Self, StoreError> {
-        let pool = SqlitePoolOptions::new()
-            .max_connections(4)
-            .connect_with(Self::options(path, create))
-            .await
-            .map_err(|source| StoreError::Sql {
-                path: path.to_path_buf(),
+impl Store {
+    async fn connect(db: &DbLocation, create: bool) -> Result<Self, StoreError> {
+        let pool = db.connect(create).await.map_err(|source| match db {
+            DbLocation::Postgres(_) => StoreError::Unreachable {
+                db: db.clone(),
                 source,
-            })?;
+            },
+            DbLocation::Sqlite(_) => StoreError::Sql {
+                db: db.clone(),
+                source,
+            },
+        })?;
         Ok(Store {
             pool,
-            path: path.to_path_buf(),
+            db: db.clone(),
         })
     }
 
-    /// Open (creating if needed) and bring the schema up to date. For the
-    /// commands that write: submit, cancel, retry.
-    pub async fn open_for_writing(path: &Path) -> Result<Self, StoreError> {
-        let store = Self::connect(path, true).await?;
+    fn backend(&self) -> Backend {
+        self.db.backend()
+    }
+
+    /// Open (creating a SQLite file if needed) and bring the schema up to
+    /// date. For the commands that write: submit, cancel, retry, slurm.
+    pub async fn open_for_writing(db: &DbLocation) -> Result<Self, StoreError> {
+        let store = Self::connect(db, true).await?;
         store.refuse_newer_schema().await?;
-        MIGRATOR
+        store
+            .backend()
+            .migrator()
             .run(&store.pool)
             .await
             .map_err(|source| StoreError::Migrate {
-                path: path.to_path_buf(),
+                db: db.clone(),
                 source,
             })?;
         Ok(store)
     }
 
     /// Open an existing database whose schema is current (workers, status).
-    pub async fn open_existing(path: &Path) -> Result<Self, StoreError> {
-        if !path.exists() {
-            return Err(StoreError::Missing(path.to_path_buf()));
+    pub async fn open_existing(db: &DbLocation) -> Result<Self, StoreError> {
+        if !db.may_exist() {
+            return Err(StoreError::Missing(db.clone()));
         }
-        let store = Self::connect(path, false).await?;
+        let store = Self::connect(db, false).await?;
         let found = store.schema_version().await?;
         let known = known_schema_version();
+        if found == 0 {
+            return Err(StoreError::Empty(db.clone()));
+        }
         if found > known {
             return Err(StoreError::NewerSchema {
-                path: path.to_path_buf(),
+                db: db.clone(),
                 found,
                 known,
             });
         }
         if found < known {
             return Err(StoreError::OlderSchema {
-                path: path.to_path_buf(),
+                db: db.clone(),
                 found,
                 known,
             });
@@ -231,7 +261,7 @@ impl Store {
         let known = known_schema_version();
         if found > known {
             return Err(StoreError::NewerSchema {
-                path: self.path.clone(),
+                db: self.db.clone(),
                 found,
                 known,
             });
@@ -239,19 +269,17 @@ impl Store {
         Ok(())
     }
 
-    /// Highest applied migration (0 for a new file).
+    /// Highest applied migration (0 for a new database).
     async fn schema_version(&self) -> Result<i64, StoreError> {
-        let exists: Option<String> = sqlx::query_scalar(
-            "SELECT name FROM sqlite_master WHERE type = 'table' AND name = '_sqlx_migrations'",
-        )
-        .fetch_optional(&self.pool)
-        .await
-        .map_err(|e| self.sql(e))?;
+        let exists: Option<String> = sqlx::query_scalar(self.backend().migrations_table_query())
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(|e| self.sql(e))?;
         if exists.is_none() {
             return Ok(0);
         }
         let v: Option<i64> =
-            sqlx::query_scalar("SELECT MAX(version) FROM _sqlx_migrations WHERE success = 1")
+            sqlx::query_scalar("SELECT MAX(version) FROM _sqlx_migrations WHERE success")
                 .fetch_one(&self.pool)
                 .await
                 .map_err(|e| self.sql(e))?;
@@ -260,19 +288,19 @@ impl Store {
 
     fn sql(&self, source: sqlx::Error) -> StoreError {
         StoreError::Sql {
-            path: self.path.clone(),
+            db: self.db.clone(),
             source,
         }
     }
 
-    /// Path of the database file.
-    pub fn path(&self) -> &Path {
-        &self.path
+    /// Where the database is.
+    pub fn location(&self) -> &DbLocation {
+        &self.db
     }
 
-    async fn begin(&self) -> Result<Transaction<'static, Sqlite>, StoreError> {
+    async fn begin(&self) -> Result<Tx, StoreError> {
         self.pool
-            .begin_with("BEGIN IMMEDIATE")
+            .begin_with(self.backend().begin_write())
             .await
             .map_err(|e| self.sql(e))
     }
@@ -287,36 +315,48 @@ impl Store {
         name: &str,
     ) -> Result<SubmitSummary, StoreError> {
         let mut tx = self.begin().await?;
+        if let Some(lock) = self.backend().serialize_submissions() {
+            sqlx::query(lock)
+                .execute(&mut *tx)
+                .await
+                .map_err(|e| self.sql(e))?;
+        }
         let now = now_ms();
-        let existing: Option<i64> = sqlx::query_scalar("SELECT id FROM campaigns WHERE name = ?")
+        let existing: Option<i64> = sqlx::query_scalar("SELECT id FROM campaigns WHERE name = $1")
             .bind(name)
             .fetch_optional(&mut *tx)
             .await
             .map_err(|e| self.sql(e))?;
         let id = match existing {
             Some(id) => {
-                let keys: Vec<String> = sqlx::query_scalar("SELECT run_key FROM runs WHERE campaign_id = ?")
-                    .bind(id)
-                    .fetch_all(&mut *tx)
-                    .await
-                    .map_err(|e| self.sql(e))?;
-                let planned: std::collections::HashSet<&str> = campaign.runs.iter().map(|r| r.key.as_str()).collect();
+                let keys: Vec<String> =
+                    sqlx::query_scalar("SELECT run_key FROM runs WHERE campaign_id = $1")
+                        .bind(id)
+                        .fetch_all(&mut *tx)
+                        .await
+                        .map_err(|e| self.sql(e))?;
+                let planned: std::collections::HashSet<&str> =
+                    campaign.runs.iter().map(|r| r.key.as_str()).collect();
                 if keys.iter().any(|k| !planned.contains(k.as_str())) {
-                    return Err(StoreError::ChangedSpec { name: name.to_string() });
+                    return Err(StoreError::ChangedSpec {
+                        name: name.to_string(),
+                    });
                 }
-                sqlx::query("UPDATE campaigns SET spec_toml = ?, spec_hash = ?, updated_at = ? WHERE id = ?")
-                    .bind(&campaign.source)
-                    .bind(&campaign.source_hash)
-                    .bind(now)
-                    .bind(id)
-                    .execute(&mut *tx)
-                    .await
-                    .map_err(|e| self.sql(e))?;
+                sqlx::query(
+                    "UPDATE campaigns SET spec_toml = $1, spec_hash = $2, updated_at = $3 WHERE id = $4",
+                )
+                .bind(&campaign.source)
+                .bind(&campaign.source_hash)
+                .bind(now)
+                .bind(id)
+                .execute(&mut *tx)
+                .await
+                .map_err(|e| self.sql(e))?;
                 id
             }
             None => sqlx::query_scalar(
                 "INSERT INTO campaigns (name, description, spec_toml, spec_hash, code_version, threads_per_run, created_at, updated_at)
-                 VALUES (?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8) RETURNING id",
             )
             .bind(name)
             .bind(&campaign.description)
@@ -335,7 +375,7 @@ impl Store {
             let spec = run.spec.resolved();
             let done = sqlx::query(
                 "INSERT INTO runs (campaign_id, run_key, spec_json, domain, shape, psi, seed, max_attempts, updated_at)
-                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT (campaign_id, run_key) DO NOTHING",
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) ON CONFLICT (campaign_id, run_key) DO NOTHING",
             )
             .bind(id)
             .bind(&run.key)
@@ -373,78 +413,91 @@ impl Store {
         let token = uuid::Uuid::new_v4().to_string();
         let mut tx = self.begin().await?;
         // The claimable condition mirrors queue::is_claimable.
-        let rows = sqlx::query(
-            "UPDATE runs SET state = 'running', attempts = attempts + 1, lease_owner = ?1,
-                    lease_token = ?2 || '-' || id, lease_expires_at = ?3 + ?4, started_at = ?3,
-                    phase = NULL, fraction = NULL, updated_at = ?3
+        let claim = format!(
+            "UPDATE runs SET state = 'running', attempts = attempts + 1, lease_owner = $1,
+                    lease_token = $2 || '-' || CAST(id AS TEXT), lease_expires_at = $3 + $4, started_at = $3,
+                    phase = NULL, fraction = NULL, updated_at = $3
              WHERE id IN (
                 SELECT r.id FROM runs r JOIN campaigns c ON c.id = r.campaign_id
-                WHERE ((r.state = 'queued' AND r.next_attempt_at <= ?3)
-                    OR (r.state = 'running' AND r.lease_expires_at < ?3))
-                  AND (?5 IS NULL OR c.name = ?5)
-                ORDER BY r.id LIMIT ?6)
+                WHERE ((r.state = 'queued' AND r.next_attempt_at <= $3)
+                    OR (r.state = 'running' AND r.lease_expires_at < $3))
+                  AND ($5 IS NULL OR c.name = $5)
+                ORDER BY r.id LIMIT $6{})
              RETURNING id, campaign_id, run_key, spec_json, lease_token, attempts, max_attempts",
-        )
-        .bind(&worker.id)
-        .bind(&token)
-        .bind(now)
-        .bind(lease_ms)
-        .bind(campaign)
-        .bind(limit as i64)
-        .fetch_all(&mut *tx)
-        .await
-        .map_err(|e| self.sql(e))?;
+            self.backend().skip_locked_runs()
+        );
+        let rows = sqlx::query(&claim)
+            .bind(&worker.id)
+            .bind(&token)
+            .bind(now)
+            .bind(lease_ms)
+            .bind(campaign)
+            .bind(limit as i64)
+            .fetch_all(&mut *tx)
+            .await
+            .map_err(|e| self.sql(e))?;
         let mut claimed = Vec::with_capacity(rows.len());
         for row in rows {
-            let id: i64 = row.get("id");
-            let campaign_id: i64 = row.get("campaign_id");
-            let lease_token: String = row.get("lease_token");
-            // An attempt whose worker vanished ends here.
-            sqlx::query(
-                "UPDATE attempts SET ended_at = ?, outcome = 'lease-expired', error = 'the worker stopped renewing its lease'
-                 WHERE run_id = ? AND ended_at IS NULL",
-            )
-            .bind(now)
-            .bind(id)
-            .execute(&mut *tx)
-            .await
-            .map_err(|e| self.sql(e))?;
-            let attempt: i64 = row.get("attempts");
-            sqlx::query(
-                "INSERT INTO attempts (run_id, number, worker_id, host, pid, lease_token, started_at) VALUES (?, ?, ?, ?, ?, ?, ?)",
-            )
-            .bind(id)
-            .bind(attempt)
-            .bind(&worker.id)
-            .bind(&worker.host)
-            .bind(worker.pid as i64)
-            .bind(&lease_token)
-            .bind(now)
-            .execute(&mut *tx)
-            .await
-            .map_err(|e| self.sql(e))?;
-            let (campaign, threads): (String, i64) =
-                sqlx::query_as("SELECT name, threads_per_run FROM campaigns WHERE id = ?")
-                    .bind(campaign_id)
-                    .fetch_one(&mut *tx)
-                    .await
-                    .map_err(|e| self.sql(e))?;
-            let spec_json: String = row.get("spec_json");
-            let spec: RunSpec = serde_json::from_str(&spec_json)
-                .map_err(|e| self.sql(sqlx::Error::Decode(Box::new(e))))?;
-            claimed.push(ClaimedRun {
-                id,
-                campaign,
-                run_key: row.get("run_key"),
-                spec,
-                lease_token,
-                attempt: attempt as u32,
-                max_attempts: row.get::<i64, _>("max_attempts") as u32,
-                threads_per_run: threads.max(1) as usize,
-            });
+            claimed.push(self.open_attempt(&mut tx, &row, worker, now).await?);
         }
         tx.commit().await.map_err(|e| self.sql(e))?;
         Ok(claimed)
+    }
+
+    /// Close the attempt of a vanished worker and open the claimer's.
+    async fn open_attempt(
+        &self,
+        tx: &mut Tx,
+        row: &AnyRow,
+        worker: &WorkerIdentity,
+        now: i64,
+    ) -> Result<ClaimedRun, StoreError> {
+        let id: i64 = row.get("id");
+        let campaign_id: i64 = row.get("campaign_id");
+        let lease_token: String = row.get("lease_token");
+        sqlx::query(
+            "UPDATE attempts SET ended_at = $1, outcome = 'lease-expired', error = 'the worker stopped renewing its lease'
+             WHERE run_id = $2 AND ended_at IS NULL",
+        )
+        .bind(now)
+        .bind(id)
+        .execute(&mut **tx)
+        .await
+        .map_err(|e| self.sql(e))?;
+        let attempt: i64 = row.get("attempts");
+        sqlx::query(
+            "INSERT INTO attempts (run_id, number, worker_id, host, pid, lease_token, started_at)
+             VALUES ($1, $2, $3, $4, $5, $6, $7)",
+        )
+        .bind(id)
+        .bind(attempt)
+        .bind(&worker.id)
+        .bind(&worker.host)
+        .bind(worker.pid as i64)
+        .bind(&lease_token)
+        .bind(now)
+        .execute(&mut **tx)
+        .await
+        .map_err(|e| self.sql(e))?;
+        let (campaign, threads): (String, i64) =
+            sqlx::query_as("SELECT name, threads_per_run FROM campaigns WHERE id = $1")
+                .bind(campaign_id)
+                .fetch_one(&mut **tx)
+                .await
+                .map_err(|e| self.sql(e))?;
+        let spec_json: String = row.get("spec_json");
+        let spec: RunSpec = serde_json::from_str(&spec_json)
+            .map_err(|e| self.sql(sqlx::Error::Decode(Box::new(e))))?;
+        Ok(ClaimedRun {
+            id,
+            campaign,
+            run_key: row.get("run_key"),
+            spec,
+            lease_token,
+            attempt: attempt as u32,
+            max_attempts: row.get::<i64, _>("max_attempts") as u32,
+            threads_per_run: threads.max(1) as usize,
+        })
     }
 
     /// Extend a lease and record progress. `false`: the lease is lost
@@ -459,9 +512,9 @@ impl Store {
         let now = now_ms();
         let mut tx = self.begin().await?;
         let done = sqlx::query(
-            "UPDATE runs SET lease_expires_at = ?, phase = COALESCE(?, phase), fraction = COALESCE(?, fraction),
-                    sim_time_s = COALESCE(?, sim_time_s), updated_at = ?
-             WHERE id = ? AND lease_token = ? AND state = 'running'",
+            "UPDATE runs SET lease_expires_at = $1, phase = COALESCE($2, phase), fraction = COALESCE($3, fraction),
+                    sim_time_s = COALESCE($4, sim_time_s), updated_at = $5
+             WHERE id = $6 AND lease_token = $7 AND state = 'running'",
         )
         .bind(now + lease_ms)
         .bind(&progress.phase)
@@ -490,22 +543,26 @@ impl Store {
     ) -> Result<bool, StoreError> {
         let now = now_ms();
         let mut tx = self.begin().await?;
-        let row = sqlx::query(
+        let leased = format!(
             "SELECT attempts, max_attempts, lease_expires_at, next_attempt_at FROM runs
-             WHERE id = ? AND lease_token = ? AND state = 'running'",
-        )
-        .bind(run_id)
-        .bind(token)
-        .fetch_optional(&mut *tx)
-        .await
-        .map_err(|e| self.sql(e))?;
+             WHERE id = $1 AND lease_token = $2 AND state = 'running'{}",
+            self.backend().lock_rows()
+        );
+        let row = sqlx::query(&leased)
+            .bind(run_id)
+            .bind(token)
+            .fetch_optional(&mut *tx)
+            .await
+            .map_err(|e| self.sql(e))?;
         let Some(row) = row else {
-            sqlx::query("UPDATE attempts SET ended_at = ?, outcome = 'lease-lost' WHERE lease_token = ? AND ended_at IS NULL")
-                .bind(now)
-                .bind(token)
-                .execute(&mut *tx)
-                .await
-                .map_err(|e| self.sql(e))?;
+            sqlx::query(
+                "UPDATE attempts SET ended_at = $1, outcome = 'lease-lost' WHERE lease_token = $2 AND ended_at IS NULL",
+            )
+            .bind(now)
+            .bind(token)
+            .execute(&mut *tx)
+            .await
+            .map_err(|e| self.sql(e))?;
             tx.commit().await.map_err(|e| self.sql(e))?;
             return Ok(false);
         };
@@ -522,7 +579,7 @@ impl Store {
             _ => None,
         };
         sqlx::query(
-            "UPDATE attempts SET ended_at = ?, outcome = ?, error = ? WHERE lease_token = ?",
+            "UPDATE attempts SET ended_at = $1, outcome = $2, error = $3 WHERE lease_token = $4",
         )
         .bind(now)
         .bind(outcome.name())
@@ -532,16 +589,16 @@ impl Store {
         .await
         .map_err(|e| self.sql(e))?;
         sqlx::query(
-            "UPDATE runs SET state = ?, attempts = ?, next_attempt_at = ?, last_error = COALESCE(?, last_error),
+            "UPDATE runs SET state = $1, attempts = $2, next_attempt_at = $3, last_error = COALESCE($4, last_error),
                     lease_owner = NULL, lease_token = NULL, lease_expires_at = NULL,
-                    phase = CASE WHEN ? = 'done' THEN 'done' ELSE phase END, updated_at = ?
-             WHERE id = ?",
+                    phase = CASE WHEN $1 = 'done' THEN 'done' ELSE phase END,
+                    fraction = CASE WHEN $1 = 'done' THEN 1.0 ELSE fraction END, updated_at = $5
+             WHERE id = $6",
         )
         .bind(t.state.name())
         .bind(t.attempts as i64)
         .bind(t.next_attempt_at)
         .bind(&t.last_error)
-        .bind(t.state.name())
         .bind(now)
         .bind(run_id)
         .execute(&mut *tx)
@@ -565,7 +622,8 @@ impl Store {
         let now = now_ms();
         let mut tx = self.begin().await?;
         sqlx::query(
-            "INSERT INTO workers (id, host, pid, jobs, started_at, last_heartbeat) VALUES (?, ?, ?, ?, ?, ?)
+            "INSERT INTO workers (id, host, pid, jobs, started_at, last_heartbeat, slurm_job)
+             VALUES ($1, $2, $3, $4, $5, $5, $6)
              ON CONFLICT (id) DO UPDATE SET last_heartbeat = excluded.last_heartbeat",
         )
         .bind(&w.id)
@@ -573,7 +631,7 @@ impl Store {
         .bind(w.pid as i64)
         .bind(jobs as i64)
         .bind(now)
-        .bind(now)
+        .bind(&w.slurm_job)
         .execute(&mut *tx)
         .await
         .map_err(|e| self.sql(e))?;
@@ -583,7 +641,7 @@ impl Store {
     /// Mark a worker stopped.
     pub async fn worker_stopped(&self, w: &WorkerIdentity) -> Result<(), StoreError> {
         let mut tx = self.begin().await?;
-        sqlx::query("UPDATE workers SET stopped_at = ? WHERE id = ?")
+        sqlx::query("UPDATE workers SET stopped_at = $1 WHERE id = $2")
             .bind(now_ms())
             .bind(&w.id)
             .execute(&mut *tx)
@@ -596,13 +654,41 @@ impl Store {
     pub async fn has_pending(&self, campaign: Option<&str>) -> Result<bool, StoreError> {
         let n: i64 = sqlx::query_scalar(
             "SELECT COUNT(*) FROM runs r JOIN campaigns c ON c.id = r.campaign_id
-             WHERE r.state IN ('queued', 'running') AND (?1 IS NULL OR c.name = ?1)",
+             WHERE r.state IN ('queued', 'running') AND ($1 IS NULL OR c.name = $1)",
         )
         .bind(campaign)
         .fetch_one(&self.pool)
         .await
         .map_err(|e| self.sql(e))?;
         Ok(n > 0)
+    }
+
+    /// Median wall time [s] of the finished runs (of the campaign, if
+    /// given), or `None` before the first one finishes: what a worker
+    /// expects its next run to take.
+    pub async fn expected_run_seconds(
+        &self,
+        campaign: Option<&str>,
+    ) -> Result<Option<f64>, StoreError> {
+        let mut times: Vec<f64> = sqlx::query_scalar(
+            "SELECT s.wall_time_s FROM results s JOIN runs r ON r.id = s.run_id
+             JOIN campaigns c ON c.id = r.campaign_id
+             WHERE s.wall_time_s IS NOT NULL AND ($1 IS NULL OR c.name = $1)",
+        )
+        .bind(campaign)
+        .fetch_all(&self.pool)
+        .await
+        .map_err(|e| self.sql(e))?;
+        if times.is_empty() {
+            return Ok(None);
+        }
+        times.sort_by(f64::total_cmp);
+        let m = times.len() / 2;
+        Ok(Some(if times.len() % 2 == 1 {
+            times[m]
+        } else {
+            0.5 * (times[m - 1] + times[m])
+        }))
     }
 
     /// Names of all campaigns.
@@ -614,7 +700,7 @@ impl Store {
     }
 
     async fn campaign_id(&self, name: &str) -> Result<i64, StoreError> {
-        let id: Option<i64> = sqlx::query_scalar("SELECT id FROM campaigns WHERE name = ?")
+        let id: Option<i64> = sqlx::query_scalar("SELECT id FROM campaigns WHERE name = $1")
             .bind(name)
             .fetch_optional(&self.pool)
             .await
@@ -623,10 +709,21 @@ impl Store {
             Some(id) => Ok(id),
             None => Err(StoreError::UnknownCampaign {
                 name: name.to_string(),
-                path: self.path.clone(),
+                db: self.db.clone(),
                 known: self.campaign_names().await?,
             }),
         }
+    }
+
+    /// The campaign's threads per run.
+    pub async fn threads_per_run(&self, name: &str) -> Result<usize, StoreError> {
+        let id = self.campaign_id(name).await?;
+        let t: i64 = sqlx::query_scalar("SELECT threads_per_run FROM campaigns WHERE id = $1")
+            .bind(id)
+            .fetch_one(&self.pool)
+            .await
+            .map_err(|e| self.sql(e))?;
+        Ok(t.max(1) as usize)
     }
 
     /// Status of one campaign or of all.
@@ -641,10 +738,15 @@ impl Store {
         let now = now_ms();
         let mut out = Vec::new();
         for name in names {
+            // Host and Slurm task come from the run's latest attempt.
             let rows = sqlx::query(
                 "SELECT r.id, r.run_key, r.domain, r.shape, r.psi, r.seed, r.state, r.attempts, r.max_attempts,
-                        r.phase, r.fraction, r.sim_time_s, r.started_at, r.lease_owner, r.last_error
-                 FROM runs r JOIN campaigns c ON c.id = r.campaign_id WHERE c.name = ? ORDER BY r.id",
+                        r.phase, r.fraction, r.sim_time_s, r.started_at, r.lease_owner, r.last_error,
+                        a.host, w.slurm_job
+                 FROM runs r JOIN campaigns c ON c.id = r.campaign_id
+                 LEFT JOIN attempts a ON a.id = (SELECT MAX(b.id) FROM attempts b WHERE b.run_id = r.id)
+                 LEFT JOIN workers w ON w.id = a.worker_id
+                 WHERE c.name = $1 ORDER BY r.id",
             )
             .bind(&name)
             .fetch_all(&self.pool)
@@ -652,6 +754,7 @@ impl Store {
             .map_err(|e| self.sql(e))?;
             let runs: Vec<RunStatus> = rows.iter().map(|r| run_status(r, now)).collect();
             let count = |s: RunState| runs.iter().filter(|r| r.state == s.name()).count();
+            let slurm_jobs = self.slurm_jobs(&name).await?;
             out.push(CampaignStatus {
                 total: runs.len(),
                 queued: count(RunState::Queued),
@@ -661,9 +764,60 @@ impl Store {
                 cancelled: count(RunState::Cancelled),
                 name,
                 runs,
+                slurm_jobs,
             });
         }
         Ok(out)
+    }
+
+    /// Record a submitted Slurm job array.
+    pub async fn record_slurm_job(
+        &self,
+        campaign: &str,
+        job: &SlurmJob,
+        script: &str,
+    ) -> Result<(), StoreError> {
+        let id = self.campaign_id(campaign).await?;
+        let mut tx = self.begin().await?;
+        sqlx::query(
+            "INSERT INTO slurm_jobs (campaign_id, job_id, workers, time_limit_s, partition, account, script, submitted_at)
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8)",
+        )
+        .bind(id)
+        .bind(&job.job_id)
+        .bind(job.workers)
+        .bind(job.time_limit_s)
+        .bind(&job.partition)
+        .bind(&job.account)
+        .bind(script)
+        .bind(job.submitted_at)
+        .execute(&mut *tx)
+        .await
+        .map_err(|e| self.sql(e))?;
+        tx.commit().await.map_err(|e| self.sql(e))
+    }
+
+    /// The Slurm job arrays submitted for a campaign, oldest first.
+    pub async fn slurm_jobs(&self, campaign: &str) -> Result<Vec<SlurmJob>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT j.job_id, j.workers, j.time_limit_s, j.partition, j.account, j.submitted_at
+             FROM slurm_jobs j JOIN campaigns c ON c.id = j.campaign_id WHERE c.name = $1 ORDER BY j.id",
+        )
+        .bind(campaign)
+        .fetch_all(&self.pool)
+        .await
+        .map_err(|e| self.sql(e))?;
+        Ok(rows
+            .iter()
+            .map(|r| SlurmJob {
+                job_id: r.get("job_id"),
+                workers: r.get("workers"),
+                time_limit_s: r.get("time_limit_s"),
+                partition: r.get("partition"),
+                account: r.get("account"),
+                submitted_at: r.get("submitted_at"),
+            })
+            .collect())
     }
 
     /// Cancel the campaign's queued and running runs (workers notice at
@@ -672,8 +826,8 @@ impl Store {
         let id = self.campaign_id(name).await?;
         let mut tx = self.begin().await?;
         let done = sqlx::query(
-            "UPDATE runs SET state = 'cancelled', lease_token = NULL, lease_owner = NULL, lease_expires_at = NULL, updated_at = ?
-             WHERE campaign_id = ? AND state IN ('queued', 'running')",
+            "UPDATE runs SET state = 'cancelled', lease_token = NULL, lease_owner = NULL, lease_expires_at = NULL, updated_at = $1
+             WHERE campaign_id = $2 AND state IN ('queued', 'running')",
         )
         .bind(now_ms())
         .bind(id)
@@ -690,8 +844,8 @@ impl Store {
         let id = self.campaign_id(name).await?;
         let mut tx = self.begin().await?;
         let done = sqlx::query(
-            "UPDATE runs SET state = 'queued', attempts = 0, next_attempt_at = 0, updated_at = ?
-             WHERE campaign_id = ? AND (state = 'failed' OR (? = 0 AND state = 'cancelled'))",
+            "UPDATE runs SET state = 'queued', attempts = 0, next_attempt_at = 0, updated_at = $1
+             WHERE campaign_id = $2 AND (state = 'failed' OR ($3 = 0 AND state = 'cancelled'))",
         )
         .bind(now_ms())
         .bind(id)
@@ -710,7 +864,8 @@ impl Store {
     ) -> Result<Vec<(String, serde_json::Value)>, StoreError> {
         let id = self.campaign_id(name).await?;
         let rows: Vec<(String, String)> = sqlx::query_as(
-            "SELECT r.run_key, s.result_json FROM results s JOIN runs r ON r.id = s.run_id WHERE r.campaign_id = ? ORDER BY r.id",
+            "SELECT r.run_key, s.result_json FROM results s JOIN runs r ON r.id = s.run_id
+             WHERE r.campaign_id = $1 ORDER BY r.id",
         )
         .bind(id)
         .fetch_all(&self.pool)
@@ -722,18 +877,23 @@ impl Store {
             .collect())
     }
 
-    /// Close the pool (flushes the WAL on the last connection).
+    /// Close the pool (flushes SQLite's WAL on the last connection).
     pub async fn close(&self) {
         self.pool.close().await;
     }
 }
 
-/// Highest migration this build knows.
+/// Highest migration this build knows (the same for both engines).
 pub fn known_schema_version() -> i64 {
-    MIGRATOR.iter().map(|m| m.version).max().unwrap_or(0)
+    Backend::Sqlite
+        .migrator()
+        .iter()
+        .map(|m| m.version)
+        .max()
+        .unwrap_or(0)
 }
 
-fn run_status(r: &sqlx::sqlite::SqliteRow, now: i64) -> RunStatus {
+fn run_status(r: &AnyRow, now: i64) -> RunStatus {
     let fraction: Option<f64> = r.get("fraction");
     let started: Option<i64> = r.get("started_at");
     let state: String = r.get("state");
@@ -758,12 +918,15 @@ fn run_status(r: &sqlx::sqlite::SqliteRow, now: i64) -> RunStatus {
         sim_time_s: r.get("sim_time_s"),
         eta_s,
         lease_owner: r.get("lease_owner"),
+        host: r.get("host"),
+        slurm_job: r.get("slurm_job"),
         last_error: r.get("last_error"),
     }
 }
 
+/// Store a run's result (replacing an earlier one of the same run).
 async fn insert_result(
-    tx: &mut Transaction<'static, Sqlite>,
+    tx: &mut Tx,
     run_id: i64,
     r: &serde_json::Value,
     now: i64,
@@ -774,11 +937,15 @@ async fn insert_result(
             .and_then(|v| v.get(i))
             .and_then(|v| v.as_f64())
     };
+    sqlx::query("DELETE FROM results WHERE run_id = $1")
+        .bind(run_id)
+        .execute(&mut **tx)
+        .await?;
     sqlx::query(
-        "INSERT OR REPLACE INTO results (run_id, n_particles, steps, packing_fraction, coordination_number, k, k_ci_low,
+        "INSERT INTO results (run_id, n_particles, steps, packing_fraction, coordination_number, k, k_ci_low,
             k_ci_high, k_mle, shape_type, top_wall_force_n, bottom_wall_force_n, side_wall_force_n, height_over_width,
             max_overlap_over_d, final_state_hash, wall_time_s, sim_time_s, particle_steps_per_s, result_json, created_at)
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, $21)",
     )
     .bind(run_id)
     .bind(r.get("n_particles").and_then(|v| v.as_i64()).unwrap_or(0))

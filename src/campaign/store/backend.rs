@@ -1,0 +1,288 @@
+//! The two database engines behind [`super::Store`] and what differs between
+//! them: where the database is, how to connect, its migrations, how a write
+//! transaction starts, row locks and catalogue queries. Every other
+//! statement is shared SQL with `$N` placeholders, which both SQLite and
+//! PostgreSQL accept.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::time::Duration;
+
+use sqlx::AnyPool;
+use sqlx::any::{AnyConnectOptions, AnyPoolOptions};
+use sqlx::migrate::Migrator;
+use sqlx::sqlite::SqliteConnectOptions;
+use sqlx::{ConnectOptions, Executor};
+
+/// Migrations of the embedded SQLite database.
+pub static SQLITE_MIGRATOR: Migrator = sqlx::migrate!("migrations/sqlite");
+/// Migrations of a shared PostgreSQL database (same schema versions).
+pub static POSTGRES_MIGRATOR: Migrator = sqlx::migrate!("migrations/postgres");
+
+/// A database engine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    Sqlite,
+    Postgres,
+}
+
+impl Backend {
+    /// This engine's migrations.
+    pub fn migrator(self) -> &'static Migrator {
+        match self {
+            Backend::Sqlite => &SQLITE_MIGRATOR,
+            Backend::Postgres => &POSTGRES_MIGRATOR,
+        }
+    }
+
+    /// Statement that opens a write transaction. SQLite takes the write
+    /// lock at once (`IMMEDIATE`), so two writers never deadlock upgrading
+    /// read locks; PostgreSQL locks rows as it goes.
+    pub fn begin_write(self) -> &'static str {
+        match self {
+            Backend::Sqlite => "BEGIN IMMEDIATE",
+            Backend::Postgres => "BEGIN",
+        }
+    }
+
+    /// Suffix of the claim's inner `SELECT … FROM runs r …`: on PostgreSQL
+    /// concurrent claimers skip the rows another transaction is claiming
+    /// instead of queueing behind it; SQLite has one writer at a time.
+    pub fn skip_locked_runs(self) -> &'static str {
+        match self {
+            Backend::Sqlite => "",
+            Backend::Postgres => " FOR UPDATE OF r SKIP LOCKED",
+        }
+    }
+
+    /// Suffix of a `SELECT` whose rows the transaction will update.
+    pub fn lock_rows(self) -> &'static str {
+        match self {
+            Backend::Sqlite => "",
+            Backend::Postgres => " FOR UPDATE",
+        }
+    }
+
+    /// Statement that serialises submissions (a transaction-scoped advisory
+    /// lock on PostgreSQL; SQLite's `BEGIN IMMEDIATE` already does).
+    pub fn serialize_submissions(self) -> Option<&'static str> {
+        match self {
+            Backend::Sqlite => None,
+            Backend::Postgres => Some("SELECT pg_advisory_xact_lock(7305729184500341) IS NULL"),
+        }
+    }
+
+    /// Query with one text column, non-empty when sqlx's migration table
+    /// exists.
+    pub fn migrations_table_query(self) -> &'static str {
+        match self {
+            Backend::Sqlite => {
+                "SELECT name FROM sqlite_master WHERE type = 'table' AND name = '_sqlx_migrations'"
+            }
+            Backend::Postgres => {
+                "SELECT CAST(table_name AS TEXT) FROM information_schema.tables
+                 WHERE table_schema = current_schema() AND table_name = '_sqlx_migrations'"
+            }
+        }
+    }
+}
+
+/// Where the campaign database is, from `--db` / `CAMPAIGN_DB`: a
+/// `postgres://` (or `postgresql://`) URL, or else a SQLite file (a path, or
+/// a `sqlite:` URL).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DbLocation {
+    Sqlite(PathBuf),
+    Postgres(String),
+}
+
+impl FromStr for DbLocation {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s.is_empty() {
+            return Err(
+                "the database location is empty: pass a SQLite file or a postgres:// URL".into(),
+            );
+        }
+        if s.starts_with("postgres://") || s.starts_with("postgresql://") {
+            url::Url::parse(s).map_err(|e| {
+                format!("'{}' is not a valid PostgreSQL URL ({e}): write postgres://USER@HOST:PORT/DATABASE", redact(s))
+            })?;
+            return Ok(DbLocation::Postgres(s.to_string()));
+        }
+        if let Some(rest) = s
+            .strip_prefix("sqlite://")
+            .or_else(|| s.strip_prefix("sqlite:"))
+        {
+            return Ok(DbLocation::Sqlite(PathBuf::from(rest)));
+        }
+        if s.contains("://") {
+            return Err(format!(
+                "unsupported database URL '{}': use a SQLite file path or a postgres:// URL",
+                redact(s)
+            ));
+        }
+        Ok(DbLocation::Sqlite(PathBuf::from(s)))
+    }
+}
+
+impl From<&Path> for DbLocation {
+    fn from(p: &Path) -> Self {
+        DbLocation::Sqlite(p.to_path_buf())
+    }
+}
+
+/// Shown in messages: the path, or the URL without its password.
+impl fmt::Display for DbLocation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DbLocation::Sqlite(p) => write!(f, "{}", p.display()),
+            DbLocation::Postgres(u) => write!(f, "{}", redact(u)),
+        }
+    }
+}
+
+/// A URL with its password replaced by `***`.
+pub fn redact(url: &str) -> String {
+    match url::Url::parse(url) {
+        Ok(mut u) if u.password().is_some() => {
+            let _ = u.set_password(Some("***"));
+            u.to_string()
+        }
+        Ok(u) => u.to_string(),
+        Err(_) => url.split('@').next_back().unwrap_or("").to_string(),
+    }
+}
+
+impl DbLocation {
+    pub fn backend(&self) -> Backend {
+        match self {
+            DbLocation::Sqlite(_) => Backend::Sqlite,
+            DbLocation::Postgres(_) => Backend::Postgres,
+        }
+    }
+
+    /// Whether there may be a database to open: a SQLite file must exist;
+    /// a server is asked when connecting.
+    pub fn may_exist(&self) -> bool {
+        match self {
+            DbLocation::Sqlite(p) => p.exists(),
+            DbLocation::Postgres(_) => true,
+        }
+    }
+
+    /// Default folder of the run directories: `runs/` beside a SQLite
+    /// file, `./runs` for a server.
+    pub fn default_runs_dir(&self) -> PathBuf {
+        match self {
+            DbLocation::Sqlite(p) => p
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new("."))
+                .join("runs"),
+            DbLocation::Postgres(_) => PathBuf::from("runs"),
+        }
+    }
+
+    /// The location as other processes (cluster jobs) should be given it:
+    /// an absolute SQLite path, or the URL without its password (which
+    /// belongs in `~/.pgpass`, not in job scripts).
+    pub fn for_jobs(&self) -> String {
+        match self {
+            DbLocation::Sqlite(p) => std::path::absolute(p)
+                .unwrap_or_else(|_| p.clone())
+                .display()
+                .to_string(),
+            DbLocation::Postgres(u) => match url::Url::parse(u) {
+                Ok(mut url) => {
+                    let _ = url.set_password(None);
+                    url.to_string()
+                }
+                Err(_) => u.clone(),
+            },
+        }
+    }
+
+    /// Whether the URL carries a password.
+    pub fn has_password(&self) -> bool {
+        match self {
+            DbLocation::Sqlite(_) => false,
+            DbLocation::Postgres(u) => url::Url::parse(u).is_ok_and(|u| u.password().is_some()),
+        }
+    }
+
+    /// Connect a pool. SQLite: WAL journal, `synchronous = NORMAL`, 30 s
+    /// busy timeout, foreign keys, on every pooled connection; the file is
+    /// created only if `create`.
+    pub async fn connect(&self, create: bool) -> Result<AnyPool, sqlx::Error> {
+        sqlx::any::install_default_drivers();
+        match self {
+            DbLocation::Sqlite(path) => {
+                let url = SqliteConnectOptions::new()
+                    .filename(path)
+                    .create_if_missing(create)
+                    .to_url_lossy();
+                AnyPoolOptions::new()
+                    .max_connections(4)
+                    .after_connect(|conn, _| {
+                        Box::pin(async move {
+                            conn.execute(
+                                "PRAGMA journal_mode = WAL; PRAGMA synchronous = NORMAL;
+                                 PRAGMA busy_timeout = 30000; PRAGMA foreign_keys = ON;",
+                            )
+                            .await?;
+                            Ok(())
+                        })
+                    })
+                    .connect_with(AnyConnectOptions::from_url(&url)?)
+                    .await
+            }
+            DbLocation::Postgres(url) => {
+                AnyPoolOptions::new()
+                    .max_connections(4)
+                    .acquire_timeout(Duration::from_secs(10))
+                    .connect(url)
+                    .await
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn locations_parse_by_scheme() {
+        assert_eq!(
+            "runs/c.db".parse::<DbLocation>().unwrap(),
+            DbLocation::Sqlite("runs/c.db".into())
+        );
+        assert_eq!(
+            "sqlite:///tmp/c.db".parse::<DbLocation>().unwrap(),
+            DbLocation::Sqlite("/tmp/c.db".into())
+        );
+        let pg: DbLocation = "postgres://u:secret@db.example:5433/sweep".parse().unwrap();
+        assert_eq!(pg.backend(), Backend::Postgres);
+        assert!(pg.has_password());
+        assert!(!pg.to_string().contains("secret"), "{pg}");
+        assert!(!pg.for_jobs().contains("secret"), "{}", pg.for_jobs());
+        assert!(
+            pg.for_jobs()
+                .starts_with("postgres://u@db.example:5433/sweep")
+        );
+        let err = "mysql://h/db".parse::<DbLocation>().unwrap_err();
+        assert!(err.contains("postgres://"), "{err}");
+        assert!("".parse::<DbLocation>().is_err());
+    }
+
+    #[test]
+    fn sqlite_runs_dir_is_beside_the_file() {
+        let db: DbLocation = "/data/sweep/c.db".parse().unwrap();
+        assert_eq!(db.default_runs_dir(), PathBuf::from("/data/sweep/runs"));
+        let db: DbLocation = "c.db".parse().unwrap();
+        assert_eq!(db.default_runs_dir(), PathBuf::from("./runs"));
+    }
+}

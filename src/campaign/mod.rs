@@ -1,7 +1,9 @@
-//! The campaign layer: campaign files, the job queue and its store, workers.
+//! The campaign layer: campaign files, the job queue and its store, workers,
+//! Slurm job arrays of workers.
 
 pub mod queue;
 pub mod report;
+pub mod slurm;
 pub mod spec;
 pub mod store;
 pub mod worker;

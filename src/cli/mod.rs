@@ -2,6 +2,7 @@
 //! fix (bad input) exit with code 2, failures of a run with code 1.
 
 mod queue;
+mod slurm;
 
 use std::process::ExitCode;
 
@@ -52,6 +53,8 @@ enum Command {
     List(queue::DbArgs),
     /// k(Ψ) per domain with fits, Ψ_crit, figures and tables of a campaign.
     Report(queue::ReportArgs),
+    /// Submit a Slurm job array of workers for a campaign.
+    Slurm(slurm::SlurmArgs),
 }
 
 #[derive(Debug, Args)]
@@ -233,6 +236,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Retry(args) => queue::retry(args),
         Command::List(args) => queue::list(args),
         Command::Report(args) => queue::report(args),
+        Command::Slurm(args) => slurm::slurm(args),
     }
 }
 

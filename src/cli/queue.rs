@@ -259,10 +259,11 @@ pub fn status(args: StatusArgs) -> Result<ExitCode> {
             .await
             .map_err(store_error)?;
         loop {
-            let status = store
+            let mut status = store
                 .status(args.name.as_deref())
                 .await
                 .map_err(store_error)?;
+            ask_squeue(&mut status);
             if args.json {
                 println!("{}", json!({ "campaigns": status }));
             } else {
@@ -382,13 +383,53 @@ pub(super) async fn open_writable_existing(db: &DbLocation) -> Result<Store> {
     Store::open_for_writing(db).await.map_err(store_error)
 }
 
-/// Counts per campaign and domain, running runs with progress, failures.
+/// ` on HOST (slurm JOB_TASK)` of a running run.
+fn place(r: &crate::campaign::store::RunStatus) -> String {
+    match (&r.host, &r.slurm_job) {
+        (Some(h), Some(j)) => format!(" on {h} (slurm {j})"),
+        (Some(h), None) => format!(" on {h}"),
+        _ => r
+            .lease_owner
+            .as_deref()
+            .map(|o| format!(" on {o}"))
+            .unwrap_or_default(),
+    }
+}
+
+/// The state of each recorded Slurm job array, where squeue answers.
+fn ask_squeue(status: &mut [CampaignStatus]) {
+    for job in status.iter_mut().flat_map(|c| c.slurm_jobs.iter_mut()) {
+        job.tasks = crate::campaign::slurm::array_states(&job.job_id);
+    }
+}
+
+/// Counts per campaign and domain, Slurm jobs, running runs with progress
+/// and place, failures.
 pub fn print_status(status: &[CampaignStatus]) {
     for c in status {
         println!(
             "{}: {} runs — {} done, {} running, {} queued, {} failed, {} cancelled",
             c.name, c.total, c.done, c.running, c.queued, c.failed, c.cancelled
         );
+        for j in &c.slurm_jobs {
+            let tasks = match &j.tasks {
+                None => String::new(),
+                Some(t) if t.is_empty() => ": no longer in the queue".into(),
+                Some(t) => format!(
+                    ": {}",
+                    t.iter()
+                        .map(|(s, n)| format!("{n} {s}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            };
+            println!(
+                "  slurm job {} ({} workers, time limit {}){tasks}",
+                j.job_id,
+                j.workers,
+                crate::campaign::slurm::format_time_limit(j.time_limit_s.max(0) as u64)
+            );
+        }
         let mut domains: Vec<&str> = c.runs.iter().map(|r| r.domain.as_str()).collect();
         domains.dedup();
         let mut seen = std::collections::BTreeSet::new();
@@ -420,10 +461,7 @@ pub fn print_status(status: &[CampaignStatus]) {
                 r.eta_s
                     .map(|e| format!(", ETA {e:.0} s"))
                     .unwrap_or_default(),
-                r.lease_owner
-                    .as_deref()
-                    .map(|o| format!(" on {o}"))
-                    .unwrap_or_default()
+                place(r)
             );
         }
         for r in c.runs.iter().filter(|r| r.state == "failed") {

@@ -164,6 +164,10 @@ pub struct SlurmJob {
     pub account: Option<String>,
     /// Unix ms.
     pub submitted_at: i64,
+    /// Array tasks per Slurm state from `squeue` (empty: the job has left
+    /// the queue); absent where squeue was not asked or cannot run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tasks: Option<std::collections::BTreeMap<String, usize>>,
 }
 
 /// A campaign as shown by `status` and `list`.
@@ -816,6 +820,7 @@ impl Store {
                 partition: r.get("partition"),
                 account: r.get("account"),
                 submitted_at: r.get("submitted_at"),
+                tasks: None,
             })
             .collect())
     }

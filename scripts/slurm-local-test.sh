@@ -140,7 +140,7 @@ seeds = 1
 max_attempts = 2
 threads_per_run = 2
 [defaults]
-n = 950
+n = 450
 settle = "paper"
 [[domain]]
 domain = "3d"
@@ -148,7 +148,7 @@ psi = [0.702]
 TOML
 "$bin" submit --detach "$work/long.toml" --db "$db"
 start=$(date +%s)
-for round in 1 2 3 4 5 6; do
+for round in $(seq 12); do
   job=$("$bin" slurm long --db "$db" --workers 1 --time 00:02:00 --checkpoint-dir "$work/runs")
   echo "round $round: Slurm job $job"
   while squeue -h -j "$job" 2>/dev/null | grep -q .; do sleep 5; done

@@ -23,6 +23,7 @@ on_both_backends!(
     smoke_campaign_end_to_end,
     database_of_a_newer_schema_is_refused_untouched,
     worker_stops_claiming_when_a_run_would_outlast_its_deadline,
+    concurrent_first_submissions_migrate_once_and_queue_once,
 );
 
 fn campaign_bin() -> PathBuf {
@@ -468,5 +469,42 @@ fn worker_stops_claiming_when_a_run_would_outlast_its_deadline(db: &TestDb, dir:
     assert_eq!(
         db.count("SELECT COUNT(*) FROM runs WHERE state = 'queued'"),
         queued_before
+    );
+}
+
+/// Six submissions of one campaign at once on a new database: the schema
+/// is created once (PostgreSQL: under sqlx's advisory lock), the runs are
+/// queued once, every submission succeeds.
+fn concurrent_first_submissions_migrate_once_and_queue_once(db: &TestDb, dir: &Path) {
+    let file = tiny_campaign(dir, "race", 5, "");
+    let submits: Vec<Child> = (0..6)
+        .map(|_| {
+            Process::new(campaign_bin())
+                .args(["submit", "--detach"])
+                .arg(&file)
+                .env("CAMPAIGN_DB", db.arg())
+                .current_dir(dir)
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let mut added = 0;
+    for s in submits {
+        let out = s.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(out.status.success(), "{err}");
+        if err.contains("5 runs added") {
+            added += 1;
+        } else {
+            assert!(err.contains("0 runs added, 5 already present"), "{err}");
+        }
+    }
+    assert_eq!(added, 1);
+    assert_eq!(db.count("SELECT COUNT(*) FROM runs"), 5);
+    assert_eq!(db.count("SELECT COUNT(*) FROM campaigns"), 1);
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM _sqlx_migrations"),
+        db.count("SELECT MAX(version) FROM _sqlx_migrations")
     );
 }

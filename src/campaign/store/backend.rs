@@ -229,8 +229,8 @@ impl DbLocation {
                     .after_connect(|conn, _| {
                         Box::pin(async move {
                             conn.execute(
-                                "PRAGMA journal_mode = WAL; PRAGMA synchronous = NORMAL;
-                                 PRAGMA busy_timeout = 30000; PRAGMA foreign_keys = ON;",
+                                "PRAGMA busy_timeout = 30000; PRAGMA journal_mode = WAL;
+                                 PRAGMA synchronous = NORMAL; PRAGMA foreign_keys = ON;",
                             )
                             .await?;
                             Ok(())

@@ -220,16 +220,32 @@ impl Store {
     pub async fn open_for_writing(db: &DbLocation) -> Result<Self, StoreError> {
         let store = Self::connect(db, true).await?;
         store.refuse_newer_schema().await?;
-        store
-            .backend()
-            .migrator()
-            .run(&store.pool)
-            .await
-            .map_err(|source| StoreError::Migrate {
-                db: db.clone(),
-                source,
-            })?;
+        store.migrate().await?;
         Ok(store)
+    }
+
+    /// Apply the pending migrations, one process at a time: on PostgreSQL
+    /// sqlx holds an advisory lock; on SQLite, where it takes none, they
+    /// run inside one `BEGIN EXCLUSIVE` transaction (each migration in a
+    /// savepoint), so a concurrent submit waits and then finds them applied.
+    async fn migrate(&self) -> Result<(), StoreError> {
+        let migrator = self.backend().migrator();
+        let failed = |source| StoreError::Migrate {
+            db: self.db.clone(),
+            source,
+        };
+        match self.backend() {
+            Backend::Postgres => migrator.run(&self.pool).await.map_err(failed),
+            Backend::Sqlite => {
+                let mut tx = self
+                    .pool
+                    .begin_with("BEGIN EXCLUSIVE")
+                    .await
+                    .map_err(|e| self.sql(e))?;
+                migrator.run(&mut *tx).await.map_err(failed)?;
+                tx.commit().await.map_err(|e| self.sql(e))
+            }
+        }
     }
 
     /// Open an existing database whose schema is current (workers, status).

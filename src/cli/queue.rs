@@ -105,6 +105,11 @@ pub struct ReportArgs {
     /// Output folder (default report/NAME/).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Where the run directories are, for the packing figure (default:
+    /// runs/ beside a SQLite database, ./runs for PostgreSQL; on a cluster
+    /// the --checkpoint-dir given to `campaign slurm`).
+    #[arg(long)]
+    pub runs_dir: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -214,7 +219,7 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
         let worked = run_worker(&store, &config).await.map_err(store_error)?;
         let status = store.status(Some(&name)).await.map_err(store_error)?;
         print_status(&status);
-        write_report(&store, &name, &default_report_dir(&name)).await?;
+        write_report(&store, &name, &default_report_dir(&name), &config.runs_dir).await?;
         store.close().await;
         let unfinished = status.iter().any(|c| c.queued + c.running > 0);
         if unfinished {
@@ -350,7 +355,11 @@ pub fn report(args: ReportArgs) -> Result<ExitCode> {
         }
         for name in &names {
             let out = args.out.clone().unwrap_or_else(|| default_report_dir(name));
-            write_report(&store, name, &out).await?;
+            let runs_dir = args
+                .runs_dir
+                .clone()
+                .unwrap_or_else(|| store.location().default_runs_dir());
+            write_report(&store, name, &out, &runs_dir).await?;
         }
         store.close().await;
         Ok(ExitCode::SUCCESS)
@@ -362,9 +371,8 @@ fn default_report_dir(name: &str) -> PathBuf {
 }
 
 /// Write a campaign's report and print its summary.
-async fn write_report(store: &Store, name: &str, out: &Path) -> Result<()> {
-    let runs_dir = store.location().default_runs_dir();
-    let report = report_campaign_with_runs(store, name, out, Some(&runs_dir))
+async fn write_report(store: &Store, name: &str, out: &Path, runs_dir: &Path) -> Result<()> {
+    let report = report_campaign_with_runs(store, name, out, Some(runs_dir))
         .await
         .map_err(|e| match e {
             ReportError::Store(s) => store_error(s),

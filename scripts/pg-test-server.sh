@@ -29,7 +29,13 @@ start)
   fi
   bin=$(bindir)
   mkdir -p "$dir"
-  [ "$(id -u)" = 0 ] && chown postgres "$dir"
+  if [ "$(id -u)" = 0 ]; then
+    chown postgres "$dir"
+    as_owner test -x "$dir" || {
+      echo "the postgres account cannot reach $dir: make its parent folders searchable (chmod o+x) or pick a folder under /tmp" >&2
+      exit 1
+    }
+  fi
   if [ ! -f "$dir/PG_VERSION" ]; then
     as_owner "$bin/initdb" -D "$dir" -U postgres -A trust --no-sync > "$dir.initdb.log" 2>&1 ||
       { cat "$dir.initdb.log" >&2; exit 1; }

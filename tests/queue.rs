@@ -192,10 +192,15 @@ fn killed_worker_is_replaced_and_the_run_resumes_bit_identically(db: &TestDb, di
     assert_eq!(db.count("SELECT attempts FROM runs"), 2);
 }
 
-/// Send `signal` to a worker running the slow run: it checkpoints and
-/// hands the run back, queued, with its attempt not counted.
+/// Send `signal` to a worker running a long run (300 stars, paper
+/// settling: minutes, so it cannot finish first): it checkpoints and hands
+/// the run back, queued, with its attempt not counted.
 fn signal_requeues(db: &TestDb, dir: &Path, signal: &str) {
     let file = slow_campaign(dir, "slow");
+    let text = std::fs::read_to_string(&file)
+        .unwrap()
+        .replace("n = 16", "n = 300");
+    std::fs::write(&file, text).unwrap();
     submit_detached(db, dir, &file);
     let w = worker(db, dir, &[]);
     wait_for("the run to start", Duration::from_secs(30), || {

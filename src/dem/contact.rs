@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 
 use super::material::Material;
-use crate::geometry::segment::{axis_angle, closest_points_segment_segment, projection_overlap};
+use crate::geometry::segment::{closest_points_segment_segment, projection_overlap};
 
 /// Below this angle between two axes [rad] a contact acts at the middle of
 /// the overlapping stretch of the segments (SPEC §3: 2°).
@@ -47,7 +47,13 @@ pub fn contact_element_element(
     }
     let distance = closest.distance_squared.sqrt();
     let overlap = reach - distance;
-    if axis_angle(a0, a1, b0, b1) < PARALLEL_ANGLE
+    // A zero-length segment (a sphere) never takes the 2° rule: its axis
+    // angle is 0 but `projection_overlap` refuses it. Testing the lengths
+    // first saves spheres the angle.
+    let (da, db) = (a1 - a0, b1 - b0);
+    if da.norm_squared() > 0.0
+        && db.norm_squared() > 0.0
+        && within_parallel_angle(&da, &db)
         && let Some((lo, hi)) = projection_overlap(a0, a1, b0, b1)
         && let Some(geometry) = parallel_contact(a0, a1, b0, b1, lo, hi, overlap)
     {
@@ -63,6 +69,90 @@ pub fn contact_element_element(
         overlap,
         normal,
         point: 0.5 * (closest.point_a + closest.point_b),
+    })
+}
+
+/// `tan²` of [`PARALLEL_ANGLE`] (tan 2° = 0.034920769491747…); a unit test
+/// checks it against `PARALLEL_ANGLE.tan()`.
+const TAN_SQUARED_PARALLEL_ANGLE: f64 = 0.034_920_769_491_747_73 * 0.034_920_769_491_747_73;
+
+/// Relative margin of the fast decision in [`within_parallel_angle`]: far
+/// above the round-off of the squares (1e-15) and of `atan2` (1 ulp).
+const PARALLEL_MARGIN: f64 = 1e-9;
+
+/// Whether the axes `da`, `db` are within [`PARALLEL_ANGLE`] of each other,
+/// exactly as `atan2(|da × db|, |da · db|) < PARALLEL_ANGLE`
+/// ([`crate::geometry::segment::axis_angle`]) decides it, but without the
+/// `atan2` unless `tan²` of the angle lies within a relative 1e-9 of
+/// `tan² 2°` (or the magnitudes are extreme).
+#[inline]
+pub fn within_parallel_angle(da: &Vector3<f64>, db: &Vector3<f64>) -> bool {
+    let cross_squared = da.cross(db).norm_squared();
+    let dot = da.dot(db).abs();
+    if dot > 1e-100 && dot < 1e100 {
+        let bound = TAN_SQUARED_PARALLEL_ANGLE * (dot * dot);
+        if cross_squared > bound * (1.0 + PARALLEL_MARGIN) {
+            return false;
+        }
+        if cross_squared < bound * (1.0 - PARALLEL_MARGIN) {
+            return true;
+        }
+    }
+    cross_squared.sqrt().atan2(dot) < PARALLEL_ANGLE
+}
+
+/// Quick exact rejection for [`contact_element_element`]: `false` only when
+/// the *lines* of the segments `a0`–`a1` and `b0`–`b1` are farther apart
+/// than `reach` (with a relative margin of 1e-6), so the segments cannot
+/// touch. The line distance is `|(a0 − b0)·n| / |n|` with `n = da × db`;
+/// the test is skipped (`true`) for axes within about 1e-3 rad of parallel,
+/// where the rounding of `n` could matter, and for degenerate segments.
+/// Useless (always `true`) for coplanar segments, as in planar packings.
+#[inline]
+pub fn lines_may_touch(
+    a0: &Vector3<f64>,
+    a1: &Vector3<f64>,
+    b0: &Vector3<f64>,
+    b1: &Vector3<f64>,
+    reach: f64,
+) -> bool {
+    let (da, db) = (a1 - a0, b1 - b0);
+    let n = da.cross(&db);
+    let n2 = n.norm_squared();
+    if n2 > 1e-6 * da.norm_squared() * db.norm_squared() {
+        let along = (a0 - b0).dot(&n);
+        return along * along <= reach * reach * n2 * (1.0 + 1e-6);
+    }
+    true
+}
+
+/// [`contact_element_element`] of two zero-length segments (spheres at
+/// `a` and `b`), bit for bit, without the segment kernel: the closest points
+/// are the centres themselves, the 2° rule never applies, and coincident
+/// centres get the fallback normal `+y`.
+#[inline]
+pub fn contact_point_point(
+    a: &Vector3<f64>,
+    ra: f64,
+    b: &Vector3<f64>,
+    rb: f64,
+) -> Option<ContactGeometry> {
+    let distance_squared = (a - b).norm_squared();
+    let reach = ra + rb;
+    if distance_squared >= reach * reach {
+        return None;
+    }
+    let distance = distance_squared.sqrt();
+    let gap = b - a;
+    let normal = if distance > 1e-12 * reach {
+        gap / distance
+    } else {
+        Vector3::y()
+    };
+    Some(ContactGeometry {
+        overlap: reach - distance,
+        normal,
+        point: 0.5 * (a + b),
     })
 }
 
@@ -139,9 +229,38 @@ pub fn normal_force(
     normal_velocity: f64,
     effective_mass: f64,
 ) -> f64 {
+    normal_force_damped(
+        material,
+        overlap,
+        normal_velocity,
+        normal_damping(material, effective_mass),
+    )
+}
+
+/// Normal damping coefficient `η_n sqrt(2 m_ij k_n)` [N s/m] of a pair of
+/// effective mass `m_ij` [kg].
+#[inline]
+pub fn normal_damping(material: &Material, effective_mass: f64) -> f64 {
+    material.eta_n * (2.0 * effective_mass * material.kn).sqrt()
+}
+
+/// Tangential damping coefficient `η_t sqrt(2 m_ij k_t)` [N s/m].
+#[inline]
+pub fn tangential_damping(material: &Material, effective_mass: f64) -> f64 {
+    material.eta_t * (2.0 * effective_mass * material.kt).sqrt()
+}
+
+/// [`normal_force`] with the damping coefficient of [`normal_damping`]
+/// given (the same arithmetic: a pair's coefficient can be computed once).
+#[inline]
+pub fn normal_force_damped(
+    material: &Material,
+    overlap: f64,
+    normal_velocity: f64,
+    damping: f64,
+) -> f64 {
     let spring = 0.5 * material.kn * overlap;
-    let damping = material.eta_n * (2.0 * effective_mass * material.kn).sqrt() * normal_velocity;
-    (spring - damping).max(0.0)
+    (spring - damping * normal_velocity).max(0.0)
 }
 
 /// Outcome of one step of the tangential law.
@@ -172,9 +291,31 @@ pub fn tangential_force(
     effective_mass: f64,
     dt: f64,
 ) -> Tangential {
+    tangential_force_damped(
+        material,
+        history,
+        normal,
+        tangential_velocity,
+        overlap,
+        tangential_damping(material, effective_mass),
+        dt,
+    )
+}
+
+/// [`tangential_force`] with the damping coefficient of
+/// [`tangential_damping`] given.
+#[inline]
+pub fn tangential_force_damped(
+    material: &Material,
+    history: &Vector3<f64>,
+    normal: &Vector3<f64>,
+    tangential_velocity: &Vector3<f64>,
+    overlap: f64,
+    damping: f64,
+    dt: f64,
+) -> Tangential {
     let displacement = project_into_plane(history, normal) + tangential_velocity * dt;
     let spring = 0.5 * material.kt;
-    let damping = material.eta_t * (2.0 * effective_mass * material.kt).sqrt();
     let force = -(displacement * spring + tangential_velocity * damping);
     let cap = material.mu * 0.5 * material.kn * overlap;
     let magnitude = force.norm();
@@ -257,6 +398,101 @@ mod tests {
         let n = v(0.0, 1.0, 0.0);
         let p = project_into_plane(&v(3.0, 4.0, 0.0), &n);
         assert!((p - v(5.0, 0.0, 0.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn parallel_test_agrees_with_the_angle() {
+        use crate::geometry::segment::axis_angle;
+        let t = PARALLEL_ANGLE.tan();
+        assert!((TAN_SQUARED_PARALLEL_ANGLE - t * t).abs() <= 1e-15 * t * t);
+        let mut state = 12_345_u64;
+        let mut uniform = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let zero = Vector3::zeros();
+        for k in 0..200_000 {
+            let da = v(uniform(), uniform(), uniform());
+            // Directions spread around the 2° boundary, including right at it.
+            let spread = [1.0, 0.1, 0.04, 0.035, 1e-3, 1e-9][k % 6];
+            let db = (da + v(uniform(), uniform(), uniform()) * spread * da.norm())
+                * if k % 2 == 0 { 1.0 } else { -3.0 };
+            assert_eq!(
+                within_parallel_angle(&da, &db),
+                axis_angle(&zero, &da, &zero, &db) < PARALLEL_ANGLE,
+                "{da} {db}"
+            );
+        }
+        let axis = v(1.0, 0.0, 0.0);
+        for angle in [
+            PARALLEL_ANGLE,
+            PARALLEL_ANGLE * (1.0 - 1e-15),
+            PARALLEL_ANGLE * (1.0 + 1e-15),
+        ] {
+            let db = v(angle.cos(), angle.sin(), 0.0);
+            assert_eq!(
+                within_parallel_angle(&axis, &db),
+                axis_angle(&zero, &axis, &zero, &db) < PARALLEL_ANGLE
+            );
+        }
+    }
+
+    #[test]
+    fn line_rejection_never_drops_a_contact() {
+        let mut state = 7_u64;
+        let mut uniform = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut rejected = 0;
+        for k in 0..200_000 {
+            let a0 = v(uniform(), uniform(), uniform()) * 0.02;
+            let a1 = a0 + v(uniform(), uniform(), uniform()) * 0.02;
+            let b0 = a0 + v(uniform(), uniform(), uniform()) * 0.02;
+            let mut db = v(uniform(), uniform(), uniform()) * 0.02;
+            if k % 3 == 0 {
+                // Near-parallel axes.
+                db = (a1 - a0) * uniform() + db * 1e-4;
+            }
+            let b1 = b0 + db;
+            let reach = 0.005 * (1.0 + uniform().abs());
+            if !lines_may_touch(&a0, &a1, &b0, &b1, reach) {
+                rejected += 1;
+                assert_eq!(
+                    contact_element_element(&a0, &a1, 0.5 * reach, &b0, &b1, 0.5 * reach),
+                    None
+                );
+            }
+        }
+        assert!(rejected > 10_000, "{rejected}");
+    }
+
+    #[test]
+    fn point_contact_is_the_segment_contact_of_spheres() {
+        let mut state = 99_u64;
+        let mut uniform = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for k in 0..100_000 {
+            let a = v(uniform(), uniform(), uniform()) * 0.01;
+            let b = if k % 1000 == 0 {
+                a
+            } else {
+                a + v(uniform(), uniform(), uniform()) * 0.004
+            };
+            let (ra, rb) = (0.0025 * (1.0 + 0.2 * uniform()), 0.0025);
+            assert_eq!(
+                contact_point_point(&a, ra, &b, rb),
+                contact_element_element(&a, &a, ra, &b, &b, rb)
+            );
+        }
     }
 
     #[test]

@@ -21,6 +21,10 @@ use super::walls::Wall;
 pub const MIN_PARTICLES_PER_TASK: usize = 64;
 use crate::geometry::segment::closest_points_segment_segment;
 
+/// Flag bit of [`NeighborList::pair_index`] entries: the particle is the
+/// pair's particle i (the force on it is minus the slot's force on j).
+pub const PARTICLE_I: u32 = 1 << 31;
+
 /// Two elements of different particles, by global element index
 /// (`element_a < element_b`, so particle i < particle j).
 #[derive(
@@ -63,7 +67,9 @@ pub struct NeighborList {
     /// Candidate element pairs, sorted.
     pub pairs: Vec<ElementPair>,
     /// Per particle p, `pair_index[pair_offsets[p]..pair_offsets[p + 1]]` are
-    /// the indices of the pairs it belongs to, ascending.
+    /// the indices of the pairs it belongs to, ascending, each with the bit
+    /// [`PARTICLE_I`] set when p is the pair's particle i (owner of
+    /// `element_a`).
     pub pair_offsets: Vec<u32>,
     pub pair_index: Vec<u32>,
     /// Candidate element–wall pairs, sorted by element.
@@ -104,30 +110,59 @@ impl NeighborList {
         }
     }
 
-    /// Whether some material point may have moved far enough to make a pair
-    /// missing from the list: a particle's points move at most
-    /// `|Δx| + R θ` (θ its rotation angle since the build); two particles
-    /// must together stay below the skin, and so must a particle and a wall.
+    /// Whether some segment point may have moved far enough to make a pair
+    /// missing from the list: a particle's segment points move at most
+    /// `|Δx| + 2 ρ sin(θ/2)` (θ its rotation angle since the build, ρ the
+    /// largest distance of a segment point from the centre, `segment_reach`),
+    /// which is at most `|Δx| + 2 ρ |q − q₀|` for the unit quaternions `q`,
+    /// `q₀` taken in the same hemisphere (`|q − q₀|² = 2 − 2 cos(θ/2)` and
+    /// `sin(θ/2) ≤ sqrt(2 − 2 cos(θ/2))`). Two particles must together stay
+    /// below the skin, and so must a particle and a wall: the segment
+    /// distances tested at the build then cannot have shrunk by the skin.
     pub fn needs_rebuild(
         &self,
         bodies: &[BodyState],
-        bounding_radii: &[f64],
+        segment_reach: &[f64],
         walls: &[Wall],
     ) -> bool {
-        if self.reference_positions.len() != bodies.len() {
+        if !self.covers(bodies.len()) {
             return true;
         }
         let moved = bodies
             .par_iter()
             .with_min_len(MIN_PARTICLES_PER_TASK)
-            .zip(bounding_radii.par_iter())
-            .zip(
-                self.reference_positions
-                    .par_iter()
-                    .zip(self.reference_orientations.par_iter()),
-            )
-            .map(|((b, r), (x0, q0))| (b.position - x0).norm() + r * q0.angle_to(&b.orientation))
+            .zip(segment_reach.par_iter())
+            .enumerate()
+            .map(|(p, (b, &reach))| self.displacement_bound(p, b, reach))
             .reduce(|| 0.0, f64::max);
+        self.stale(moved, walls)
+    }
+
+    /// Whether the list was built for `n` particles.
+    pub fn covers(&self, n: usize) -> bool {
+        self.reference_positions.len() == n
+    }
+
+    /// Bound on how far any segment point of particle `p` (now in state `b`,
+    /// segment reach `reach`) has moved since the build [m]; see
+    /// [`NeighborList::needs_rebuild`].
+    #[inline]
+    pub fn displacement_bound(&self, p: usize, b: &BodyState, reach: f64) -> f64 {
+        let shift = (b.position - self.reference_positions[p]).norm();
+        if reach == 0.0 {
+            return shift;
+        }
+        let (q, q0) = (
+            b.orientation.quaternion(),
+            self.reference_orientations[p].quaternion(),
+        );
+        let turn = if q.dot(q0) >= 0.0 { q - q0 } else { q + q0 };
+        shift + 2.0 * reach * turn.norm()
+    }
+
+    /// Whether particles whose segment points moved at most `moved` [m], and
+    /// the walls as they stand, need a new list.
+    pub fn stale(&self, moved: f64, walls: &[Wall]) -> bool {
         let wall_moved = walls
             .iter()
             .zip(&self.reference_walls)
@@ -312,10 +347,14 @@ fn pairs_by_particle(pairs: &[ElementPair], input: &SearchInput<'_>) -> (Vec<u32
     }
     let mut fill = offsets.clone();
     let mut index = vec![0u32; 2 * pairs.len()];
+    assert!(
+        pairs.len() < PARTICLE_I as usize,
+        "too many candidate pairs"
+    );
     for (k, pair) in pairs.iter().enumerate() {
-        for e in [pair.element_a, pair.element_b] {
+        for (e, flag) in [(pair.element_a, PARTICLE_I), (pair.element_b, 0)] {
             let p = owner[e as usize] as usize;
-            index[fill[p] as usize] = k as u32;
+            index[fill[p] as usize] = k as u32 | flag;
             fill[p] += 1;
         }
     }

@@ -13,17 +13,21 @@
 //! any number of threads.
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
-use super::contact::{contact_element_element, normal_force, tangential_force};
+use super::contact::{
+    contact_element_element, contact_point_point, lines_may_touch, normal_damping, normal_force,
+    normal_force_damped, tangential_damping, tangential_force_damped,
+};
 use super::integrate::{
     PrincipalFrame, angular_momentum, angular_velocity, drift_rotation, rotational_energy,
 };
 use super::material::Material;
 use super::neighbors::{
-    ElementPair, MIN_PARTICLES_PER_TASK, NeighborList, SearchInput, WallCandidate,
+    ElementPair, MIN_PARTICLES_PER_TASK, NeighborList, PARTICLE_I, SearchInput, WallCandidate,
 };
 use super::shape::ShapeTemplate;
 use super::walls::{Wall, WallRecord};
@@ -155,7 +159,12 @@ pub struct BodyProperties {
 struct ElementBody {
     start: Vector3<f64>,
     end: Vector3<f64>,
-    radius: f64,
+    /// `start == -end` (arms centred on the centre of mass, and spheres):
+    /// one rotation gives both world endpoints, because rotating `-v` gives
+    /// exactly the negated rotation of `v`.
+    symmetric: bool,
+    /// `start == end == 0` (a sphere): both world endpoints are the centre.
+    centred_point: bool,
 }
 
 /// One element–element contact slot of the neighbour list, rewritten every
@@ -233,9 +242,24 @@ pub struct Simulation {
     element_radii: Vec<f64>,
     /// Bounding-sphere radius of each particle [m].
     bounding_radii: Vec<f64>,
+    /// Largest distance of a segment point from each particle's centre [m]
+    /// (0 for a sphere).
+    segment_reach: Vec<f64>,
     segments: Vec<[Vector3<f64>; 2]>,
     neighbors: NeighborList,
     contacts: Vec<PairContact>,
+    /// `contacts[k].active`, packed: the gather and the closing test read
+    /// one byte per candidate instead of its slot.
+    pair_active: Vec<bool>,
+    /// Per candidate pair: the normal and tangential damping coefficients
+    /// of [`normal_damping`] and [`tangential_damping`] (constant per pair).
+    pair_damping: Vec<[f64; 2]>,
+    /// Per candidate pair, written for open contacts: the force on particle
+    /// j [N] and the contact point [m], all the gather reads.
+    pair_force: Vec<[Vector3<f64>; 2]>,
+    /// Elements whose two world endpoints coincide (spheres): their pairs
+    /// take the point–point contact.
+    point_elements: Vec<bool>,
     wall_contacts: Vec<WallContact>,
     /// Steps taken.
     pub step: u64,
@@ -263,6 +287,7 @@ impl Simulation {
         let mut properties = Vec::with_capacity(particles.len());
         let mut element_offsets = vec![0u32];
         let mut elements_body = Vec::new();
+        let mut element_radii = Vec::new();
         for p in &particles {
             let frame = PrincipalFrame::of(&p.template.inertia(rho, p.scale));
             let mass = p.template.mass(rho, p.scale);
@@ -284,11 +309,15 @@ impl Simulation {
             });
             let to_principal = frame.body_from_principal.inverse();
             for e in &p.template.elements {
+                let start = to_principal * (e.start_body * p.scale);
+                let end = to_principal * (e.end_body * p.scale);
                 elements_body.push(ElementBody {
-                    start: to_principal * (e.start_body * p.scale),
-                    end: to_principal * (e.end_body * p.scale),
-                    radius: e.radius * p.scale,
+                    start,
+                    end,
+                    symmetric: start == -end,
+                    centred_point: start == Vector3::zeros() && end == Vector3::zeros(),
                 });
+                element_radii.push(e.radius * p.scale);
             }
             element_offsets.push(elements_body.len() as u32);
             properties.push(BodyProperties {
@@ -305,8 +334,17 @@ impl Simulation {
         let element_owner = (0..particles.len())
             .flat_map(|p| (element_offsets[p]..element_offsets[p + 1]).map(move |_| p as u32))
             .collect();
-        let element_radii = elements_body.iter().map(|e| e.radius).collect();
         let bounding_radii = properties.iter().map(|p| p.bounding_radius).collect();
+        let point_elements = elements_body.iter().map(|e| e.start == e.end).collect();
+        // How far the segments reach from the centre: what a rotation moves.
+        let segment_reach = (0..particles.len())
+            .map(|p| {
+                elements_body[element_offsets[p] as usize..element_offsets[p + 1] as usize]
+                    .iter()
+                    .map(|e| e.start.norm().max(e.end.norm()))
+                    .fold(0.0, f64::max)
+            })
+            .collect();
         let mut sim = Simulation {
             segments: vec![[Vector3::zeros(); 2]; elements_body.len()],
             settings,
@@ -317,8 +355,13 @@ impl Simulation {
             elements_body,
             element_radii,
             bounding_radii,
+            segment_reach,
             neighbors: NeighborList::default(),
             contacts: Vec::new(),
+            pair_active: Vec::new(),
+            pair_damping: Vec::new(),
+            pair_force: Vec::new(),
+            point_elements,
             wall_contacts: Vec::new(),
             step: 0,
             time: 0.0,
@@ -339,17 +382,17 @@ impl Simulation {
     pub fn step(&mut self) -> Result<(), SimError> {
         let pool = self.pool.clone();
         pool.install(|| {
-            self.kick_and_drift();
+            let moved = self.kick_and_drift();
             let dt = self.settings.dt;
             self.settings.walls.iter_mut().for_each(|w| w.advance(dt));
             self.refresh_segments();
-            if self.neighbors_stale() {
+            if self.neighbors.stale(moved, &self.settings.walls) {
                 self.rebuild_neighbors();
             }
-            self.evaluate_forces(dt);
+            let suspect = self.evaluate_forces(dt);
             self.step += 1;
             self.time = self.step as f64 * dt;
-            self.check_guards()
+            if suspect { self.check_guards() } else { Ok(()) }
         })
     }
 
@@ -364,23 +407,33 @@ impl Simulation {
         self.pool.clone()
     }
 
-    /// First half kick and drift of every free particle.
-    fn kick_and_drift(&mut self) {
+    /// First half kick and drift of every free particle. Returns the bound
+    /// of [`NeighborList::displacement_bound`] over all particles (infinite
+    /// when the list is not built for them), for the rebuild test.
+    fn kick_and_drift(&mut self) -> f64 {
         let (dt, planar) = (self.settings.dt, self.settings.planar);
-        self.bodies
+        let nl = &self.neighbors;
+        let covered = nl.covers(self.bodies.len());
+        let moved = self
+            .bodies
             .par_iter_mut()
             .with_min_len(MIN_PARTICLES_PER_TASK)
             .zip(self.properties.par_iter())
-            .filter(|(_, p)| !p.fixed)
-            .for_each(|(b, p)| {
-                b.velocity += b.force * (0.5 * dt * p.inverse_mass);
-                b.angular_momentum += b.torque * (0.5 * dt);
-                b.position += b.velocity * dt;
-                b.orientation =
-                    drift_rotation(&b.orientation, &b.angular_momentum, &p.moments, dt, planar);
-                b.angular_velocity =
-                    angular_velocity(&b.orientation, &b.angular_momentum, &p.moments);
-            });
+            .zip(self.segment_reach.par_iter())
+            .enumerate()
+            .map(|(k, ((b, p), &reach))| {
+                if p.fixed {
+                    return 0.0;
+                }
+                kick_drift_body(b, p, dt, planar);
+                if covered {
+                    nl.displacement_bound(k, b, reach)
+                } else {
+                    0.0
+                }
+            })
+            .reduce(|| 0.0, f64::max);
+        if covered { moved } else { f64::INFINITY }
     }
 
     /// World-frame segments of all elements from the particles' poses.
@@ -390,18 +443,8 @@ impl Simulation {
             .par_iter_mut()
             .enumerate()
             .for_each(|(e, seg)| {
-                let b = &bodies[owner[e] as usize];
-                let el = &elements[e];
-                *seg = [
-                    b.position + b.orientation * el.start,
-                    b.position + b.orientation * el.end,
-                ];
+                *seg = world_segment(&bodies[owner[e] as usize], &elements[e]);
             });
-    }
-
-    fn neighbors_stale(&self) -> bool {
-        self.neighbors
-            .needs_rebuild(&self.bodies, &self.bounding_radii, &self.settings.walls)
     }
 
     /// Rebuild the neighbour list, carrying each surviving pair's tangential
@@ -422,18 +465,47 @@ impl Simulation {
         };
         let skin = self.skin();
         let fresh = NeighborList::build(&input, &orientations, skin, self.neighbors.builds);
-        let mut contacts = vec![PairContact::default(); fresh.pairs.len()];
+        // Closed slots hold the default, so carrying the open ones is enough.
         let carried: Vec<(ElementPair, PairContact)> = self
             .neighbors
             .pairs
             .iter()
-            .copied()
-            .zip(self.contacts.iter().copied())
+            .zip(&self.contacts)
+            .filter(|(_, c)| c.active)
+            .map(|(p, c)| (*p, *c))
             .collect();
-        fill_by_key(&fresh.pairs, &mut contacts, &carried);
+        self.contacts.clear();
+        self.contacts
+            .resize(fresh.pairs.len(), PairContact::default());
+        fill_by_key(&fresh.pairs, &mut self.contacts, &carried);
+        self.sync_pair_active();
+        let (material, props, owner) = (
+            &self.settings.material,
+            &self.properties,
+            &self.element_owner,
+        );
+        self.pair_damping.clear();
+        self.pair_damping.extend(fresh.pairs.iter().map(|pair| {
+            let i = owner[pair.element_a as usize] as usize;
+            let j = owner[pair.element_b as usize] as usize;
+            let m_ij = 1.0 / (props[i].inverse_mass + props[j].inverse_mass);
+            [
+                normal_damping(material, m_ij),
+                tangential_damping(material, m_ij),
+            ]
+        }));
+        self.pair_force.clear();
+        self.pair_force
+            .resize(fresh.pairs.len(), [Vector3::zeros(); 2]);
         self.wall_contacts = vec![WallContact::default(); fresh.wall_candidates.len()];
-        self.contacts = contacts;
         self.neighbors = fresh;
+    }
+
+    /// `pair_active` from the slots.
+    fn sync_pair_active(&mut self) {
+        self.pair_active.clear();
+        self.pair_active
+            .extend(self.contacts.iter().map(|c| c.active));
     }
 
     /// Re-evaluate all contact forces at the current state without advancing
@@ -463,53 +535,81 @@ impl Simulation {
     /// the half-step ones inside a step), gathered per particle, then the
     /// second half kick. `history_dt` advances the tangential springs (0 for
     /// the initial evaluation, where contacts have no history yet).
-    fn evaluate_forces(&mut self, history_dt: f64) {
-        self.pair_contacts(history_dt);
-        self.element_wall_contacts();
-        self.gather_and_kick(history_dt);
+    ///
+    /// Returns whether some guard of [`Simulation::check_guards`] may fire:
+    /// the passes flag every state the guards refuse (non-finite, excessive
+    /// overlap, out of bounds), so the full, ordered check runs only then.
+    fn evaluate_forces(&mut self, history_dt: f64) -> bool {
+        let pairs = self.pair_contacts(history_dt);
+        let walls = self.element_wall_contacts();
+        let bodies = self.gather_and_kick(history_dt);
+        pairs || walls || bodies
     }
 
-    fn pair_contacts(&mut self, dt: f64) {
+    /// Contact of every candidate pair into its slot; returns whether some
+    /// overlap exceeds the smaller element radius.
+    fn pair_contacts(&mut self, dt: f64) -> bool {
+        let deep = AtomicBool::new(false);
         let material = self.settings.material;
-        let (bodies, props, owner, segs, radii) = (
+        let planar = self.settings.planar;
+        let (bodies, owner, segs, radii, points) = (
             &self.bodies,
-            &self.properties,
             &self.element_owner,
             &self.segments,
             &self.element_radii,
+            &self.point_elements,
         );
         self.contacts
             .par_iter_mut()
             .with_min_len(MIN_PARTICLES_PER_TASK)
-            .zip(self.neighbors.pairs.par_iter())
-            .for_each(|(slot, pair)| {
+            .zip(self.pair_active.par_iter_mut())
+            .zip(self.pair_force.par_iter_mut())
+            .zip(
+                self.neighbors
+                    .pairs
+                    .par_iter()
+                    .zip(self.pair_damping.par_iter()),
+            )
+            .for_each(|(((slot, active), force), (pair, &[gamma_n, gamma_t]))| {
                 let (ea, eb) = (pair.element_a as usize, pair.element_b as usize);
                 let [a0, a1] = &segs[ea];
                 let [b0, b1] = &segs[eb];
-                let Some(g) = contact_element_element(a0, a1, radii[ea], b0, b1, radii[eb]) else {
+                let geometry = if points[ea] && points[eb] {
+                    contact_point_point(a0, radii[ea], b0, radii[eb])
+                } else if !planar && !lines_may_touch(a0, a1, b0, b1, radii[ea] + radii[eb]) {
+                    None
+                } else {
+                    contact_element_element(a0, a1, radii[ea], b0, b1, radii[eb])
+                };
+                let Some(g) = geometry else {
                     // Closed slots are always the default: most candidates
                     // stay closed, so skip rewriting them.
-                    if slot.active {
+                    if *active {
                         *slot = PairContact::default();
+                        *active = false;
                     }
                     return;
                 };
+                *active = true;
+                if g.overlap > radii[ea].min(radii[eb]) {
+                    deep.store(true, Ordering::Relaxed);
+                }
                 let (i, j) = (owner[ea] as usize, owner[eb] as usize);
                 let (bi, bj) = (&bodies[i], &bodies[j]);
                 let velocity = surface_velocity(bj, &g.point) - surface_velocity(bi, &g.point);
                 let vn = velocity.dot(&g.normal);
                 let vt = velocity - g.normal * vn;
-                let m_ij = 1.0 / (props[i].inverse_mass + props[j].inverse_mass);
-                let fn_ = normal_force(&material, g.overlap, vn, m_ij);
-                let t = tangential_force(
+                let fn_ = normal_force_damped(&material, g.overlap, vn, gamma_n);
+                let t = tangential_force_damped(
                     &material,
                     &slot.history,
                     &g.normal,
                     &vt,
                     g.overlap,
-                    m_ij,
+                    gamma_t,
                     dt,
                 );
+                *force = [g.normal * fn_ + t.force, g.point];
                 *slot = PairContact {
                     active: true,
                     point: g.point,
@@ -520,9 +620,13 @@ impl Simulation {
                     history: t.displacement,
                 };
             });
+        deep.into_inner()
     }
 
-    fn element_wall_contacts(&mut self) {
+    /// Element–wall contacts into their slots; returns whether some overlap
+    /// exceeds the element radius.
+    fn element_wall_contacts(&mut self) -> bool {
+        let deep = AtomicBool::new(false);
         let material = self.settings.material;
         let (bodies, props, owner, segs, radii, walls) = (
             &self.bodies,
@@ -546,6 +650,9 @@ impl Simulation {
                     }
                     return;
                 };
+                if g.overlap > radii[e] {
+                    deep.store(true, Ordering::Relaxed);
+                }
                 let p = owner[e] as usize;
                 let velocity = surface_velocity(&bodies[p], &g.point) - wall.velocity();
                 let vn = velocity.dot(&g.normal);
@@ -557,18 +664,22 @@ impl Simulation {
                     normal_force: normal_force(&material, g.overlap, vn, props[p].mass),
                 };
             });
+        deep.into_inner()
     }
 
     /// Each particle sums its own contacts in neighbour-list order, adds
-    /// gravity, and takes the second half kick.
-    fn gather_and_kick(&mut self, dt: f64) {
+    /// gravity, and takes the second half kick. Returns whether some
+    /// particle became non-finite or left the bounds.
+    fn gather_and_kick(&mut self, dt: f64) -> bool {
         let (gravity, planar) = (self.settings.gravity, self.settings.planar);
-        let (nl, contacts, walls, owner) = (
+        let bounds = self.settings.bounds;
+        let (nl, forces, active, walls) = (
             &self.neighbors,
-            &self.contacts,
+            &self.pair_force,
+            &self.pair_active,
             &self.wall_contacts,
-            &self.element_owner,
         );
+        let bad = AtomicBool::new(false);
         self.bodies
             .par_iter_mut()
             .with_min_len(MIN_PARTICLES_PER_TASK)
@@ -576,25 +687,28 @@ impl Simulation {
             .enumerate()
             .for_each(|(p, (b, props))| {
                 if props.fixed {
+                    if non_finite(b).is_some() || out_of_bounds(&bounds, b) {
+                        bad.store(true, Ordering::Relaxed);
+                    }
                     return;
                 }
                 let mut force = gravity * props.mass;
                 let mut torque = Vector3::zeros();
                 let pairs =
                     &nl.pair_index[nl.pair_offsets[p] as usize..nl.pair_offsets[p + 1] as usize];
-                for &k in pairs {
-                    let c = &contacts[k as usize];
-                    if !c.active {
+                for &entry in pairs {
+                    let k = (entry & !PARTICLE_I) as usize;
+                    if !active[k] {
                         continue;
                     }
-                    let on_j = c.force_on_j();
-                    let f = if owner[nl.pairs[k as usize].element_a as usize] as usize == p {
+                    let [on_j, point] = &forces[k];
+                    let f = if entry & PARTICLE_I != 0 {
                         -on_j
                     } else {
-                        on_j
+                        *on_j
                     };
                     force += f;
-                    torque += (c.point - b.position).cross(&f);
+                    torque += (point - b.position).cross(&f);
                 }
                 for c in &walls[nl.wall_offsets[p] as usize..nl.wall_offsets[p + 1] as usize] {
                     if c.active {
@@ -614,7 +728,46 @@ impl Simulation {
                 b.angular_momentum += torque * (0.5 * dt);
                 b.angular_velocity =
                     angular_velocity(&b.orientation, &b.angular_momentum, &props.moments);
+                if maybe_non_finite(b) || out_of_bounds(&bounds, b) {
+                    bad.store(true, Ordering::Relaxed);
+                }
             });
+        bad.into_inner()
+    }
+}
+
+/// Whether the centre of `b` lies outside `bounds` (as [`Simulation::check_guards`] tests it).
+#[inline]
+fn out_of_bounds(bounds: &Option<Bounds>, b: &BodyState) -> bool {
+    bounds.as_ref().is_some_and(|bounds| {
+        (0..3).any(|k| b.position[k] < bounds.min[k] || b.position[k] > bounds.max[k])
+    })
+}
+
+/// First half kick and drift of one free particle.
+#[inline]
+fn kick_drift_body(b: &mut BodyState, p: &BodyProperties, dt: f64, planar: bool) {
+    b.velocity += b.force * (0.5 * dt * p.inverse_mass);
+    b.angular_momentum += b.torque * (0.5 * dt);
+    b.position += b.velocity * dt;
+    b.orientation = drift_rotation(&b.orientation, &b.angular_momentum, &p.moments, dt, planar);
+    b.angular_velocity = angular_velocity(&b.orientation, &b.angular_momentum, &p.moments);
+}
+
+/// World-frame endpoints of element `el` of body `b`.
+#[inline]
+fn world_segment(b: &BodyState, el: &ElementBody) -> [Vector3<f64>; 2] {
+    if el.centred_point {
+        // A rotated zero vector is ±0: the endpoints are the centre.
+        [b.position, b.position]
+    } else if el.symmetric {
+        let end = b.orientation * el.end;
+        [b.position - end, b.position + end]
+    } else {
+        [
+            b.position + b.orientation * el.start,
+            b.position + b.orientation * el.end,
+        ]
     }
 }
 
@@ -744,6 +897,7 @@ impl Simulation {
             self.rebuild_neighbors();
         });
         fill_by_key(&self.neighbors.pairs, &mut self.contacts, &state.open_pairs);
+        self.sync_pair_active();
         fill_by_key(
             &self.neighbors.wall_candidates,
             &mut self.wall_contacts,
@@ -917,6 +1071,13 @@ fn fill_by_key<K: Ord + Copy, V: Copy>(keys: &[K], slots: &mut [V], saved: &[(K,
             *slot = *v;
         }
     }
+}
+
+/// `true` whenever [`non_finite`] finds something (and, rarely, when a sum
+/// of huge finite values overflows): one sum instead of nine tests.
+#[inline]
+fn maybe_non_finite(b: &BodyState) -> bool {
+    !(b.position.sum() + b.velocity.sum() + b.angular_momentum.sum()).is_finite()
 }
 
 fn non_finite(b: &BodyState) -> Option<(&'static str, f64)> {

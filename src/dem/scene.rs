@@ -32,6 +32,9 @@ use super::neighbors::{
 use super::shape::ShapeTemplate;
 use super::walls::{Wall, WallRecord};
 
+/// Smallest share of wall candidates one rayon task takes.
+const MIN_WALL_CANDIDATES_PER_TASK: usize = 1024;
+
 /// Why a simulation stopped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
@@ -96,7 +99,9 @@ pub struct Settings {
     pub walls: Vec<Wall>,
     /// Where particles must stay, if anywhere.
     pub bounds: Option<Bounds>,
-    /// Verlet skin [m]; `None` picks a quarter of the nominal diameter.
+    /// Verlet skin [m]; `None` picks a tenth of the nominal diameter
+    /// (measured in `docs/performance.md`: fewer candidate pairs outweigh
+    /// the more frequent rebuilds).
     pub skin: Option<f64>,
     /// Worker threads of the simulation's own rayon pool.
     pub threads: usize,
@@ -523,7 +528,7 @@ impl Simulation {
     pub fn skin(&self) -> f64 {
         self.settings
             .skin
-            .unwrap_or(0.25 * self.settings.material.diameter)
+            .unwrap_or(0.1 * self.settings.material.diameter)
     }
 
     /// Number of neighbour-list builds so far.
@@ -636,9 +641,11 @@ impl Simulation {
             &self.element_radii,
             &self.settings.walls,
         );
+        // Wall candidates are few (the particles along the walls): split
+        // them only when there are thousands, fork-joins cost more.
         self.wall_contacts
             .par_iter_mut()
-            .with_min_len(MIN_PARTICLES_PER_TASK)
+            .with_min_len(MIN_WALL_CANDIDATES_PER_TASK)
             .zip(self.neighbors.wall_candidates.par_iter())
             .for_each(|(slot, cand)| {
                 let e = cand.element as usize;

@@ -10,9 +10,17 @@
 //!   settled (the packing protocol with the early-stop rule);
 //! - `crosses`: 2,000 crosses of Ψ = 0.585 settled in a 2D box of 30 L.
 //!
+//! `bench_scenes plan CAMPAIGN.toml` instead prints, per planned run, the
+//! domain, shape, Ψ, N and the settling steps of the protocol (`3 sqrt(2 h /
+//! g) / dt` for the lattice height h), for the projection of
+//! `docs/performance.md`.
+//!
 //! The settled state is cached in `target/bench-cache/` so repeats and
 //! thread counts time the same packing. Prints one line per repeat:
-//! `SCENE THREADS N STEPS SECONDS RATE`, and the peak resident memory.
+//! `SCENE THREADS N STEPS SECONDS RATE`, then the resident memory: `# bare
+//! RSS` before anything is built (the program itself), `# peak RSS` (the
+//! high-water mark, loading the checkpoint included) and `# final RSS` with
+//! the last simulation alive, all in KiB.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -127,19 +135,54 @@ fn settled(scene: &str, threads: usize) -> Simulation {
     sim
 }
 
-fn peak_rss_kib() -> Option<u64> {
+/// A `/proc/self/status` field in KiB (`VmHWM`: peak, `VmRSS`: now).
+fn status_kib(field: &str) -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let line = status.lines().find(|l| l.starts_with(field))?;
     line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// `DOMAIN SHAPE PSI N SETTLE_STEPS` per run of a campaign file.
+fn plan(path: &str) {
+    use granular_campaign::run::domain::{DomainGeometry, auto_particle_count};
+    let campaign = granular_campaign::campaign::spec::load_campaign(std::path::Path::new(path))
+        .unwrap_or_else(|e| panic!("{path}: {}", e.0.join("; ")));
+    println!("# domain shape psi n settle_steps");
+    for run in &campaign.runs {
+        let spec = &run.spec;
+        let template = spec.template().unwrap();
+        let geometry = DomainGeometry::of(spec, &template);
+        let n = match spec.n {
+            ParticleCount::Count(n) => n,
+            ParticleCount::Auto => auto_particle_count(spec, &template, &geometry),
+        };
+        let (_, h) = geometry.lattice(n as usize);
+        let settle = (3.0 * (2.0 * h / 9.81).sqrt() / spec.dt).ceil() as u64;
+        println!(
+            "{:?} {:?} {} {n} {settle}",
+            spec.domain, template.kind, template.psi
+        );
+    }
 }
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().map(String::as_str) == Some("plan") {
+        plan(
+            args.get(1)
+                .map(String::as_str)
+                .unwrap_or("campaigns/paper.toml"),
+        );
+        return;
+    }
     let scene = args.first().map(String::as_str).unwrap_or("spheres");
     let threads: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1);
     let repeats: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(5);
     let steps: u64 = args.get(3).and_then(|a| a.parse().ok()).unwrap_or(10_000);
+    let bare = status_kib("VmRSS:");
+    let mut last = None;
     for _ in 0..repeats {
+        drop(last.take());
         let mut sim = settled(scene, threads);
         let start = Instant::now();
         sim.run(steps).unwrap();
@@ -149,8 +192,15 @@ fn main() {
             "{scene} {threads} {} {steps} {seconds:.4} {rate:.0}",
             sim.len()
         );
+        last = Some(sim);
     }
-    if let Some(kib) = peak_rss_kib() {
-        println!("# peak RSS {kib} KiB");
+    for (name, kib) in [
+        ("bare", bare),
+        ("peak", status_kib("VmHWM:")),
+        ("final", status_kib("VmRSS:")),
+    ] {
+        if let Some(kib) = kib {
+            println!("# {name} RSS {kib} KiB");
+        }
     }
 }

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Throughput of the three standard scenes (see examples/bench_scenes.rs) on 1
 # and 2 threads: median, min and max particle-steps per second over REPEATS
-# runs (default 5), and peak memory per particle.
-#   scripts/bench.sh [REPEATS] [STEPS]
+# runs (default 5), and memory per particle: the peak resident set over N
+# (bytes/part) and the same less the bare program's resident set
+# (sim_bytes/part, what the simulation itself holds at its peak).
+#   scripts/bench.sh [REPEATS] [STEPS]     (SCENES="spheres stars" for a subset)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repeats=${1:-5}
@@ -10,8 +12,9 @@ steps=${2:-10000}
 cargo build --release --quiet --example bench_scenes
 bin=target/release/examples/bench_scenes
 echo "# $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), $(nproc) cores"
-printf "%-8s %7s %6s %14s %14s %14s %10s\n" scene threads N median_rate min_rate max_rate bytes/part
-for scene in spheres stars crosses; do
+echo "# $(uptime)"
+printf "%-8s %7s %6s %14s %14s %14s %10s %14s\n" scene threads N median_rate min_rate max_rate bytes/part sim_bytes/part
+for scene in ${SCENES:-spheres stars crosses}; do
   "$bin" "$scene" 1 1 100 > /dev/null   # settle once, cached
   for threads in 1 2; do
     out=$("$bin" "$scene" "$threads" "$repeats" "$steps")
@@ -19,11 +22,14 @@ for scene in spheres stars crosses; do
 import sys, statistics
 lines = sys.stdin.read().splitlines()
 rows = [l.split() for l in lines if not l.startswith("#")]
-rss = [int(l.split()[3]) for l in lines if l.startswith("# peak RSS")]
+def kib(name):
+    found = [int(l.split()[3]) for l in lines if l.startswith(f"# {name} RSS")]
+    return found[0] if found else float("nan")
 rates = [float(r[5]) for r in rows]
 n = int(rows[0][2])
-per_particle = rss[0] * 1024 / n if rss else float("nan")
-print(f"{sys.argv[1]:<8} {sys.argv[2]:>7} {n:>6} {statistics.median(rates):>14.0f} {min(rates):>14.0f} {max(rates):>14.0f} {per_particle:>10.0f}")
+per_particle = kib("peak") * 1024 / n
+sim_per_particle = (kib("peak") - kib("bare")) * 1024 / n
+print(f"{sys.argv[1]:<8} {sys.argv[2]:>7} {n:>6} {statistics.median(rates):>14.0f} {min(rates):>14.0f} {max(rates):>14.0f} {per_particle:>10.0f} {sim_per_particle:>14.0f}")
 PY
   done
 done

@@ -3,7 +3,9 @@
 # and 2 threads: median, min and max particle-steps per second over REPEATS
 # runs (default 5), and memory per particle: the peak resident set over N
 # (bytes/part) and the same less the bare program's resident set
-# (sim_bytes/part, what the simulation itself holds at its peak).
+# (sim_bytes/part, what the simulation itself holds at its peak), both from
+# a separate run of one repeat (freed simulations of earlier repeats stay in
+# the allocator's pools and would inflate the peak).
 #   scripts/bench.sh [REPEATS] [STEPS]     (SCENES="spheres stars" for a subset)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,20 +13,24 @@ repeats=${1:-5}
 steps=${2:-10000}
 cargo build --release --quiet --example bench_scenes
 bin=target/release/examples/bench_scenes
+out=$(mktemp)
+trap 'rm -f "$out"' EXIT
 echo "# $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), $(nproc) cores"
 echo "# $(uptime)"
 printf "%-8s %7s %6s %14s %14s %14s %10s %14s\n" scene threads N median_rate min_rate max_rate bytes/part sim_bytes/part
 for scene in ${SCENES:-spheres stars crosses}; do
   "$bin" "$scene" 1 1 100 > /dev/null   # settle once, cached
   for threads in 1 2; do
-    out=$("$bin" "$scene" "$threads" "$repeats" "$steps")
-    echo "$out" | python3 - "$scene" "$threads" <<'PY'
+    "$bin" "$scene" "$threads" "$repeats" "$steps" > "$out"
+    "$bin" "$scene" "$threads" 1 100 | grep '^# ' >> "$out"
+    python3 - "$scene" "$threads" "$out" <<'PY'
 import sys, statistics
-lines = sys.stdin.read().splitlines()
+lines = open(sys.argv[3]).read().splitlines()
 rows = [l.split() for l in lines if not l.startswith("#")]
 def kib(name):
+    # The last report: the one-repeat memory run.
     found = [int(l.split()[3]) for l in lines if l.startswith(f"# {name} RSS")]
-    return found[0] if found else float("nan")
+    return found[-1] if found else float("nan")
 rates = [float(r[5]) for r in rows]
 n = int(rows[0][2])
 per_particle = kib("peak") * 1024 / n
@@ -33,3 +39,4 @@ print(f"{sys.argv[1]:<8} {sys.argv[2]:>7} {n:>6} {statistics.median(rates):>14.0
 PY
   done
 done
+echo "# $(uptime)"

@@ -23,8 +23,10 @@ pub struct SlurmArgs {
     /// Time limit of each task, HH:MM:SS (or D-HH:MM:SS).
     #[arg(long)]
     pub time: String,
+    /// Slurm partition (default: the cluster's default partition).
     #[arg(long)]
     pub partition: Option<String>,
+    /// Account the allocation is charged to.
     #[arg(long)]
     pub account: Option<String>,
     /// CPUs per task = threads of its run (default: the campaign's

@@ -419,7 +419,7 @@ fn smoke_campaign_end_to_end(db: &TestDb, dir: &Path) {
     assert_eq!(c["name"], "smoke");
     assert_eq!(c["done"], c["total"]);
     assert_eq!(c["total"], 8);
-    assert!(dir.join("report/smoke/k_vs_psi.png").exists() || dir.join("report/smoke").exists());
+    assert!(dir.join("report/smoke/summary.json").exists());
 }
 
 fn database_of_a_newer_schema_is_refused_untouched(db: &TestDb, dir: &Path) {

@@ -108,7 +108,8 @@ pub async fn run_worker(store: &Store, config: &WorkerConfig) -> Result<WorkerSu
     let heartbeat_every = Duration::from_millis((config.lease_ms / 4).max(100) as u64);
     let mut last_heartbeat = Instant::now();
     loop {
-        if !stopping && !out_of_time {
+        // The deadline is judged only when a slot is free to claim into.
+        if !stopping && !out_of_time && active.len() < config.jobs {
             out_of_time = !time_for_another_run(store, config).await?;
             if !out_of_time {
                 fill(store, config, &identity, &mut active).await?;

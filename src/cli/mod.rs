@@ -19,7 +19,7 @@ use crate::geometry::ShapeKind;
 use crate::run::execute::{
     ReanalysisError, RunError, RunOptions, RunOutcome, execute, interrupt_flag, reanalyze,
 };
-use crate::run::spec::{Domain, ParticleCount, RunSpec, SettleRule};
+use crate::run::spec::{Domain, Fill, Measure, ParticleCount, RunSpec, SettleRule, TimeStep};
 
 /// DEM packings of spherocylinder clusters and campaigns of them.
 #[derive(Debug, Parser)]
@@ -91,15 +91,32 @@ struct RunArgs {
     /// Time to hold the wall after reaching the target [s].
     #[arg(long, allow_negative_numbers = true)]
     hold_time: Option<f64>,
-    /// paper or early-stop.
+    /// How settling ends: rest (at rest, at the latest after the paper's
+    /// time; the default), paper (the paper's time 3 sqrt(2h/g)) or
+    /// early-stop (mean displacement per step below --settle-tolerance).
     #[arg(long)]
     settle: Option<SettleRule>,
-    /// Early-stop tolerance: mean displacement per step [m].
+    /// Early-stop tolerance: mean displacement per step [m] (default:
+    /// 0.01 sqrt(g d) dt, a bed at rest).
     #[arg(long)]
     settle_tolerance: Option<f64>,
-    /// Time step [s].
+    /// Time step [s], or "auto" (the default: 0.8 t_col/20 of the lightest
+    /// pair).
     #[arg(long, allow_negative_numbers = true)]
-    dt: Option<f64>,
+    dt: Option<TimeStep>,
+    /// How the domain is filled: pour (batches just above the bed; the
+    /// default) or lattice (the paper's single lattice).
+    #[arg(long)]
+    fill: Option<Fill>,
+    /// When the packing is measured: equilibrium (static under the load,
+    /// the top wall force-controlled; the default) or first-reach (the
+    /// first step with the target force, the paper's literal instant).
+    #[arg(long)]
+    measure: Option<Measure>,
+    /// Longest servo-controlled relaxation of the equilibrium measurement
+    /// [s] (default 0.5).
+    #[arg(long, allow_negative_numbers = true)]
+    equilibrium_cap: Option<f64>,
     /// Particle density [kg/m³].
     #[arg(long, allow_negative_numbers = true)]
     density: Option<f64>,
@@ -362,12 +379,15 @@ fn run_spec(args: &RunArgs) -> Result<RunSpec> {
     }
     set!(domain => spec.domain, psi => spec.psi, seed => spec.seed, n => spec.n,
          target_force => spec.target_force, compression_speed => spec.compression_speed,
-         hold_time => spec.hold_time, settle => spec.settle, settle_tolerance => spec.settle_tolerance,
-         dt => spec.dt, density => spec.material.density, kn => spec.material.kn, kt => spec.material.kt,
+         hold_time => spec.hold_time, settle => spec.settle, dt => spec.dt, fill => spec.fill,
+         measure => spec.measure, equilibrium_cap => spec.equilibrium_cap, density => spec.material.density, kn => spec.material.kn, kt => spec.material.kt,
          eta_n => spec.material.eta_n, eta_t => spec.material.eta_t, mu => spec.material.mu,
          diameter => spec.material.diameter);
     if args.shape.is_some() {
         spec.shape = args.shape;
+    }
+    if args.settle_tolerance.is_some() {
+        spec.settle_tolerance = args.settle_tolerance;
     }
     if args.width_over_length.is_some() {
         spec.width_over_length = args.width_over_length;
@@ -402,10 +422,18 @@ fn run(args: RunArgs) -> Result<ExitCode> {
     match execute(&spec, &options, &interrupt) {
         Ok(RunOutcome::Completed(result)) => {
             eprintln!(
-                "done: {} particles, {} steps, top wall {:.1} N, results in {}",
-                result["n_particles"],
-                result["steps"],
-                result["top_wall_force_n"].as_f64().unwrap_or(f64::NAN),
+                "done: {} particles, {} steps, top wall {:.1} N ({}), k = {}, results in {}",
+                result.n_particles,
+                result.steps,
+                result.top_wall_force_n,
+                serde_json::to_value(result.measure_state)
+                    .ok()
+                    .and_then(|v| v.as_str().map(str::to_string))
+                    .unwrap_or_default(),
+                result
+                    .analysis
+                    .k
+                    .map_or("undefined".to_string(), |k| format!("{k:.3}")),
                 args.out.display()
             );
             Ok(ExitCode::SUCCESS)
@@ -428,8 +456,11 @@ fn analyze(args: AnalyzeArgs) -> Result<ExitCode> {
             eprintln!(
                 "analysis of {} rewritten: k = {}, {} force contacts",
                 args.dir.display(),
-                result["k"],
-                result["n_force_contacts"]
+                result
+                    .analysis
+                    .k
+                    .map_or("undefined".to_string(), |k| format!("{k:.3}")),
+                result.analysis.n_force_contacts
             );
             Ok(ExitCode::SUCCESS)
         }

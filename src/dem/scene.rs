@@ -71,6 +71,9 @@ pub enum SimError {
         step: u64,
         position: [f64; 3],
     },
+    /// The protocol could not add particles (the pour fill).
+    #[error("{0}")]
+    Setup(String),
 }
 
 /// Why a simulation cannot be set up.
@@ -287,13 +290,45 @@ impl Simulation {
                     settings.threads
                 )])
             })?;
-        let rho = settings.material.density;
-        let mut bodies = Vec::with_capacity(particles.len());
-        let mut properties = Vec::with_capacity(particles.len());
-        let mut element_offsets = vec![0u32];
-        let mut elements_body = Vec::new();
-        let mut element_radii = Vec::new();
-        for p in &particles {
+        let mut sim = Simulation {
+            segments: Vec::new(),
+            settings,
+            bodies: Vec::with_capacity(particles.len()),
+            properties: Vec::with_capacity(particles.len()),
+            element_offsets: vec![0u32],
+            element_owner: Vec::new(),
+            elements_body: Vec::new(),
+            element_radii: Vec::new(),
+            bounding_radii: Vec::new(),
+            segment_reach: Vec::new(),
+            neighbors: NeighborList::default(),
+            contacts: Vec::new(),
+            pair_active: Vec::new(),
+            pair_damping: Vec::new(),
+            pair_force: Vec::new(),
+            point_elements: Vec::new(),
+            wall_contacts: Vec::new(),
+            step: 0,
+            time: 0.0,
+            pool: Arc::new(pool),
+        };
+        sim.append(&particles);
+        let pool = sim.pool.clone();
+        pool.install(|| {
+            sim.refresh_segments();
+            sim.rebuild_neighbors();
+            sim.evaluate_forces(0.0);
+        });
+        Ok(sim)
+    }
+}
+
+impl Simulation {
+    /// Append particles to the per-particle and per-element arrays (their
+    /// segments are not refreshed here).
+    fn append(&mut self, particles: &[ParticleInit]) {
+        let rho = self.settings.material.density;
+        for p in particles {
             let frame = PrincipalFrame::of(&p.template.inertia(rho, p.scale));
             let mass = p.template.mass(rho, p.scale);
             let orientation = p.orientation * frame.body_from_principal;
@@ -303,7 +338,7 @@ impl Simulation {
                 (p.velocity, p.angular_velocity)
             };
             let l = angular_momentum(&orientation, &omega, &frame.moments);
-            bodies.push(BodyState {
+            self.bodies.push(BodyState {
                 position: p.position,
                 velocity,
                 orientation,
@@ -313,72 +348,79 @@ impl Simulation {
                 torque: Vector3::zeros(),
             });
             let to_principal = frame.body_from_principal.inverse();
+            let owner = self.properties.len() as u32;
+            let mut reach: f64 = 0.0;
             for e in &p.template.elements {
                 let start = to_principal * (e.start_body * p.scale);
                 let end = to_principal * (e.end_body * p.scale);
-                elements_body.push(ElementBody {
+                self.elements_body.push(ElementBody {
                     start,
                     end,
                     symmetric: start == -end,
                     centred_point: start == Vector3::zeros() && end == Vector3::zeros(),
                 });
-                element_radii.push(e.radius * p.scale);
+                self.element_radii.push(e.radius * p.scale);
+                self.element_owner.push(owner);
+                self.point_elements.push(start == end);
+                self.segments.push([Vector3::zeros(); 2]);
+                // How far the segments reach from the centre: what a
+                // rotation moves.
+                reach = reach.max(start.norm().max(end.norm()));
             }
-            element_offsets.push(elements_body.len() as u32);
-            properties.push(BodyProperties {
+            self.element_offsets.push(self.elements_body.len() as u32);
+            self.segment_reach.push(reach);
+            let bounding_radius = p.template.bounding_radius() * p.scale;
+            self.bounding_radii.push(bounding_radius);
+            self.properties.push(BodyProperties {
                 mass,
                 inverse_mass: if p.fixed { 0.0 } else { 1.0 / mass },
                 moments: frame.moments,
                 body_from_principal: frame.body_from_principal,
                 fixed: p.fixed,
-                bounding_radius: p.template.bounding_radius() * p.scale,
+                bounding_radius,
                 template: p.template.clone(),
                 scale: p.scale,
             });
         }
-        let element_owner = (0..particles.len())
-            .flat_map(|p| (element_offsets[p]..element_offsets[p + 1]).map(move |_| p as u32))
-            .collect();
-        let bounding_radii = properties.iter().map(|p| p.bounding_radius).collect();
-        let point_elements = elements_body.iter().map(|e| e.start == e.end).collect();
-        // How far the segments reach from the centre: what a rotation moves.
-        let segment_reach = (0..particles.len())
-            .map(|p| {
-                elements_body[element_offsets[p] as usize..element_offsets[p + 1] as usize]
-                    .iter()
-                    .map(|e| e.start.norm().max(e.end.norm()))
-                    .fold(0.0, f64::max)
-            })
-            .collect();
-        let mut sim = Simulation {
-            segments: vec![[Vector3::zeros(); 2]; elements_body.len()],
-            settings,
-            bodies,
-            properties,
-            element_offsets,
-            element_owner,
-            elements_body,
-            element_radii,
-            bounding_radii,
-            segment_reach,
-            neighbors: NeighborList::default(),
-            contacts: Vec::new(),
-            pair_active: Vec::new(),
-            pair_damping: Vec::new(),
-            pair_force: Vec::new(),
-            point_elements,
-            wall_contacts: Vec::new(),
-            step: 0,
-            time: 0.0,
-            pool: Arc::new(pool),
-        };
-        let pool = sim.pool.clone();
-        pool.install(|| {
-            sim.refresh_segments();
-            sim.rebuild_neighbors();
-            sim.evaluate_forces(0.0);
-        });
-        Ok(sim)
+    }
+
+    /// Add particles during a run (the pour fill's batches). They come after
+    /// the existing ones, so every particle and element index in use stays
+    /// valid. They must touch nothing: their force starts as their weight,
+    /// as [`Simulation::new`] would compute it, and the neighbour list,
+    /// which no longer covers every particle, is rebuilt at the next step.
+    pub fn add_particles(&mut self, particles: &[ParticleInit]) -> Result<(), ConfigError> {
+        let mut problems: Vec<String> = Vec::new();
+        for (k, p) in particles.iter().enumerate() {
+            problems.extend(particle_problems(self.len() + k, p, self.settings.planar));
+        }
+        if problems.is_empty() {
+            problems.extend(time_step_problem(&self.settings, particles));
+        }
+        if !problems.is_empty() {
+            return Err(ConfigError(problems));
+        }
+        let first = self.len();
+        let first_element = self.elements_body.len();
+        self.append(particles);
+        let gravity = self.settings.gravity;
+        let planar = self.settings.planar;
+        for (b, p) in self.bodies[first..]
+            .iter_mut()
+            .zip(&self.properties[first..])
+        {
+            if !p.fixed {
+                b.force = gravity * p.mass;
+                if planar {
+                    b.force.z = 0.0;
+                }
+            }
+        }
+        let (bodies, owner, elements) = (&self.bodies, &self.element_owner, &self.elements_body);
+        for e in first_element..elements.len() {
+            self.segments[e] = world_segment(&bodies[owner[e] as usize], &elements[e]);
+        }
+        Ok(())
     }
 }
 
@@ -940,6 +982,41 @@ impl Simulation {
                     + rotational_energy(&b.orientation, &b.angular_momentum, &p.moments)
             })
             .sum()
+    }
+
+    /// Whether free particle `p` felt a contact force in the last force
+    /// evaluation (its net force is not exactly its weight).
+    pub fn in_contact(&self, p: usize) -> bool {
+        let props = &self.properties[p];
+        !props.fixed && self.bodies[p].force != self.settings.gravity * props.mass
+    }
+
+    /// Yade's unbalanced-force ratio [-]: the mean over free particles of
+    /// the magnitude of the net force (contacts and gravity) over the mean
+    /// magnitude of the contact forces (particle pairs and walls); `None`
+    /// when no contact carries force. A packing at static equilibrium has
+    /// ratio 0; Yade takes below 0.01 as static.
+    pub fn unbalanced_force_ratio(&self) -> Option<f64> {
+        let (mut net, mut free) = (0.0, 0usize);
+        for (b, p) in self.bodies.iter().zip(&self.properties) {
+            if !p.fixed {
+                net += b.force.norm();
+                free += 1;
+            }
+        }
+        let (mut contact, mut contacts) = (0.0, 0usize);
+        for c in self.contacts.iter().filter(|c| c.active) {
+            contact += (c.normal * c.normal_force + c.tangential_force).norm();
+            contacts += 1;
+        }
+        for c in self.wall_contacts.iter().filter(|c| c.active) {
+            contact += c.normal_force.abs();
+            contacts += 1;
+        }
+        if free == 0 || contacts == 0 || contact <= 0.0 {
+            return None;
+        }
+        Some((net / free as f64) / (contact / contacts as f64))
     }
 
     /// Gravitational potential energy `−Σ m g·x` [J].

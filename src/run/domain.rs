@@ -155,7 +155,7 @@ fn cylinder_sites(radius: f64, a: f64, y: f64) -> Vec<Vector3<f64>> {
 
 /// Area of the particle in its plane (2D) or its volume (3D), at size
 /// factor 1 [m² or m³].
-fn particle_measure(domain: Domain, t: &ShapeTemplate) -> f64 {
+pub fn particle_measure(domain: Domain, t: &ShapeTemplate) -> f64 {
     if domain != Domain::TwoD {
         return t.volume;
     }
@@ -174,7 +174,7 @@ fn particle_measure(domain: Domain, t: &ShapeTemplate) -> f64 {
 /// must not undershoot for the height ≥ 2 × width rule to hold. Crosses at
 /// Ψ = 0.754 pack at φ ≈ 0.79 in 2D (measured); low-sphericity stars pack
 /// far looser than `0.64 sqrt(Ψ)`, which costs particles but keeps the rule.
-fn packing_fraction_estimate(domain: Domain, psi: f64) -> f64 {
+pub fn packing_fraction_estimate(domain: Domain, psi: f64) -> f64 {
     match domain {
         Domain::TwoD => 0.85,
         Domain::ThreeD => 0.64 * psi.sqrt(),
@@ -208,6 +208,24 @@ pub struct InitialDraw {
     pub velocity: Vector3<f64>,
 }
 
+/// A uniform orientation: on SO(3) by Shoemake's method (three uniform
+/// draws), or, planar, a uniform angle about `z` (one draw).
+pub fn random_orientation(rng: &mut ChaCha8Rng, planar: bool) -> UnitQuaternion<f64> {
+    if planar {
+        let angle = rng.gen_range(0.0..2.0 * PI);
+        return UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle);
+    }
+    let (u1, u2, u3): (f64, f64, f64) = (rng.r#gen(), rng.r#gen(), rng.r#gen());
+    let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
+    let q = nalgebra::Quaternion::new(
+        b * (2.0 * PI * u3).cos(),
+        a * (2.0 * PI * u2).sin(),
+        a * (2.0 * PI * u2).cos(),
+        b * (2.0 * PI * u3).sin(),
+    );
+    UnitQuaternion::from_quaternion(q)
+}
+
 /// Size factor uniform in `[1 − p, 1 + p]`; orientation uniform on SO(3)
 /// (Shoemake's method) or, planar, uniform about `z`; each free velocity
 /// component uniform in `[−0.25, 0.25]` m/s. Draw order is fixed.
@@ -217,20 +235,7 @@ pub fn draw_particle(rng: &mut ChaCha8Rng, p: f64, planar: bool) -> InitialDraw 
     } else {
         1.0
     };
-    let orientation = if planar {
-        let angle = rng.gen_range(0.0..2.0 * PI);
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle)
-    } else {
-        let (u1, u2, u3): (f64, f64, f64) = (rng.r#gen(), rng.r#gen(), rng.r#gen());
-        let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
-        let q = nalgebra::Quaternion::new(
-            b * (2.0 * PI * u3).cos(),
-            a * (2.0 * PI * u2).sin(),
-            a * (2.0 * PI * u2).cos(),
-            b * (2.0 * PI * u3).sin(),
-        );
-        UnitQuaternion::from_quaternion(q)
-    };
+    let orientation = random_orientation(rng, planar);
     let mut velocity = Vector3::zeros();
     let free = if planar { 2 } else { 3 };
     for k in 0..free {

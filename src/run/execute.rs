@@ -10,7 +10,8 @@ use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
 
-use super::protocol::{PackingRun, Phase, RunCheckpoint, SpecRefused};
+use super::protocol::{HEIGHT_RULE, MeasureState, PackingRun, Phase, RunCheckpoint, SpecRefused};
+use super::result::{PhaseSteps, RunResult};
 use super::spec::RunSpec;
 use crate::analysis::{Analysis, AnalysisInput, analyze};
 use crate::dem::checkpoint::{
@@ -71,7 +72,7 @@ impl RunOptions {
 #[derive(Debug)]
 pub enum RunOutcome {
     /// Finished; `result.json`'s content.
-    Completed(Value),
+    Completed(Box<RunResult>),
     /// Stopped by a signal after writing the checkpoint.
     Interrupted { checkpoint: PathBuf },
 }
@@ -141,10 +142,9 @@ pub fn execute(
     let steps_here = run.sim.step - start_step;
     let rate = (run.sim.len() as f64 * steps_here as f64) / attempt_wall.max(1e-9);
     let packing = Packing::of(&run.sim);
-    let mut result = result_json(&run, &packing, &hash, previous_wall, rate);
     let analysis = analyze(&packing, &analysis_input(&run.spec, run.template.length()));
-    merge_analysis(&mut result, &analysis);
-    write_outputs(&options.out_dir, &packing, &analysis, &result)?;
+    let result = run_result(&run, &packing, &hash, previous_wall, rate, analysis);
+    write_outputs(&options.out_dir, &packing, &result)?;
     if checkpoint_path.exists() {
         std::fs::remove_file(&checkpoint_path).map_err(|source| RunError::Output {
             path: checkpoint_path.clone(),
@@ -156,7 +156,7 @@ pub fn execute(
         &json!({"phase": "done", "fraction": 1.0, "sim_time_s": run.sim.time, "step": run.sim.step}),
     );
     progress.finish("done");
-    Ok(RunOutcome::Completed(result))
+    Ok(RunOutcome::Completed(Box::new(result)))
 }
 
 fn create_dir(dir: &Path) -> Result<(), RunError> {
@@ -208,19 +208,21 @@ pub fn final_state_hash(run: &PackingRun) -> String {
     hex(&spec_hash(&bytes))
 }
 
-fn result_json(
+fn run_result(
     run: &PackingRun,
     packing: &Packing,
     hash: &SpecHash,
     wall_time: f64,
     rate: f64,
-) -> Value {
+    mut analysis: Analysis,
+) -> RunResult {
     let spec = run.spec.resolved();
     let d = spec.material.diameter;
-    let dt = spec.dt;
-    let compress_start = run.state.compress_start.unwrap_or(run.sim.step);
-    let reached = run.state.target_reached.unwrap_or(run.sim.step);
-    let weight: f64 = run.sim.properties.iter().map(|p| p.mass * 9.81).sum();
+    let dt = run.dt;
+    let state = &run.state;
+    let compress_start = state.compress_start.unwrap_or(run.sim.step);
+    let reached = state.target_reached.unwrap_or(run.sim.step);
+    let weight = run.weight();
     let pair_contacts = packing.contacts.iter().filter(|c| c.j.is_some()).count();
     let side_force: f64 = packing
         .contacts
@@ -235,45 +237,84 @@ fn result_json(
         .fold(0.0, f64::max)
         / d;
     let height = run.top_wall_height();
+    let height_over_width = height / run.geometry.width;
     if max_overlap > PAPER_OVERLAP_BOUND {
         tracing::warn!(
             "largest overlap {max_overlap:.4} d exceeds the paper's bound {PAPER_OVERLAP_BOUND} d"
         );
     }
-    json!({
-        "spec": spec,
-        "spec_hash": hex(hash),
-        "code_version": env!("CARGO_PKG_VERSION"),
-        "domain": spec.domain,
-        "shape": spec.shape(),
-        "psi": run.template.psi,
-        "aspect_ratio": run.template.aspect_ratio,
-        "seed": spec.seed,
-        "n_particles": run.sim.len(),
-        "steps": run.sim.step,
-        "sim_time_s": run.sim.time,
-        "wall_time_s": wall_time,
-        "particle_steps_per_s": rate,
-        "threads": run.sim.settings.threads,
-        "settle_time_s": compress_start as f64 * dt,
-        "settled_early": run.state.settled_early,
-        "compress_time_s": (reached - compress_start) as f64 * dt,
-        "hold_time_s": (run.sim.step - reached) as f64 * dt,
-        "lattice_height_m": run.lattice_height,
-        "final_height_m": height,
-        "width_m": run.geometry.width,
-        "height_over_width": height / run.geometry.width,
-        "top_wall_force_n": run.top_wall_force(),
-        "bottom_wall_force_n": run.bottom_wall_force(),
-        "side_wall_force_n": side_force,
-        "total_weight_n": weight,
-        "max_overlap_over_d": max_overlap,
-        "overlap_exceeds_paper_bound": max_overlap > PAPER_OVERLAP_BOUND,
-        "kinetic_energy_j": run.sim.kinetic_energy(),
-        "n_contacts": pair_contacts,
-        "n_wall_contacts": packing.contacts.len() - pair_contacts,
-        "final_state_hash": final_state_hash(run),
-    })
+    if height_over_width < HEIGHT_RULE {
+        analysis.notes.insert(
+            "height_over_width".into(),
+            format!(
+                "the compressed packing is {height_over_width:.3} widths high, below the paper's rule of {HEIGHT_RULE} (more particles: a larger n, or n = \"auto\" with the pour fill)"
+            ),
+        );
+    }
+    if state.measure_state == Some(MeasureState::CapReached) {
+        analysis.notes.insert(
+            "measure_state".into(),
+            format!(
+                "the packing was not static within equilibrium_cap = {} s (unbalanced-force ratio {}, top force {:.1} N for {} N): measured at the cap",
+                spec.equilibrium_cap,
+                state
+                    .unbalanced_force_ratio
+                    .map_or("undefined".to_string(), |r| format!("{r:.3}")),
+                run.top_wall_force(),
+                spec.target_force
+            ),
+        );
+    }
+    RunResult {
+        spec_hash: hex(hash),
+        code_version: env!("CARGO_PKG_VERSION").to_string(),
+        domain: spec.domain,
+        shape: spec.shape(),
+        psi: run.template.psi,
+        aspect_ratio: run.template.aspect_ratio,
+        seed: spec.seed,
+        n_particles: run.sim.len(),
+        steps: run.sim.step,
+        particle_steps: state.particle_steps,
+        phase_steps: PhaseSteps {
+            fill: state.settle_start,
+            settle: compress_start - state.settle_start,
+            compress: reached - compress_start,
+            measure: run.sim.step - reached,
+        },
+        sim_time_s: run.sim.time,
+        wall_time_s: wall_time,
+        particle_steps_per_s: rate,
+        threads: run.sim.settings.threads,
+        dt_s: dt,
+        fill: spec.fill,
+        fill_height_m: state.fill_height,
+        lattice_height_m: run.lattice_height,
+        pour_batches: state.pour.as_ref().map(|p| p.batches),
+        max_impact_speed_m_s: Some(state.impact.max_speed),
+        settle_time_s: (compress_start - state.settle_start) as f64 * dt,
+        settled_early: state.settled_early,
+        compress_time_s: (reached - compress_start) as f64 * dt,
+        hold_time_s: (run.sim.step - reached) as f64 * dt,
+        measure_state: state.measure_state.unwrap_or(MeasureState::FirstReach),
+        unbalanced_force_ratio: state.unbalanced_force_ratio,
+        final_height_m: height,
+        width_m: run.geometry.width,
+        height_over_width,
+        top_wall_force_n: run.top_wall_force(),
+        bottom_wall_force_n: run.bottom_wall_force(),
+        side_wall_force_n: side_force,
+        total_weight_n: weight,
+        weight_over_load: weight / spec.target_force,
+        max_overlap_over_d: max_overlap,
+        overlap_exceeds_paper_bound: max_overlap > PAPER_OVERLAP_BOUND,
+        kinetic_energy_j: run.sim.kinetic_energy(),
+        n_contacts: pair_contacts,
+        n_wall_contacts: packing.contacts.len() - pair_contacts,
+        final_state_hash: final_state_hash(run),
+        analysis,
+        spec,
+    }
 }
 
 /// What the analysis needs of a run's spec.
@@ -285,26 +326,11 @@ pub fn analysis_input(spec: &RunSpec, nominal_length: f64) -> AnalysisInput {
     }
 }
 
-/// Copy the analysis fields into `result.json`'s object (replacing older
-/// ones).
-pub fn merge_analysis(result: &mut Value, analysis: &Analysis) {
-    if let (Some(target), Ok(Value::Object(fields))) =
-        (result.as_object_mut(), serde_json::to_value(analysis))
-    {
-        target.extend(fields);
-    }
-}
-
-fn write_outputs(
-    dir: &Path,
-    packing: &Packing,
-    analysis: &Analysis,
-    result: &Value,
-) -> Result<(), RunError> {
+fn write_outputs(dir: &Path, packing: &Packing, result: &RunResult) -> Result<(), RunError> {
     let path = dir.join("packing.json");
     let value = serde_json::to_value(packing).unwrap_or(Value::Null);
     write_json(&path, &value).map_err(|source| RunError::Output { path, source })?;
-    write_analysis_outputs(dir, packing, analysis, result)
+    write_analysis_outputs(dir, packing, result)
 }
 
 /// `packing.vtu` (with the per-particle stress invariant when there is
@@ -312,20 +338,19 @@ fn write_outputs(
 pub fn write_analysis_outputs(
     dir: &Path,
     packing: &Packing,
-    analysis: &Analysis,
-    result: &Value,
+    result: &RunResult,
 ) -> Result<(), RunError> {
     let err = |path: PathBuf| move |source| RunError::Output { path, source };
     let vtu = dir.join("packing.vtu");
-    let invariant = (analysis.stress_invariant.len() == packing.particles.len())
-        .then_some(&analysis.stress_invariant[..]);
+    let invariant = &result.analysis.stress_invariant;
+    let invariant = (invariant.len() == packing.particles.len()).then_some(&invariant[..]);
     save_packing_vtu(packing, invariant, &vtu).map_err(err(vtu))?;
     let vtp = dir.join("contacts.vtp");
     save_contacts_vtp(packing, &vtp).map_err(err(vtp))?;
     let csv = dir.join("contacts.csv");
     save_contacts_csv(packing, &csv).map_err(err(csv))?;
     let result_path = dir.join("result.json");
-    write_json(&result_path, result).map_err(err(result_path))
+    write_json(&result_path, &result.to_value()).map_err(err(result_path))
 }
 
 /// `progress.json` in the run directory, for workers: phase, fraction,
@@ -343,6 +368,7 @@ fn write_progress(dir: &Path, run: &PackingRun) {
         "fraction": run.progress(),
         "sim_time_s": run.sim.time,
         "step": run.sim.step,
+        "n_particles": run.sim.len(),
     });
     // Progress is advisory: a failed write must not stop the run.
     let _ = write_json(&dir.join("progress.json"), &progress);
@@ -451,30 +477,28 @@ pub enum ReanalysisError {
 
 /// Redo the analysis of a finished run from its files (`packing.json`,
 /// `result.json`) and rewrite `result.json` and the VTK/CSV files.
-pub fn reanalyze(dir: &Path) -> Result<Value, ReanalysisError> {
-    let read = |name: &str| -> Result<Value, ReanalysisError> {
+pub fn reanalyze(dir: &Path) -> Result<RunResult, ReanalysisError> {
+    let read = |name: &str| -> Result<String, ReanalysisError> {
         let path = dir.join(name);
-        let text = std::fs::read_to_string(&path).map_err(|source| ReanalysisError::Read {
-            path: path.clone(),
-            source,
-        })?;
-        serde_json::from_str(&text).map_err(|source| ReanalysisError::Parse { path, source })
+        std::fs::read_to_string(&path).map_err(|source| ReanalysisError::Read { path, source })
     };
-    let mut result = read("result.json")?;
+    let parse_error = |name: &str| {
+        let path = dir.join(name);
+        move |source| ReanalysisError::Parse { path, source }
+    };
+    let mut result =
+        RunResult::from_json(&read("result.json")?).map_err(parse_error("result.json"))?;
     let packing: Packing =
-        serde_json::from_value(read("packing.json")?).map_err(|source| ReanalysisError::Parse {
-            path: dir.join("packing.json"),
-            source,
-        })?;
-    let spec: RunSpec = serde_json::from_value(result["spec"].clone()).map_err(|source| {
-        ReanalysisError::Parse {
-            path: dir.join("result.json"),
-            source,
+        serde_json::from_str(&read("packing.json")?).map_err(parse_error("packing.json"))?;
+    let length = result.aspect_ratio * result.spec.material.diameter;
+    let mut analysis = analyze(&packing, &analysis_input(&result.spec, length));
+    // Notes of the run itself (height rule, measurement) stay.
+    for key in ["height_over_width", "measure_state"] {
+        if let Some(note) = result.analysis.notes.get(key) {
+            analysis.notes.insert(key.to_string(), note.clone());
         }
-    })?;
-    let length = result["aspect_ratio"].as_f64().unwrap_or(1.0) * spec.material.diameter;
-    let analysis = analyze(&packing, &analysis_input(&spec, length));
-    merge_analysis(&mut result, &analysis);
-    write_analysis_outputs(dir, &packing, &analysis, &result)?;
+    }
+    result.analysis = analysis;
+    write_analysis_outputs(dir, &packing, &result)?;
     Ok(result)
 }

@@ -3,5 +3,7 @@
 
 pub mod domain;
 pub mod execute;
+pub mod pour;
 pub mod protocol;
+pub mod result;
 pub mod spec;

@@ -1,6 +1,8 @@
-//! The protocol of SPEC §5 on top of the simulator: fill, settle under
-//! gravity, compress with the top wall to the target force, optionally
-//! hold; resumable from a checkpoint at any step.
+//! The protocol of SPEC §5 on top of the simulator: fill (a single
+//! lattice, or poured in batches), settle under gravity, compress with the
+//! top wall to the target force, then measure: at that first instant, after
+//! a hold, or once a force-controlled top wall has let the packing come to
+//! rest under the load. Resumable from a checkpoint at any step.
 
 use std::sync::Arc;
 
@@ -9,14 +11,58 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::domain::{BOTTOM, DomainGeometry, TOP, auto_particle_count, draw_particle};
-use super::spec::{ParticleCount, RunSpec, SettleRule};
+use super::domain::{
+    BOTTOM, DomainGeometry, InitialDraw, TOP, auto_particle_count, draw_particle,
+};
+use super::pour::{Obstacle, PourState, Slab, pour_batch};
+use super::spec::{
+    Fill, GRAVITY, Measure, ParticleCount, REST_KINETIC_ENERGY, REST_UNBALANCED_FORCE, RunSpec,
+    SettleRule,
+};
 use crate::dem::scene::{Bounds, DynamicState, ParticleInit, Settings, SimError, Simulation};
 use crate::dem::shape::ShapeTemplate;
 use crate::dem::walls::Wall;
 
-/// Steps between two early-stop checks of the mean displacement.
+/// Steps between two checks of the settling rules.
 const SETTLE_CHECK_INTERVAL: u64 = 1000;
+
+/// Steps between two looks at whether the latest poured batch has landed.
+const FILL_CHECK_INTERVAL: u64 = 50;
+
+/// A poured batch has landed when each of its particles has touched
+/// something and none moves faster than this [m/s].
+const LANDED_SPEED: f64 = 1.0;
+
+/// The next batch comes at the latest this long after the previous one [s].
+const BATCH_TIMEOUT: f64 = 1.0;
+
+/// `n = "auto"` with the pour fill: pour until the bed's highest point is
+/// this much above twice the width, relative to twice the width: the
+/// compression and the relaxation under the load shorten the bed, and the
+/// paper's rule asks for at least twice the width after them.
+const HEIGHT_MARGIN: f64 = 0.08;
+
+/// The paper's height rule: compressed packing at least this many widths
+/// high (Sec. II B).
+pub const HEIGHT_RULE: f64 = 2.0;
+
+/// Steps between two checks of the equilibrium criteria.
+const EQUILIBRIUM_CHECK_INTERVAL: u64 = 100;
+
+/// Servo of the equilibrium measurement: the top wall moves at
+/// `SERVO_GAIN · (F_target − F_top)/F_target` times the compression speed,
+/// at most `SERVO_LIMIT` times it. For a top-wall stiffness of 1e6 N/m
+/// (some 20 contacts) and 500 N the force error relaxes with a time
+/// constant of `F_target / (k · SERVO_GAIN · v)` = 20 ms, slow against the
+/// contact time and fast against the cap.
+const SERVO_GAIN: f64 = 0.1;
+const SERVO_LIMIT: f64 = 0.1;
+
+/// Equilibrium: the unbalanced-force ratio must fall below this value
+/// (Yade's static criterion) …
+pub const EQUILIBRIUM_UNBALANCED_FORCE: f64 = 0.01;
+/// … and the top force lie within this fraction of the target.
+pub const EQUILIBRIUM_FORCE_TOLERANCE: f64 = 0.01;
 
 /// Gap between the highest particle and the top wall when compression
 /// starts, in element diameters.
@@ -26,8 +72,10 @@ const TOP_WALL_GAP: f64 = 0.1;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Phase {
+    Fill,
     Settle,
     Compress,
+    Equilibrate,
     Hold,
     Done,
 }
@@ -35,12 +83,35 @@ pub enum Phase {
 impl Phase {
     pub fn name(self) -> &'static str {
         match self {
+            Phase::Fill => "fill",
             Phase::Settle => "settle",
             Phase::Compress => "compress",
+            Phase::Equilibrate => "equilibrate",
             Phase::Hold => "hold",
             Phase::Done => "done",
         }
     }
+}
+
+/// How the measured state was reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MeasureState {
+    /// Static under the target load (both equilibrium criteria met).
+    Equilibrium,
+    /// The first step with the target force (and the hold, if any).
+    FirstReach,
+    /// The equilibrium measurement's time cap came first.
+    CapReached,
+}
+
+/// The largest speed of particles at their first contact.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImpactState {
+    /// Particles that have not touched anything yet, ascending.
+    pub untouched: Vec<u32>,
+    /// Largest speed at a first contact so far [m/s].
+    pub max_speed: f64,
 }
 
 /// Where the protocol stands: everything besides the simulator state that
@@ -48,16 +119,30 @@ impl Phase {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProtocolState {
     pub phase: Phase,
-    /// Length of the paper's settling time in steps.
+    /// Step at which settling ends at the latest (the paper's time).
     pub settle_steps: u64,
+    /// Step at which settling started (the fill ended).
+    pub settle_start: u64,
     /// Step at which settling ended (compression started).
     pub compress_start: Option<u64>,
     /// Step at which the top wall reached the target force.
     pub target_reached: Option<u64>,
     /// Early stop: positions at the last check, and that check's step.
     pub last_check: Option<(u64, Vec<Vector3<f64>>)>,
-    /// Whether settling ended by the early-stop rule.
+    /// Whether settling ended by a rest rule before the paper's time.
     pub settled_early: bool,
+    /// The pour fill's state (`None` for the lattice).
+    pub pour: Option<PourState>,
+    pub impact: ImpactState,
+    /// Height of the fill: the lattice, or the highest slab [m].
+    pub fill_height: f64,
+    /// Step at which the equilibrium measurement gives up.
+    pub equilibrium_cap_step: Option<u64>,
+    pub measure_state: Option<MeasureState>,
+    /// Unbalanced-force ratio at the last check (and at the measurement).
+    pub unbalanced_force_ratio: Option<f64>,
+    /// Sum over the steps taken of the particles present.
+    pub particle_steps: u64,
 }
 
 /// A checkpoint of a run: the protocol and the simulator state.
@@ -81,12 +166,19 @@ pub struct PackingRun {
     pub template: Arc<ShapeTemplate>,
     pub sim: Simulation,
     pub state: ProtocolState,
-    /// Initial lattice height h [m].
-    pub lattice_height: f64,
+    /// Initial lattice height h [m] (`None` for the pour).
+    pub lattice_height: Option<f64>,
+    /// The time step [s], `auto` resolved.
+    pub dt: f64,
+    /// The draws of SPEC §5.1 (size, orientation, velocity), in particle
+    /// order, and the pour's placements: two streams of the seed.
+    draws: ChaCha8Rng,
+    placement: ChaCha8Rng,
 }
 
 impl PackingRun {
-    /// Validate the spec and build the filled domain.
+    /// Validate the spec and build the filled domain (the lattice, or the
+    /// pour's first batch).
     pub fn new(spec: &RunSpec, threads: usize) -> Result<Self, SpecRefused> {
         let problems = spec.problems();
         if !problems.is_empty() {
@@ -94,48 +186,119 @@ impl PackingRun {
         }
         let template = Arc::new(spec.template().map_err(|e| SpecRefused(vec![e]))?);
         let geometry = DomainGeometry::of(spec, &template);
-        let n = match spec.n {
-            ParticleCount::Count(n) => n,
-            ParticleCount::Auto => auto_particle_count(spec, &template, &geometry),
-        } as usize;
-        let (sites, h) = geometry.lattice(n);
+        let dt = spec.time_step();
         let planar = spec.domain.is_planar();
-        let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
-        let particles = sites
-            .into_iter()
-            .map(|position| {
-                let draw = draw_particle(&mut rng, spec.polydispersity(), planar);
-                ParticleInit {
-                    template: template.clone(),
-                    scale: draw.scale,
-                    position,
-                    orientation: draw.orientation,
-                    velocity: draw.velocity,
-                    angular_velocity: Vector3::zeros(),
-                    fixed: false,
-                }
-            })
-            .collect();
-        let walls = geometry.walls(h);
+        let mut draws = ChaCha8Rng::seed_from_u64(spec.seed);
+        let mut placement = ChaCha8Rng::seed_from_u64(spec.seed);
+        placement.set_stream(1);
+        let init = |position, draw: InitialDraw| ParticleInit {
+            template: template.clone(),
+            scale: draw.scale,
+            position,
+            orientation: draw.orientation,
+            velocity: draw.velocity,
+            angular_velocity: Vector3::zeros(),
+            fixed: false,
+        };
+        let (particles, fill_height, lattice_height, pour) = match spec.fill {
+            Fill::Lattice => {
+                let n = match spec.n {
+                    ParticleCount::Count(n) => n,
+                    ParticleCount::Auto => auto_particle_count(spec, &template, &geometry),
+                } as usize;
+                let (sites, h) = geometry.lattice(n);
+                let particles: Vec<_> = sites
+                    .into_iter()
+                    .map(|site| {
+                        init(
+                            site,
+                            draw_particle(&mut draws, spec.polydispersity(), planar),
+                        )
+                    })
+                    .collect();
+                (particles, h, Some(h), None)
+            }
+            Fill::Pour => {
+                let slab = Slab::above(
+                    0.0,
+                    largest_length(spec, &template),
+                    template.diameter,
+                    GRAVITY,
+                );
+                let walls = geometry.walls(slab.top);
+                let mut pour = PourState {
+                    inserted: 0,
+                    first_batch: 0,
+                    batch_start: 0,
+                    batch_step: 0,
+                    batches: 0,
+                    pending: None,
+                    draws_word_pos: 0,
+                    placement_word_pos: 0,
+                    slab_top: slab.top,
+                    height_target: match spec.n {
+                        ParticleCount::Auto => {
+                            Some(HEIGHT_RULE * geometry.width * (1.0 + HEIGHT_MARGIN))
+                        }
+                        ParticleCount::Count(_) => None,
+                    },
+                };
+                let batch = pour_batch(
+                    spec,
+                    &template,
+                    &geometry,
+                    &walls,
+                    slab,
+                    &[],
+                    &mut pour,
+                    &mut draws,
+                    &mut placement,
+                );
+                let particles: Vec<_> = batch
+                    .into_iter()
+                    .map(|(position, draw)| init(position, draw))
+                    .collect();
+                pour.inserted = particles.len();
+                pour.first_batch = particles.len();
+                pour.batches = 1;
+                (particles, slab.top, None, Some(pour))
+            }
+        };
+        let walls = geometry.walls(fill_height);
         let settings = Settings {
             material: spec.material,
-            gravity: Vector3::new(0.0, -9.81, 0.0),
-            dt: spec.dt,
+            gravity: Vector3::new(0.0, -GRAVITY, 0.0),
+            dt,
             planar,
-            bounds: Some(bounds(&geometry, h)),
+            bounds: Some(bounds(&geometry, fill_height)),
             walls,
             skin: None,
             threads,
         };
+        let n = particles.len();
         let sim = Simulation::new(settings, particles).map_err(|e| SpecRefused(e.0))?;
-        let settle_time = 3.0 * (2.0 * h / 9.81).sqrt();
+        let (phase, settle_steps) = match pour {
+            Some(_) => (Phase::Fill, u64::MAX),
+            None => (Phase::Settle, paper_settle_steps(fill_height, dt)),
+        };
         let state = ProtocolState {
-            phase: Phase::Settle,
-            settle_steps: (settle_time / spec.dt).ceil() as u64,
+            phase,
+            settle_steps,
+            settle_start: 0,
             compress_start: None,
             target_reached: None,
             last_check: None,
             settled_early: false,
+            pour,
+            impact: ImpactState {
+                untouched: (0..n as u32).collect(),
+                max_speed: 0.0,
+            },
+            fill_height,
+            equilibrium_cap_step: None,
+            measure_state: None,
+            unbalanced_force_ratio: None,
+            particle_steps: 0,
         };
         Ok(PackingRun {
             spec: spec.clone(),
@@ -143,7 +306,10 @@ impl PackingRun {
             template,
             sim,
             state,
-            lattice_height: h,
+            lattice_height,
+            dt,
+            draws,
+            placement,
         })
     }
 
@@ -154,6 +320,39 @@ impl PackingRun {
         threads: usize,
     ) -> Result<Self, SpecRefused> {
         let mut run = PackingRun::new(spec, threads)?;
+        if let Some(pour) = &checkpoint.protocol.pour {
+            // The particles poured after the first batch: the same draws in
+            // the same order, wherever the checkpoint has them.
+            let saved = &checkpoint.simulation.bodies;
+            if pour.inserted > saved.len() || pour.first_batch != run.sim.len() {
+                return Err(SpecRefused(vec![format!(
+                    "checkpoint of {} poured particles ({} in the first batch) does not match this spec's first batch of {}",
+                    pour.inserted,
+                    pour.first_batch,
+                    run.sim.len()
+                )]));
+            }
+            let mut draws = ChaCha8Rng::seed_from_u64(spec.seed);
+            let planar = spec.domain.is_planar();
+            let p = spec.polydispersity();
+            let rest: Vec<ParticleInit> = (0..pour.inserted)
+                .map(|k| (k, draw_particle(&mut draws, p, planar)))
+                .skip(pour.first_batch)
+                .map(|(k, draw)| ParticleInit {
+                    template: run.template.clone(),
+                    scale: draw.scale,
+                    position: saved[k].position,
+                    orientation: draw.orientation,
+                    velocity: Vector3::zeros(),
+                    angular_velocity: Vector3::zeros(),
+                    fixed: false,
+                })
+                .collect();
+            run.sim.add_particles(&rest).map_err(|e| SpecRefused(e.0))?;
+            run.draws.set_word_pos(pour.draws_word_pos);
+            run.placement.set_word_pos(pour.placement_word_pos);
+            run.sim.settings.bounds = Some(bounds(&run.geometry, pour.slab_top));
+        }
         run.sim
             .restore(checkpoint.simulation)
             .map_err(|e| SpecRefused(e.0))?;
@@ -163,8 +362,13 @@ impl PackingRun {
 
     /// The checkpoint of the current state.
     pub fn checkpoint(&self, wall_time_s: f64) -> RunCheckpoint {
+        let mut protocol = self.state.clone();
+        if let Some(pour) = &mut protocol.pour {
+            pour.draws_word_pos = self.draws.get_word_pos();
+            pour.placement_word_pos = self.placement.get_word_pos();
+        }
         RunCheckpoint {
-            protocol: self.state.clone(),
+            protocol,
             simulation: self.sim.dynamic_state(),
             wall_time_s,
         }
@@ -179,7 +383,8 @@ impl PackingRun {
                     break;
                 }
                 self.sim.step()?;
-                self.after_step();
+                self.state.particle_steps += self.sim.len() as u64;
+                self.after_step()?;
             }
             Ok(self.state.phase)
         })
@@ -191,11 +396,19 @@ impl PackingRun {
         Ok(())
     }
 
-    fn after_step(&mut self) {
+    fn after_step(&mut self) -> Result<(), SimError> {
         let step = self.sim.step;
+        if matches!(self.state.phase, Phase::Fill | Phase::Settle) {
+            self.track_impacts();
+        }
         match self.state.phase {
+            Phase::Fill => {
+                if step % FILL_CHECK_INTERVAL == 0 && self.batch_landed(step) {
+                    self.next_batch_or_settle(step)?;
+                }
+            }
             Phase::Settle => {
-                if step >= self.state.settle_steps || self.settled_by_tolerance(step) {
+                if step >= self.state.settle_steps || self.settled_by_rule(step) {
                     self.start_compression();
                 }
             }
@@ -203,35 +416,206 @@ impl PackingRun {
                 if self.top_wall_force() >= self.spec.target_force {
                     self.state.target_reached = Some(step);
                     self.set_top_wall_velocity(0.0);
-                    self.state.phase = if self.hold_steps() > 0 {
-                        Phase::Hold
-                    } else {
-                        Phase::Done
+                    self.state.phase = match self.spec.measure {
+                        Measure::Equilibrium => {
+                            let cap = (self.spec.equilibrium_cap / self.dt).ceil() as u64;
+                            self.state.equilibrium_cap_step = Some(step + cap);
+                            Phase::Equilibrate
+                        }
+                        Measure::FirstReach if self.hold_steps() > 0 => Phase::Hold,
+                        Measure::FirstReach => self.finish(MeasureState::FirstReach),
                     };
                 }
             }
+            Phase::Equilibrate => self.servo(step),
             Phase::Hold => {
                 if let Some(reached) = self.state.target_reached
                     && step >= reached + self.hold_steps()
                 {
-                    self.state.phase = Phase::Done;
+                    self.state.phase = self.finish(MeasureState::FirstReach);
                 }
             }
             Phase::Done => {}
         }
+        Ok(())
+    }
+
+    /// End the run in `how`: the wall stops, the unbalanced force is taken.
+    fn finish(&mut self, how: MeasureState) -> Phase {
+        self.set_top_wall_velocity(0.0);
+        self.state.measure_state = Some(how);
+        self.state.unbalanced_force_ratio = self.sim.unbalanced_force_ratio();
+        Phase::Done
     }
 
     fn hold_steps(&self) -> u64 {
-        (self.spec.hold_time / self.spec.dt).round() as u64
+        (self.spec.hold_time / self.dt).round() as u64
+    }
+
+    /// Record the speed of every particle at its first contact.
+    fn track_impacts(&mut self) {
+        let sim = &self.sim;
+        let impact = &mut self.state.impact;
+        impact.untouched.retain(|&p| {
+            let p = p as usize;
+            if sim.in_contact(p) {
+                impact.max_speed = impact.max_speed.max(sim.bodies[p].velocity.norm());
+                false
+            } else {
+                true
+            }
+        });
+    }
+
+    /// Whether the latest batch has landed (or waited long enough).
+    fn batch_landed(&self, step: u64) -> bool {
+        let Some(pour) = &self.state.pour else {
+            return false;
+        };
+        let timed_out = (step - pour.batch_step) as f64 * self.dt >= BATCH_TIMEOUT;
+        let start = pour.batch_start as u32;
+        let all_touched = self
+            .state
+            .impact
+            .untouched
+            .last()
+            .is_none_or(|&p| p < start);
+        let slow = self.sim.bodies[pour.batch_start..]
+            .iter()
+            .all(|b| b.velocity.norm() < LANDED_SPEED);
+        timed_out || (all_touched && slow)
+    }
+
+    /// Highest point of any particle [m].
+    fn bed_top(&self) -> f64 {
+        (0..self.sim.len())
+            .flat_map(|p| {
+                self.sim
+                    .particle_elements(p)
+                    .map(|([a, b], r)| a.y.max(b.y) + r)
+                    .collect::<Vec<_>>()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Pour the next batch, or end the fill and start settling.
+    fn next_batch_or_settle(&mut self, step: u64) -> Result<(), SimError> {
+        let bed_top = self.bed_top();
+        let Some(pour) = self.state.pour.as_mut() else {
+            return Ok(());
+        };
+        let done = match (self.spec.n, pour.height_target) {
+            (ParticleCount::Count(n), _) => pour.inserted as u64 >= n,
+            (ParticleCount::Auto, Some(target)) => bed_top >= target,
+            (ParticleCount::Auto, None) => true,
+        };
+        if done {
+            self.state.phase = Phase::Settle;
+            self.state.settle_start = step;
+            self.state.settle_steps = step + paper_settle_steps(pour.slab_top, self.dt);
+            self.state.last_check = None;
+            return Ok(());
+        }
+        let slab = Slab::above(
+            bed_top,
+            largest_length(&self.spec, &self.template),
+            self.template.diameter,
+            GRAVITY,
+        );
+        // The top wall moves above the slab, and the bounds with it.
+        if let Wall::Plane { point, .. } = &mut self.sim.settings.walls[TOP] {
+            point.y = point.y.max(slab.top);
+        }
+        pour.slab_top = pour.slab_top.max(slab.top);
+        self.state.fill_height = pour.slab_top;
+        self.sim.settings.bounds = Some(bounds(&self.geometry, pour.slab_top));
+        let obstacles: Vec<Obstacle> = (0..self.sim.len())
+            .map(|p| Obstacle {
+                centre: self.sim.bodies[p].position,
+                reach: self.sim.properties[p].bounding_radius,
+                segments: self.sim.particle_elements(p).collect(),
+            })
+            .collect();
+        let batch = pour_batch(
+            &self.spec,
+            &self.template,
+            &self.geometry,
+            &self.sim.settings.walls,
+            slab,
+            &obstacles,
+            pour,
+            &mut self.draws,
+            &mut self.placement,
+        );
+        let particles: Vec<ParticleInit> = batch
+            .into_iter()
+            .map(|(position, draw)| ParticleInit {
+                template: self.template.clone(),
+                scale: draw.scale,
+                position,
+                orientation: draw.orientation,
+                velocity: draw.velocity,
+                angular_velocity: Vector3::zeros(),
+                fixed: false,
+            })
+            .collect();
+        if particles.is_empty() {
+            return Err(SimError::Setup(format!(
+                "the pour cannot place particle {} anywhere in the slab {:.4}–{:.4} m (a domain too narrow for its largest particles?)",
+                self.sim.len(),
+                slab.bottom,
+                slab.top
+            )));
+        }
+        let first = self.sim.len();
+        self.sim
+            .add_particles(&particles)
+            .map_err(|e| SimError::Setup(e.to_string()))?;
+        pour.batch_start = first;
+        pour.batch_step = step;
+        pour.batches += 1;
+        pour.inserted = self.sim.len();
+        self.state
+            .impact
+            .untouched
+            .extend(first as u32..self.sim.len() as u32);
+        Ok(())
+    }
+
+    /// The settling rules besides the paper's time.
+    fn settled_by_rule(&mut self, step: u64) -> bool {
+        if (step - self.state.settle_start) % SETTLE_CHECK_INTERVAL != 0 {
+            return false;
+        }
+        let settled = match self.spec.settle {
+            SettleRule::Paper => false,
+            SettleRule::EarlyStop => self.settled_by_tolerance(step),
+            SettleRule::Rest => self.at_rest(),
+        };
+        if settled {
+            self.state.settled_early = true;
+        }
+        settled
+    }
+
+    /// The rest rule: kinetic energy per free particle below
+    /// `REST_KINETIC_ENERGY · m̄ g d` and unbalanced-force ratio below
+    /// `REST_UNBALANCED_FORCE`.
+    fn at_rest(&mut self) -> bool {
+        let n = self.sim.len().max(1) as f64;
+        let mean_mass = self.sim.properties.iter().map(|p| p.mass).sum::<f64>() / n;
+        let scale = mean_mass * GRAVITY * self.spec.material.diameter;
+        let kinetic = self.sim.kinetic_energy() / n;
+        let ratio = self.sim.unbalanced_force_ratio();
+        self.state.unbalanced_force_ratio = ratio;
+        kinetic < REST_KINETIC_ENERGY * scale && ratio.is_some_and(|r| r < REST_UNBALANCED_FORCE)
     }
 
     /// Early stop (SPEC §5.2): the mean displacement per step over the last
     /// check interval is below the tolerance.
     fn settled_by_tolerance(&mut self, step: u64) -> bool {
-        if self.spec.settle != SettleRule::EarlyStop || step % SETTLE_CHECK_INTERVAL != 0 {
-            return false;
-        }
         let now: Vec<Vector3<f64>> = self.sim.bodies.iter().map(|b| b.position).collect();
+        let tolerance = self.spec.settle_tolerance();
         let settled = self
             .state
             .last_check
@@ -243,26 +627,15 @@ impl PackingRun {
                     .map(|(a, b)| (a - b).norm())
                     .sum::<f64>()
                     / now.len().max(1) as f64;
-                mean / ((step - then) as f64) < self.spec.settle_tolerance
+                mean / ((step - then) as f64) < tolerance
             });
         self.state.last_check = Some((step, now));
-        if settled {
-            self.state.settled_early = true;
-        }
         settled
     }
 
     /// Put the top wall just above the highest particle and start it moving.
     fn start_compression(&mut self) {
-        let top = (0..self.sim.len())
-            .flat_map(|p| {
-                self.sim
-                    .particle_elements(p)
-                    .map(|([a, b], r)| a.y.max(b.y) + r)
-                    .collect::<Vec<_>>()
-            })
-            .fold(0.0, f64::max);
-        let y = top + TOP_WALL_GAP * self.spec.material.diameter;
+        let y = self.bed_top() + TOP_WALL_GAP * self.spec.material.diameter;
         if let Wall::Plane { point, .. } = &mut self.sim.settings.walls[TOP] {
             point.y = y;
         }
@@ -270,6 +643,33 @@ impl PackingRun {
         self.state.compress_start = Some(self.sim.step);
         self.state.last_check = None;
         self.state.phase = Phase::Compress;
+    }
+
+    /// The equilibrium measurement: the top wall follows the force error;
+    /// the run ends when the packing is static under the target load, or at
+    /// the cap.
+    fn servo(&mut self, step: u64) {
+        let target = self.spec.target_force;
+        let error = (target - self.top_wall_force()) / target;
+        let speed = (SERVO_GAIN * error).clamp(-SERVO_LIMIT, SERVO_LIMIT);
+        self.set_top_wall_velocity(-speed * self.spec.compression_speed);
+        let reached = self.state.target_reached.unwrap_or(step);
+        if (step - reached) % EQUILIBRIUM_CHECK_INTERVAL != 0 {
+            return;
+        }
+        let ratio = self.sim.unbalanced_force_ratio();
+        self.state.unbalanced_force_ratio = ratio;
+        if error.abs() <= EQUILIBRIUM_FORCE_TOLERANCE
+            && ratio.is_some_and(|r| r < EQUILIBRIUM_UNBALANCED_FORCE)
+        {
+            self.state.phase = self.finish(MeasureState::Equilibrium);
+        } else if self
+            .state
+            .equilibrium_cap_step
+            .is_some_and(|cap| step >= cap)
+        {
+            self.state.phase = self.finish(MeasureState::CapReached);
+        }
     }
 
     fn set_top_wall_velocity(&mut self, vy: f64) {
@@ -296,20 +696,65 @@ impl PackingRun {
         }
     }
 
-    /// Fraction of the run done, for progress displays: settling by steps,
-    /// compression by the top-wall force, hold by steps.
+    /// Total weight of the particles [N].
+    pub fn weight(&self) -> f64 {
+        self.sim.properties.iter().map(|p| p.mass * GRAVITY).sum()
+    }
+
+    /// Fraction of the run done, for progress displays: the fill by
+    /// particles or bed height, settling by steps up to the paper's time,
+    /// compression by the top-wall force, the equilibrium by its cap, the
+    /// hold by steps.
     pub fn progress(&self) -> f64 {
         let step = self.sim.step as f64;
-        match self.state.phase {
-            Phase::Settle => step / self.state.settle_steps.max(1) as f64,
-            Phase::Compress => (self.top_wall_force() / self.spec.target_force).clamp(0.0, 1.0),
+        let fraction = match self.state.phase {
+            Phase::Fill => match (&self.state.pour, self.spec.n) {
+                (Some(pour), ParticleCount::Count(n)) => pour.inserted as f64 / n.max(1) as f64,
+                (Some(pour), ParticleCount::Auto) => {
+                    self.bed_top_estimate() / pour.height_target.unwrap_or(1.0)
+                }
+                (None, _) => 1.0,
+            },
+            Phase::Settle => {
+                let start = self.state.settle_start as f64;
+                (step - start) / (self.state.settle_steps as f64 - start).max(1.0)
+            }
+            Phase::Compress => self.top_wall_force() / self.spec.target_force,
+            Phase::Equilibrate => {
+                let reached = self.state.target_reached.unwrap_or(0) as f64;
+                let cap = self.state.equilibrium_cap_step.unwrap_or(0) as f64;
+                (step - reached) / (cap - reached).max(1.0)
+            }
             Phase::Hold => {
                 let reached = self.state.target_reached.unwrap_or(0) as f64;
-                ((step - reached) / self.hold_steps().max(1) as f64).clamp(0.0, 1.0)
+                (step - reached) / self.hold_steps().max(1) as f64
             }
             Phase::Done => 1.0,
-        }
+        };
+        fraction.clamp(0.0, 1.0)
     }
+
+    /// The bed top as the highest slab bottom so far (cheap, for progress).
+    fn bed_top_estimate(&self) -> f64 {
+        self.state.pour.as_ref().map_or(0.0, |p| {
+            p.slab_top
+                - super::pour::slab_height(
+                    largest_length(&self.spec, &self.template),
+                    self.template.diameter,
+                    GRAVITY,
+                )
+        })
+    }
+}
+
+/// `3 sqrt(2h/g)` in steps of `dt` (the paper's settling time, Sec. II B).
+fn paper_settle_steps(h: f64, dt: f64) -> u64 {
+    (3.0 * (2.0 * h / GRAVITY).sqrt() / dt).ceil() as u64
+}
+
+/// Tip-to-tip length of the largest particle, `(1 + p) L` [m].
+fn largest_length(spec: &RunSpec, t: &ShapeTemplate) -> f64 {
+    (1.0 + spec.polydispersity()) * t.length()
 }
 
 /// Region particle centres must stay in: the domain, with a margin of one

@@ -138,6 +138,10 @@ impl std::str::FromStr for ParticleCount {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SettleRule {
+    /// At rest (kinetic energy per particle below `REST_KINETIC_ENERGY`
+    /// times `m̄ g d` and unbalanced-force ratio below
+    /// `REST_UNBALANCED_FORCE`), at the latest after the paper's time.
+    Rest,
     /// `t_settle = 3 sqrt(2h/g)`.
     Paper,
     /// Stop once the mean displacement per step falls below the tolerance.
@@ -148,14 +152,132 @@ impl std::str::FromStr for SettleRule {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
+            "rest" => Ok(SettleRule::Rest),
             "paper" => Ok(SettleRule::Paper),
             "early-stop" => Ok(SettleRule::EarlyStop),
             _ => Err(format!(
-                "unknown settle rule '{s}': choose paper or early-stop"
+                "unknown settle rule '{s}': choose rest, paper or early-stop"
             )),
         }
     }
 }
+
+/// How the domain is filled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Fill {
+    /// Batches inserted just above the bed (`run::pour`): every particle
+    /// falls at most one slab height.
+    Pour,
+    /// The paper's single lattice of all particles (Sec. II B).
+    Lattice,
+}
+
+impl std::str::FromStr for Fill {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "pour" => Ok(Fill::Pour),
+            "lattice" => Ok(Fill::Lattice),
+            _ => Err(format!("unknown fill '{s}': choose pour or lattice")),
+        }
+    }
+}
+
+/// When the packing is measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Measure {
+    /// After the top force first reaches the target, the top wall holds the
+    /// target by a servo until the packing is static (or a time cap).
+    Equilibrium,
+    /// At the first step at which the top force reaches the target (the
+    /// paper's literal instant, the wall still moving).
+    FirstReach,
+}
+
+impl std::str::FromStr for Measure {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "equilibrium" => Ok(Measure::Equilibrium),
+            "first-reach" => Ok(Measure::FirstReach),
+            _ => Err(format!(
+                "unknown measure '{s}': choose equilibrium or first-reach"
+            )),
+        }
+    }
+}
+
+/// The time step: a number of seconds, or `auto` (the paper's rule
+/// `dt ≤ t_col/20` for the lightest possible pair, times [`DT_SAFETY`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TimeStep {
+    Auto,
+    Seconds(f64),
+}
+
+impl Serialize for TimeStep {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            TimeStep::Auto => s.serialize_str("auto"),
+            TimeStep::Seconds(dt) => s.serialize_f64(*dt),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for TimeStep {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Number(f64),
+            Text(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Number(dt) => Ok(TimeStep::Seconds(dt)),
+            Raw::Text(t) => t.parse().map_err(serde::de::Error::custom),
+        }
+    }
+}
+
+impl std::str::FromStr for TimeStep {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s == "auto" {
+            return Ok(TimeStep::Auto);
+        }
+        s.parse::<f64>()
+            .map(TimeStep::Seconds)
+            .map_err(|_| format!("dt = '{s}': give a time step in seconds or \"auto\""))
+    }
+}
+
+/// Fraction of the paper's largest time step that `dt = "auto"` takes.
+/// The paper's rule `dt ≤ t_col/20` counts the translational mass of the
+/// lightest pair; a contact at the tip of a long arm also turns the
+/// particle, which lowers its effective mass by up to a factor of about
+/// 5.5 for stars (`1/m_eff = 1/m + (r × n)²/I`, tip at `L/2`,
+/// `I ≈ m L²/18`) and shortens the collision by `√5.5 ≈ 2.3`. With the
+/// contact spring `k_n/2` (a real collision lasts `√2 t_col`), 0.8 still
+/// resolves the shortest collision with `20 √2 / (0.8 · 2.3) ≈ 15` steps
+/// (docs/physics.md, "Time step").
+pub const DT_SAFETY: f64 = 0.8;
+
+/// Speed below which the early-stop rule's default tolerance calls the bed
+/// at rest, in units of `sqrt(g d)` [-]: the tolerance is this speed times
+/// `dt` (mean displacement per step).
+pub const EARLY_STOP_REST_SPEED: f64 = 0.01;
+
+/// The rest rule: kinetic energy per free particle below this fraction of
+/// `m̄ g d` (an rms speed of `sqrt(2 · 1e-4 g d)`, 3 mm/s for d = 5 mm).
+pub const REST_KINETIC_ENERGY: f64 = 1e-4;
+
+/// The rest rule: unbalanced-force ratio below this value.
+pub const REST_UNBALANCED_FORCE: f64 = 0.05;
+
+/// Gravitational acceleration [m/s²] (the paper's `g`, along `−y`).
+pub const GRAVITY: f64 = 9.81;
 
 /// One run of the study. Every field has the paper's default except the
 /// domain, Ψ and seed.
@@ -175,27 +297,39 @@ pub struct RunSpec {
     pub n: ParticleCount,
     #[serde(default)]
     pub material: Material,
-    /// Time step [s].
-    #[serde(default = "paper_dt")]
-    pub dt: f64,
+    /// How the domain is filled.
+    #[serde(default = "pour")]
+    pub fill: Fill,
+    /// Time step [s], or `auto`.
+    #[serde(default = "auto_dt")]
+    pub dt: TimeStep,
     /// Half-width p of the uniform size-factor distribution `[1 − p, 1 + p]`;
     /// `None` means SPEC §2's table.
     #[serde(default)]
     pub polydispersity: Option<f64>,
-    #[serde(default = "paper_settle")]
+    #[serde(default = "rest_settle")]
     pub settle: SettleRule,
-    /// Early-stop tolerance: mean displacement per step [m].
-    #[serde(default = "early_stop_tolerance")]
-    pub settle_tolerance: f64,
+    /// Early-stop tolerance: mean displacement per step [m]; `None` means
+    /// [`EARLY_STOP_REST_SPEED`] `· sqrt(g d) · dt`.
+    #[serde(default)]
+    pub settle_tolerance: Option<f64>,
     /// Speed of the top wall [m/s].
     #[serde(default = "compression_speed")]
     pub compression_speed: f64,
     /// Force on the top wall that ends the compression [N].
     #[serde(default = "target_force")]
     pub target_force: f64,
-    /// Time to hold the wall after reaching the target [s].
+    /// Time to hold the wall after reaching the target [s] (first-reach
+    /// measurement only).
     #[serde(default)]
     pub hold_time: f64,
+    /// When the packing is measured.
+    #[serde(default = "equilibrium")]
+    pub measure: Measure,
+    /// Longest servo-controlled relaxation of the equilibrium measurement
+    /// [s]; a run that reaches it is measured there and says so.
+    #[serde(default = "equilibrium_cap")]
+    pub equilibrium_cap: f64,
     /// Box width or cylinder diameter over the nominal length L; `None`
     /// means 30 (boxes) or 10 (cylinder).
     #[serde(default)]
@@ -205,15 +339,23 @@ pub struct RunSpec {
 fn auto() -> ParticleCount {
     ParticleCount::Auto
 }
-fn paper_dt() -> f64 {
-    2e-6
+fn pour() -> Fill {
+    Fill::Pour
 }
-fn paper_settle() -> SettleRule {
-    SettleRule::Paper
+fn auto_dt() -> TimeStep {
+    TimeStep::Auto
 }
-fn early_stop_tolerance() -> f64 {
-    1e-12
+fn rest_settle() -> SettleRule {
+    SettleRule::Rest
 }
+fn equilibrium() -> Measure {
+    Measure::Equilibrium
+}
+fn equilibrium_cap() -> f64 {
+    0.5
+}
+/// The paper's time step [s] (Table I).
+pub const PAPER_DT: f64 = 2e-6;
 fn compression_speed() -> f64 {
     0.25
 }
@@ -222,7 +364,9 @@ fn target_force() -> f64 {
 }
 
 impl RunSpec {
-    /// A spec with the paper's defaults.
+    /// A spec with this tool's defaults: the paper's parameters and
+    /// domains, filled by pouring, with the automatic time step, settled to
+    /// rest and measured at equilibrium.
     pub fn paper(domain: Domain, psi: f64, seed: u64) -> Self {
         RunSpec {
             domain,
@@ -231,15 +375,55 @@ impl RunSpec {
             seed,
             n: ParticleCount::Auto,
             material: Material::paper(),
-            dt: paper_dt(),
+            fill: Fill::Pour,
+            dt: TimeStep::Auto,
             polydispersity: None,
-            settle: SettleRule::Paper,
-            settle_tolerance: early_stop_tolerance(),
+            settle: SettleRule::Rest,
+            settle_tolerance: None,
             compression_speed: compression_speed(),
             target_force: target_force(),
             hold_time: 0.0,
+            measure: Measure::Equilibrium,
+            equilibrium_cap: equilibrium_cap(),
             width_over_length: None,
         }
+    }
+
+    /// The paper's literal protocol: one lattice, dt = 2e-6 s, settling for
+    /// `3 sqrt(2h/g)`, measured at the first step with the target force.
+    pub fn paper_literal(domain: Domain, psi: f64, seed: u64) -> Self {
+        RunSpec {
+            fill: Fill::Lattice,
+            dt: TimeStep::Seconds(PAPER_DT),
+            settle: SettleRule::Paper,
+            measure: Measure::FirstReach,
+            ..RunSpec::paper(domain, psi, seed)
+        }
+    }
+
+    /// The time step [s], `auto` resolved (NaN when Ψ is out of reach).
+    pub fn time_step(&self) -> f64 {
+        match self.dt {
+            TimeStep::Seconds(dt) => dt,
+            TimeStep::Auto => self
+                .template()
+                .map(|t| DT_SAFETY * self.largest_time_step(&t))
+                .unwrap_or(f64::NAN),
+        }
+    }
+
+    /// The paper's limit `t_col/20` for the lightest possible pair (two
+    /// particles of size factor `1 − p`, `m_ij = m/2`) [s].
+    pub fn largest_time_step(&self, t: &ShapeTemplate) -> f64 {
+        let lightest = t.mass(self.material.density, 1.0 - self.polydispersity());
+        self.material.collision_time(0.5 * lightest) / 20.0
+    }
+
+    /// The early-stop tolerance [m per step], default applied.
+    pub fn settle_tolerance(&self) -> f64 {
+        self.settle_tolerance.unwrap_or_else(|| {
+            EARLY_STOP_REST_SPEED * (GRAVITY * self.material.diameter).sqrt() * self.time_step()
+        })
     }
 
     /// The shape, defaults applied.
@@ -262,10 +446,17 @@ impl RunSpec {
     /// The spec with every default written out: the form that is hashed and
     /// echoed in `result.json`.
     pub fn resolved(&self) -> RunSpec {
+        let dt = self.time_step();
         RunSpec {
             shape: Some(self.shape()),
             polydispersity: Some(self.polydispersity()),
             width_over_length: Some(self.width_over_length()),
+            dt: if dt.is_finite() {
+                TimeStep::Seconds(dt)
+            } else {
+                self.dt
+            },
+            settle_tolerance: Some(self.settle_tolerance()).filter(|t| t.is_finite()),
             ..self.clone()
         }
     }
@@ -313,13 +504,24 @@ impl RunSpec {
         if !(p.is_finite() && (0.0..1.0).contains(&p)) {
             out.push(format!("polydispersity = {p} must lie in [0, 1)"));
         }
-        positive(&mut out, "dt", self.dt, "s");
+        if let TimeStep::Seconds(dt) = self.dt {
+            positive(&mut out, "dt", dt, "s");
+        }
         positive(&mut out, "compression_speed", self.compression_speed, "m/s");
         positive(&mut out, "target_force", self.target_force, "N");
-        positive(&mut out, "settle_tolerance", self.settle_tolerance, "m");
+        if let Some(tolerance) = self.settle_tolerance {
+            positive(&mut out, "settle_tolerance", tolerance, "m");
+        }
         if !(self.hold_time.is_finite() && self.hold_time >= 0.0) {
             out.push(format!("hold_time = {} s must be ≥ 0", self.hold_time));
         }
+        if self.hold_time > 0.0 && self.measure == Measure::Equilibrium {
+            out.push(format!(
+                "hold_time = {} s applies to measure = \"first-reach\" only: the equilibrium measurement holds the load by a servo until the packing is static; set measure = \"first-reach\" or drop hold_time",
+                self.hold_time
+            ));
+        }
+        positive(&mut out, "equilibrium_cap", self.equilibrium_cap, "s");
         let w = self.width_over_length();
         positive(&mut out, "width_over_length", w, "");
         if let (Some(t), true) = (template, out.is_empty()) {
@@ -342,11 +544,12 @@ impl RunSpec {
         }
         let lightest = t.mass(self.material.density, 1.0 - p);
         let m_ij = 0.5 * lightest;
-        let limit = self.material.collision_time(m_ij) / 20.0;
-        if self.dt > limit {
+        let limit = self.largest_time_step(t);
+        if let TimeStep::Seconds(dt) = self.dt
+            && dt > limit
+        {
             out.push(format!(
-                "dt = {:.3e} s exceeds t_col/20 = {limit:.3e} s for the lightest pair (m_ij = {m_ij:.3e} kg, size factor {:.2}): use dt ≤ {limit:.3e} s",
-                self.dt,
+                "dt = {dt:.3e} s exceeds t_col/20 = {limit:.3e} s for the lightest pair (m_ij = {m_ij:.3e} kg, size factor {:.2}): use dt ≤ {limit:.3e} s or dt = \"auto\"",
                 1.0 - p
             ));
         }
@@ -380,6 +583,8 @@ mod tests {
     fn toml_with_only_the_essentials_gets_paper_defaults() {
         let spec: RunSpec = toml::from_str("domain = \"3d\"\npsi = 0.53\nseed = 1\n").unwrap();
         assert_eq!(spec, RunSpec::paper(Domain::ThreeD, 0.53, 1));
+        assert_eq!(spec.fill, Fill::Pour);
+        assert_eq!(spec.measure, Measure::Equilibrium);
         assert_eq!(spec.shape(), ShapeKind::Star);
         assert_eq!(spec.width_over_length(), 10.0);
         assert!(spec.problems().is_empty(), "{:?}", spec.problems());

@@ -10,10 +10,7 @@
 //!   settled (the packing protocol with the early-stop rule);
 //! - `crosses`: 2,000 crosses of Ψ = 0.585 settled in a 2D box of 30 L.
 //!
-//! `bench_scenes plan CAMPAIGN.toml` instead prints, per planned run, the
-//! domain, shape, Ψ, N and the settling steps of the protocol (`3 sqrt(2 h /
-//! g) / dt` for the lattice height h), for the projection of
-//! `docs/performance.md`.
+//! (The cost of a whole campaign is `campaign plan CAMPAIGN.toml`.)
 //!
 //! The settled state is cached in `target/bench-cache/` so repeats and
 //! thread counts time the same packing. Prints one line per repeat:
@@ -96,10 +93,12 @@ fn packing_spec(scene: &str) -> RunSpec {
         "stars" => (Domain::ThreeD, 0.53),
         _ => (Domain::TwoD, 0.585),
     };
-    let mut spec = RunSpec::paper(domain, psi, 1);
+    // The lattice fill and dt of the paper, as when these scenes were
+    // first measured, so that rates stay comparable.
+    let mut spec = RunSpec::paper_literal(domain, psi, 1);
     spec.n = ParticleCount::Count(2000);
     spec.settle = SettleRule::EarlyStop;
-    spec.settle_tolerance = 1e-9;
+    spec.settle_tolerance = Some(1e-9);
     spec
 }
 
@@ -142,39 +141,8 @@ fn status_kib(field: &str) -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
-/// `DOMAIN SHAPE PSI N SETTLE_STEPS` per run of a campaign file.
-fn plan(path: &str) {
-    use granular_campaign::run::domain::{DomainGeometry, auto_particle_count};
-    let campaign = granular_campaign::campaign::spec::load_campaign(std::path::Path::new(path))
-        .unwrap_or_else(|e| panic!("{path}: {}", e.0.join("; ")));
-    println!("# domain shape psi n settle_steps");
-    for run in &campaign.runs {
-        let spec = &run.spec;
-        let template = spec.template().unwrap();
-        let geometry = DomainGeometry::of(spec, &template);
-        let n = match spec.n {
-            ParticleCount::Count(n) => n,
-            ParticleCount::Auto => auto_particle_count(spec, &template, &geometry),
-        };
-        let (_, h) = geometry.lattice(n as usize);
-        let settle = (3.0 * (2.0 * h / 9.81).sqrt() / spec.dt).ceil() as u64;
-        println!(
-            "{:?} {:?} {} {n} {settle}",
-            spec.domain, template.kind, template.psi
-        );
-    }
-}
-
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.first().map(String::as_str) == Some("plan") {
-        plan(
-            args.get(1)
-                .map(String::as_str)
-                .unwrap_or("campaigns/paper.toml"),
-        );
-        return;
-    }
     let scene = args.first().map(String::as_str).unwrap_or("spheres");
     let threads: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1);
     let repeats: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(5);

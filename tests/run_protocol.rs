@@ -6,20 +6,33 @@ use std::sync::atomic::AtomicBool;
 
 use granular_campaign::dem::checkpoint::{read_checkpoint, spec_hash, write_checkpoint};
 use granular_campaign::run::execute::{RunOptions, RunOutcome, execute, final_state_hash};
-use granular_campaign::run::protocol::{PackingRun, Phase, RunCheckpoint};
-use granular_campaign::run::spec::{Domain, ParticleCount, RunSpec, SettleRule};
+use granular_campaign::run::protocol::{MeasureState, PackingRun, Phase, RunCheckpoint};
+use granular_campaign::run::spec::{
+    Domain, Fill, Measure, ParticleCount, RunSpec, SettleRule, TimeStep,
+};
 
-/// A tiny run: 16 particles of Ψ = 0.75 in a domain 3 L wide, settled by
-/// the early-stop rule, compressed to 10 N. dt = 5e-6 s is below t_col/20
-/// (7.6e-6 s for the lightest pair of these crosses/stars).
+/// A tiny run of the paper's literal protocol (lattice, first reach): 16
+/// particles of Ψ = 0.75 in a domain 3 L wide, settled by the early-stop
+/// rule, compressed to 10 N. dt = 5e-6 s is below t_col/20 (7.6e-6 s for
+/// the lightest pair of these crosses/stars).
 fn tiny(domain: Domain, seed: u64) -> RunSpec {
-    let mut spec = RunSpec::paper(domain, 0.75, seed);
+    let mut spec = RunSpec::paper_literal(domain, 0.75, seed);
     spec.n = ParticleCount::Count(16);
     spec.width_over_length = Some(3.0);
     spec.target_force = 10.0;
-    spec.dt = 5e-6;
+    spec.dt = TimeStep::Seconds(5e-6);
     spec.settle = SettleRule::EarlyStop;
-    spec.settle_tolerance = 1e-8;
+    spec.settle_tolerance = Some(1e-8);
+    spec
+}
+
+/// A tiny run of the new defaults: the pour fill, dt = auto, settled to
+/// rest, measured at equilibrium; 40 particles in a domain 3 L wide.
+fn tiny_poured(domain: Domain, seed: u64) -> RunSpec {
+    let mut spec = RunSpec::paper(domain, 0.75, seed);
+    spec.n = ParticleCount::Count(40);
+    spec.width_over_length = Some(3.0);
+    spec.target_force = 5.0;
     spec
 }
 
@@ -142,7 +155,7 @@ fn refusal(spec: &RunSpec) -> String {
 #[test]
 fn impossible_specs_are_refused_with_numbers() {
     let mut s = tiny(Domain::ThreeD, 1);
-    s.dt = 1e-4;
+    s.dt = TimeStep::Seconds(1e-4);
     let msg = refusal(&s);
     assert!(msg.contains("dt = 1.000e-4 s exceeds t_col/20"), "{msg}");
     let mut s = tiny(Domain::TwoD, 1);
@@ -189,8 +202,8 @@ fn execute_writes_the_files_and_refuses_foreign_or_broken_checkpoints() {
     ] {
         assert!(options.out_dir.join(file).exists(), "{file} missing");
     }
-    assert_eq!(result["n_particles"], 16);
-    assert!(result["top_wall_force_n"].as_f64().unwrap() >= 10.0);
+    assert_eq!(result.n_particles, 16);
+    assert!(result.top_wall_force_n >= 10.0);
     assert!(
         !options.checkpoint_path().exists(),
         "a finished run removes its checkpoint"
@@ -230,5 +243,154 @@ fn execute_writes_the_files_and_refuses_foreign_or_broken_checkpoints() {
     let RunOutcome::Completed(again) = execute(&spec, &options, &never).unwrap() else {
         panic!("not interrupted");
     };
-    assert_eq!(again["final_state_hash"], result["final_state_hash"]);
+    assert_eq!(again.final_state_hash, result.final_state_hash);
+}
+
+/// `final_state_hash` of the tiny literal runs (lattice, first reach, a
+/// hold of 0.01 s, seed 9, n = 16, W = 3 L, 5 N, dt = 5e-6 s, early stop at
+/// 1e-8 m) as the version before the pour fill (commit 1988239) computed
+/// them: the new protocol code leaves the literal protocol bit-identical.
+#[test]
+fn the_literal_protocol_reproduces_the_previous_version_bit_for_bit() {
+    let expected = [
+        (Domain::TwoD, "dad58a0d675094f7"),
+        (Domain::ThreeD, "80931baba98c7623"),
+        (Domain::Pseudo2dT1, "def157cfdbb85e0c"),
+    ];
+    for (domain, prefix) in expected {
+        let mut spec = tiny(domain, 9);
+        spec.target_force = 5.0;
+        spec.hold_time = 0.01;
+        let mut run = PackingRun::new(&spec, 2).unwrap();
+        run.run_to_end().unwrap();
+        let hash = final_state_hash(&run);
+        assert!(hash.starts_with(prefix), "{domain}: {hash}");
+    }
+}
+
+/// Every domain, poured with dt = auto: the run completes, no particle
+/// lands faster than the design bound (3 m/s), the measurement is at
+/// equilibrium, and at equilibrium the vertical force balance of a static
+/// packing between frictionless walls holds: bottom = top + weight (2 %),
+/// |F_top − target| ≤ 1 % of the target.
+#[test]
+fn poured_runs_land_gently_and_end_in_equilibrium() {
+    for domain in Domain::ALL {
+        let spec = tiny_poured(domain, 9);
+        let mut run = PackingRun::new(&spec, 2).unwrap();
+        run.run_to_end().unwrap();
+        let s = &run.state;
+        assert_eq!(run.sim.len(), 40, "{domain}");
+        assert!(s.pour.as_ref().unwrap().batches >= 1);
+        assert!(
+            s.impact.max_speed > 0.0 && s.impact.max_speed <= 3.0,
+            "{domain}: impact {} m/s",
+            s.impact.max_speed
+        );
+        assert!(
+            s.impact.untouched.is_empty(),
+            "{domain}: particles never landed"
+        );
+        assert_eq!(s.measure_state, Some(MeasureState::Equilibrium), "{domain}");
+        assert!(s.unbalanced_force_ratio.unwrap() < 0.01);
+        let (top, bottom, weight) = (run.top_wall_force(), run.bottom_wall_force(), run.weight());
+        assert!((top - 5.0).abs() <= 0.05, "{domain}: top {top} N");
+        let balance = (bottom - (top + weight)).abs() / bottom;
+        assert!(
+            balance < 0.02,
+            "{domain}: bottom {bottom} vs top {top} + weight {weight}"
+        );
+        assert!(inside(&run), "{domain}: a particle left the domain");
+        let dt = spec.time_step();
+        let limit = spec.largest_time_step(&spec.template().unwrap());
+        assert!((dt - 0.8 * limit).abs() < 1e-15 * limit, "{dt} vs {limit}");
+    }
+}
+
+/// `n = "auto"` with the pour: particles are poured until the bed reaches
+/// the height rule, and the compressed packing is at least twice as high as
+/// the domain is wide (a small 2D box of 3 L keeps this quick).
+#[test]
+fn auto_n_pours_until_the_height_rule_holds() {
+    let mut spec = RunSpec::paper(Domain::TwoD, 0.75, 4);
+    spec.width_over_length = Some(3.0);
+    spec.target_force = 5.0;
+    let mut run = PackingRun::new(&spec, 2).unwrap();
+    run.run_to_end().unwrap();
+    let height_over_width = run.top_wall_height() / run.geometry.width;
+    assert!(
+        height_over_width >= 2.0,
+        "height {height_over_width} widths with {} particles",
+        run.sim.len()
+    );
+    let target = run.state.pour.as_ref().unwrap().height_target.unwrap();
+    assert!((target / run.geometry.width - 2.16).abs() < 1e-9);
+}
+
+/// The pour adds particles during the run: a checkpoint taken in the fill
+/// (after some batches), while settling, in the compression and in the
+/// equilibrium servo resumes bit-identically, on another thread count.
+#[test]
+fn poured_runs_resume_bit_identically_in_every_phase() {
+    let spec = tiny_poured(Domain::Pseudo2dT1, 5);
+    let mut reference = PackingRun::new(&spec, 2).unwrap();
+    let mut stops = Vec::new();
+    let mut last = Phase::Fill;
+    let mut batches = 1;
+    while reference.state.phase != Phase::Done {
+        reference.advance(1).unwrap();
+        let batches_now = reference.state.pour.as_ref().unwrap().batches;
+        if reference.state.phase != last || batches_now != batches {
+            // 7 steps into each new phase or batch.
+            stops.push(reference.sim.step + 7);
+            last = reference.state.phase;
+            batches = batches_now;
+        }
+    }
+    let expected = final_state_hash(&reference);
+    assert!(stops.len() >= 4, "phases and batches seen: {stops:?}");
+    let dir = tempdir();
+    let path = dir.join("ckpt.bin");
+    let hash = spec_hash(&spec.canonical_json());
+    for stop in stops {
+        let mut run = PackingRun::new(&spec, 2).unwrap();
+        run.advance(stop).unwrap();
+        write_checkpoint(&path, &hash, &run.checkpoint(0.0)).unwrap();
+        drop(run);
+        let checkpoint: RunCheckpoint = read_checkpoint(&path, &hash).unwrap();
+        let mut resumed = PackingRun::resume(&spec, checkpoint, 1).unwrap();
+        resumed.run_to_end().unwrap();
+        assert_eq!(
+            final_state_hash(&resumed),
+            expected,
+            "interrupted at step {stop}"
+        );
+    }
+}
+
+#[test]
+fn spec_defaults_are_the_new_protocol_and_literal_is_the_papers() {
+    let spec = RunSpec::paper(Domain::ThreeD, 0.53, 1);
+    assert_eq!(
+        (spec.fill, spec.measure, spec.dt, spec.settle),
+        (
+            Fill::Pour,
+            Measure::Equilibrium,
+            TimeStep::Auto,
+            SettleRule::Rest
+        )
+    );
+    let literal = RunSpec::paper_literal(Domain::ThreeD, 0.53, 1);
+    assert_eq!(
+        (literal.fill, literal.measure, literal.dt, literal.settle),
+        (
+            Fill::Lattice,
+            Measure::FirstReach,
+            TimeStep::Seconds(2e-6),
+            SettleRule::Paper
+        )
+    );
+    let mut held = spec.clone();
+    held.hold_time = 0.1;
+    assert!(refusal(&held).contains("first-reach"), "{}", refusal(&held));
 }

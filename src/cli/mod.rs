@@ -1,6 +1,7 @@
 //! Subcommands of `campaign`, mapped onto library calls. Errors a user can
 //! fix (bad input) exit with code 2, failures of a run with code 1.
 
+mod plan;
 mod queue;
 mod slurm;
 
@@ -41,6 +42,9 @@ enum Command {
     Analyze(AnalyzeArgs),
     /// Queue a campaign file's runs and (unless --detach) work them off.
     Submit(queue::SubmitArgs),
+    /// The runs of a campaign file and their predicted cost (N, dt, steps,
+    /// hours), without touching any database.
+    Plan(plan::PlanArgs),
     /// Progress of campaigns: counts, running runs, failures.
     Status(queue::StatusArgs),
     /// Work off queued runs of the database.
@@ -247,6 +251,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Run(args) => run(*args),
         Command::Analyze(args) => analyze(args),
         Command::Submit(args) => queue::submit(args),
+        Command::Plan(args) => plan::plan(args),
         Command::Status(args) => queue::status(args),
         Command::Worker(args) => queue::worker(args),
         Command::Cancel(args) => queue::cancel(args),
@@ -257,7 +262,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
     }
 }
 
-fn usage(err: impl std::fmt::Display) -> anyhow::Error {
+pub(crate) fn usage(err: impl std::fmt::Display) -> anyhow::Error {
     UsageError(err.to_string()).into()
 }
 

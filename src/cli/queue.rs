@@ -59,6 +59,10 @@ pub struct SubmitArgs {
     /// Submit under this name instead of the file's (for a changed spec).
     #[arg(long)]
     pub new_name: Option<String>,
+    /// Print the expanded runs and their predicted cost (`campaign plan`)
+    /// and write nothing.
+    #[arg(long)]
+    pub dry_run: bool,
     #[command(flatten)]
     pub pool: PoolArgs,
 }
@@ -189,6 +193,11 @@ fn worker_config(pool: &PoolArgs, db: &DbLocation) -> Result<WorkerConfig> {
 
 pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
     let campaign = load_campaign(&args.file).map_err(usage)?;
+    if args.dry_run {
+        let plan = crate::campaign::plan::plan_campaign(&campaign, None).map_err(usage)?;
+        print!("{}", crate::campaign::plan::render_plan(&plan));
+        return Ok(ExitCode::SUCCESS);
+    }
     let name = args
         .new_name
         .clone()

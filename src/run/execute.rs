@@ -107,6 +107,7 @@ pub fn execute(
     let hash = spec_hash(&spec.canonical_json());
     let checkpoint_path = options.checkpoint_path();
     let (mut run, mut previous_wall) = start_or_resume(spec, options, &checkpoint_path, &hash)?;
+    tracing::info!("{}", run.describe());
     let started = Instant::now();
     let start_step = run.sim.step;
     let mut last_checkpoint = Instant::now();

@@ -3,6 +3,7 @@
 
 pub mod domain;
 pub mod execute;
+pub mod plan;
 pub mod pour;
 pub mod protocol;
 pub mod result;

@@ -47,7 +47,7 @@ const SLAB_GAP: f64 = 0.5;
 const CLEARANCE: f64 = 0.02;
 
 /// Random positions tried for one particle before the slab counts as full.
-const TRIES_PER_PARTICLE: usize = 60;
+const TRIES_PER_PARTICLE: usize = 300;
 
 /// After this many tries with the drawn orientation, each further try also
 /// draws a fresh uniform orientation (a thin pseudo-2D box does not hold

@@ -11,9 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::domain::{
-    BOTTOM, DomainGeometry, InitialDraw, TOP, auto_particle_count, draw_particle,
-};
+use super::domain::{BOTTOM, DomainGeometry, InitialDraw, TOP, auto_particle_count, draw_particle};
 use super::pour::{Obstacle, PourState, Slab, pour_batch};
 use super::spec::{
     Fill, GRAVITY, Measure, ParticleCount, REST_KINETIC_ENERGY, REST_UNBALANCED_FORCE, RunSpec,
@@ -313,6 +311,44 @@ impl PackingRun {
         })
     }
 
+    /// What the run will do, for its first log line: N, dt, the fill.
+    pub fn describe(&self) -> String {
+        let width = self.geometry.width;
+        let n = match (&self.state.pour, self.spec.n) {
+            (Some(pour), ParticleCount::Auto) => format!(
+                "N = auto (pour until the bed top is {:.3} m = {:.2} widths high)",
+                pour.height_target.unwrap_or(f64::NAN),
+                pour.height_target.unwrap_or(f64::NAN) / width
+            ),
+            _ => format!(
+                "N = {}",
+                match self.spec.n {
+                    ParticleCount::Count(n) => n as usize,
+                    ParticleCount::Auto => self.sim.len(),
+                }
+            ),
+        };
+        let fill = match self.lattice_height {
+            Some(h) => format!(
+                "lattice {h:.3} m high (a fall from the top reaches {:.1} m/s)",
+                (2.0 * GRAVITY * h).sqrt()
+            ),
+            None => {
+                let length = largest_length(&self.spec, &self.template);
+                let fall = super::pour::largest_fall(length, self.template.diameter, GRAVITY);
+                format!(
+                    "pour in slabs of {:.3} m (largest fall {fall:.3} m, {:.1} m/s)",
+                    super::pour::slab_height(length, self.template.diameter, GRAVITY),
+                    super::pour::impact_speed(fall, GRAVITY)
+                )
+            }
+        };
+        format!(
+            "{} Ψ = {} seed {}: {n}, dt = {:.3e} s, {fill}, width {width:.3} m",
+            self.spec.domain, self.spec.psi, self.spec.seed, self.dt
+        )
+    }
+
     /// Rebuild the run from its spec and continue from a checkpoint.
     pub fn resume(
         spec: &RunSpec,
@@ -567,6 +603,14 @@ impl PackingRun {
                 slab.top
             )));
         }
+        tracing::debug!(
+            "pour batch {}: {} particles at t = {:.4} s into {:.4}–{:.4} m (bed top {bed_top:.4} m)",
+            pour.batches + 1,
+            particles.len(),
+            self.sim.time,
+            slab.bottom,
+            slab.top
+        );
         let first = self.sim.len();
         self.sim
             .add_particles(&particles)
@@ -608,6 +652,11 @@ impl PackingRun {
         let kinetic = self.sim.kinetic_energy() / n;
         let ratio = self.sim.unbalanced_force_ratio();
         self.state.unbalanced_force_ratio = ratio;
+        tracing::debug!(
+            "rest check at t = {:.4} s: kinetic energy {:.3e} m̄gd, unbalanced force {ratio:?}",
+            self.sim.time,
+            kinetic / scale
+        );
         kinetic < REST_KINETIC_ENERGY * scale && ratio.is_some_and(|r| r < REST_UNBALANCED_FORCE)
     }
 

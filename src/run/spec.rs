@@ -270,11 +270,16 @@ pub const DT_SAFETY: f64 = 0.8;
 pub const EARLY_STOP_REST_SPEED: f64 = 0.01;
 
 /// The rest rule: kinetic energy per free particle below this fraction of
-/// `m̄ g d` (an rms speed of `sqrt(2 · 1e-4 g d)`, 3 mm/s for d = 5 mm).
-pub const REST_KINETIC_ENERGY: f64 = 1e-4;
+/// `m̄ g d` (an rms speed of `sqrt(2 · 1e-3 g d)`, 1 cm/s for d = 5 mm).
+/// It cannot be much lower: the walls are frictionless, so a particle
+/// sliding or spinning on the bottom wall keeps its kinetic energy (a
+/// 40-star bed plateaued at 4.4e-4 m̄gd with an unbalanced force of 2e-4).
+pub const REST_KINETIC_ENERGY: f64 = 1e-3;
 
-/// The rest rule: unbalanced-force ratio below this value.
-pub const REST_UNBALANCED_FORCE: f64 = 0.05;
+/// The rest rule: unbalanced-force ratio below this value (half Yade's
+/// usual 0.01: in a settling bed the ratio passes 0.01 while particles
+/// still move, measured 0.009 at 1e-3 m̄gd, 0.001 a few ms later).
+pub const REST_UNBALANCED_FORCE: f64 = 0.005;
 
 /// Gravitational acceleration [m/s²] (the paper's `g`, along `−y`).
 pub const GRAVITY: f64 = 9.81;

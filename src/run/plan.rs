@@ -1,0 +1,215 @@
+//! What a run will cost before it starts (`campaign plan`): the predicted
+//! N, time step, steps of each phase, particle-steps and hours, and
+//! warnings. The models and their calibration are in docs/performance.md
+//! ("Predicting a run"); every constant below says where it comes from.
+
+use serde::Serialize;
+
+use super::domain::{DomainGeometry, auto_particle_count, particle_measure};
+use super::pour::{SLAB_FILL_FRACTION, impact_speed, largest_fall, slab_height};
+use super::protocol::{HEIGHT_RULE, SpecRefused};
+use super::spec::{Domain, Fill, GRAVITY, Measure, ParticleCount, RunSpec, SettleRule};
+use crate::dem::shape::ShapeTemplate;
+use crate::geometry::ShapeKind;
+
+/// Particle-steps per second of one run on two threads of this project's
+/// 2-core VM, by shape (docs/performance.md, whole runs of the demo
+/// campaign: crosses 4.6–5.4 M/s, stars 2.0–3.2 M/s; spheres from the
+/// sphere scene, 22.4 M/s dense, less where contacts are many).
+pub fn rate_two_threads(shape: ShapeKind) -> f64 {
+    match shape {
+        ShapeKind::Sphere => 15e6,
+        ShapeKind::Cross => 4.5e6,
+        ShapeKind::Star => 2.2e6,
+    }
+}
+
+/// Packing fraction of the settled bed (docs/performance.md, "Predicting
+/// a run"): 2D crosses from 0.82 near discs down to about 0.62 at
+/// Ψ = 0.47; stars in 3D `0.62 Ψ^1.22`, through 0.62 near spheres and the
+/// measured 0.285 at Ψ = 0.53 (D = 6 L, pour); the pseudo-2D boxes hold a
+/// little less near their walls (×0.9).
+pub fn bed_packing_fraction(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
+    match (domain, shape) {
+        (Domain::TwoD, ShapeKind::Sphere) => 0.82,
+        (Domain::TwoD, _) => (0.82 - 0.38 * (1.0 - psi)).clamp(0.5, 0.85),
+        (_, ShapeKind::Sphere) => 0.60,
+        (Domain::ThreeD, _) => 0.62 * psi.powf(1.22),
+        (_, _) => 0.9 * 0.62 * psi.powf(1.22),
+    }
+}
+
+/// Solid fraction the placer reaches in a slab before a particle fails its
+/// tries (random sequential addition saturates): near spheres about the
+/// jamming limit of random sequential addition (0.38 in 3D, 0.55 in 2D),
+/// falling as `Ψ^2.5` through the measured 0.078 of stars at Ψ = 0.53.
+fn slab_fill_reached(domain: Domain, psi: f64) -> f64 {
+    let near_spheres = if domain.is_planar() { 0.55 } else { 0.38 };
+    near_spheres * psi.powf(2.5)
+}
+
+/// Time from one batch to the next [s]: the free fall through the slab
+/// (measured 0.23 s for a 0.25 m slab: the batch lands as its top particles
+/// leave the slab).
+fn batch_period(slab: f64) -> f64 {
+    (2.0 * slab / GRAVITY).sqrt() + 0.01
+}
+
+/// Settling to rest after the last batch [s] (rest rule; the paper's time
+/// caps it).
+const REST_SETTLE_TIME: f64 = 0.3;
+
+/// Compression: the wall travels the gap and the bed's compaction,
+/// measured as 3.6 % of the bed height (3D stars, Ψ = 0.53, 180 N).
+const COMPACTION: f64 = 0.036;
+
+/// The equilibrium servo until the packing is static [s] (measured 0.36 s
+/// for 1,831 stars; the cap bounds it).
+const EQUILIBRIUM_TIME: f64 = 0.35;
+
+/// The prediction for one run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunPlan {
+    /// Particles (for `n = "auto"` with the pour: the predicted outcome).
+    pub n: u64,
+    pub dt_s: f64,
+    pub fill_steps: u64,
+    pub settle_steps: u64,
+    pub compress_steps: u64,
+    pub measure_steps: u64,
+    pub particle_steps: f64,
+    /// Wall time on this project's machine with `threads` threads [h].
+    pub hours: f64,
+    /// Height of the fill [m] (the lattice, or the bed the pour builds).
+    pub fill_height_m: f64,
+    /// Largest predicted impact speed [m/s].
+    pub impact_speed_m_s: f64,
+    /// Largest overlap an impact at that speed gives, over d [-].
+    pub impact_overlap_over_d: f64,
+    /// Particle weight over the target force [-].
+    pub weight_over_load: f64,
+    pub warnings: Vec<String>,
+}
+
+/// Overlap of a head-on impact of the lightest pair at `speed` [m]: the
+/// pair's spring `k_n/2` takes the kinetic energy `½ m_ij v²`, so
+/// `δ = v sqrt(m_ij / (k_n/2))` (damping only lowers it).
+fn impact_overlap(spec: &RunSpec, t: &ShapeTemplate, speed: f64) -> f64 {
+    let m = t.mass(spec.material.density, 1.0 - spec.polydispersity());
+    speed * (0.5 * m / (0.5 * spec.material.kn)).sqrt()
+}
+
+/// Predict a run on `threads` threads.
+pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
+    let problems = spec.problems();
+    if !problems.is_empty() {
+        return Err(SpecRefused(problems));
+    }
+    let t = spec.template().map_err(|e| SpecRefused(vec![e]))?;
+    let g = DomainGeometry::of(spec, &t);
+    let dt = spec.time_step();
+    let shape = spec.shape();
+    let p = spec.polydispersity();
+    let d = t.diameter;
+    let largest = (1.0 + p) * t.length();
+    let phi = bed_packing_fraction(spec.domain, shape, t.psi);
+    let mean_scale = if spec.domain.is_planar() {
+        1.0 + p * p / 3.0
+    } else {
+        1.0 + p * p
+    };
+    let per_height = g.cross_section() * phi / (particle_measure(spec.domain, &t) * mean_scale);
+    let steps = |seconds: f64| (seconds / dt).ceil() as u64;
+    let (n, bed_height, fill_height, fill_steps, fill_particle_steps, impact) = match spec.fill {
+        Fill::Pour => {
+            let bed = match spec.n {
+                ParticleCount::Auto => HEIGHT_RULE * g.width * 1.08,
+                ParticleCount::Count(n) => n as f64 / per_height,
+            };
+            let n = (bed * per_height).ceil().max(1.0) as u64;
+            let slab = slab_height(largest, d, GRAVITY);
+            let slab_phi = (SLAB_FILL_FRACTION
+                * super::domain::packing_fraction_estimate(spec.domain, t.psi))
+            .min(slab_fill_reached(spec.domain, t.psi));
+            let batches = (bed * phi / (slab * slab_phi)).ceil().max(1.0);
+            let fall = largest_fall(largest, d, GRAVITY);
+            let fill_steps = steps(batches * batch_period(slab));
+            // The bed grows batch by batch: on average a little over half
+            // the particles (measured 0.57).
+            let fill_ps = 0.57 * n as f64 * fill_steps as f64;
+            let top = bed + slab;
+            (
+                n,
+                bed,
+                top,
+                fill_steps,
+                fill_ps,
+                impact_speed(fall, GRAVITY),
+            )
+        }
+        Fill::Lattice => {
+            let n = match spec.n {
+                ParticleCount::Count(n) => n,
+                ParticleCount::Auto => auto_particle_count(spec, &t, &g),
+            };
+            let (_, h) = g.lattice(n as usize);
+            (
+                n,
+                n as f64 / per_height,
+                h,
+                0,
+                0.0,
+                (2.0 * GRAVITY * h).sqrt(),
+            )
+        }
+    };
+    let paper_settle = 3.0 * (2.0 * fill_height / GRAVITY).sqrt();
+    let settle_time = match spec.settle {
+        SettleRule::Paper => paper_settle,
+        SettleRule::Rest | SettleRule::EarlyStop => REST_SETTLE_TIME.min(paper_settle),
+    };
+    let settle_steps = steps(settle_time);
+    let compress_steps = steps((COMPACTION * bed_height + 0.1 * d) / spec.compression_speed);
+    let measure_steps = match spec.measure {
+        Measure::Equilibrium => steps(EQUILIBRIUM_TIME.min(spec.equilibrium_cap)),
+        Measure::FirstReach => steps(spec.hold_time),
+    };
+    let particle_steps =
+        fill_particle_steps + n as f64 * (settle_steps + compress_steps + measure_steps) as f64;
+    let rate = rate_two_threads(shape) * threads.clamp(1, 2) as f64 / 2.0;
+    let weight = n as f64 * t.mass(spec.material.density, 1.0) * mean_scale * GRAVITY;
+    let weight_over_load = weight / spec.target_force;
+    let overlap = impact_overlap(spec, &t, impact) / d;
+    let mut warnings = Vec::new();
+    if impact > 3.0 {
+        warnings.push(format!(
+            "impact speed up to {impact:.1} m/s (over 3 m/s): the packing forms by impacts, not by settling; use fill = \"pour\""
+        ));
+    }
+    if overlap > 0.25 {
+        warnings.push(format!(
+            "impacts at {impact:.1} m/s give overlaps of about {overlap:.2} d, {} the simulator's guard of 0.5 d",
+            if overlap > 0.5 { "beyond" } else { "near" }
+        ));
+    }
+    if weight_over_load > 0.5 {
+        warnings.push(format!(
+            "the particles weigh {weight_over_load:.2} × the target force: the load is not small against gravity"
+        ));
+    }
+    Ok(RunPlan {
+        n,
+        dt_s: dt,
+        fill_steps,
+        settle_steps,
+        compress_steps,
+        measure_steps,
+        particle_steps,
+        hours: particle_steps / rate / 3600.0,
+        fill_height_m: fill_height,
+        impact_speed_m_s: impact,
+        impact_overlap_over_d: overlap,
+        weight_over_load,
+        warnings,
+    })
+}

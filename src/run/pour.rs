@@ -426,7 +426,7 @@ mod tests {
 
     #[test]
     fn the_slab_keeps_the_fall_within_the_design_speed() {
-        let g = 9.81;
+        let g = crate::run::spec::GRAVITY;
         for length in [0.006, 0.02, 0.06] {
             let fall = largest_fall(length, 0.005, g);
             let v = impact_speed(fall, g);

@@ -128,3 +128,31 @@ impl RunResult {
         serde_json::to_value(self).expect("RunResult serialises")
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A result.json written by the version before the pour fill (commit
+    /// 1988239, a tiny 2D lattice run) still reads: the fields it lacks take
+    /// the values that version had (lattice fill, first-reach measurement).
+    #[test]
+    fn a_result_of_the_previous_version_reads_with_its_protocol() {
+        let text = include_str!("../../tests/snapshots/result-v1988239-2d.json");
+        let r = RunResult::from_json(text).unwrap();
+        assert_eq!(r.fill, Fill::Lattice);
+        assert_eq!(r.measure_state, MeasureState::FirstReach);
+        assert_eq!(r.n_particles, 16);
+        assert_eq!(r.max_impact_speed_m_s, None);
+        assert!(r.final_state_hash.starts_with("dad58a0d675094f7"));
+        // And it writes back with every field it had.
+        let again = r.to_value();
+        let old: serde_json::Value = serde_json::from_str(text).unwrap();
+        for (key, value) in old.as_object().unwrap() {
+            if key == "spec" {
+                continue; // gains the new fields, resolved
+            }
+            assert_eq!(&again[key], value, "{key}");
+        }
+    }
+}

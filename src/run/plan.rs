@@ -24,28 +24,34 @@ pub fn rate_two_threads(shape: ShapeKind) -> f64 {
     }
 }
 
-/// Packing fraction of the settled bed (docs/performance.md, "Predicting
-/// a run"): 2D crosses from 0.82 near discs down to about 0.62 at
-/// Ψ = 0.47; stars in 3D `0.62 Ψ^1.22`, through 0.62 near spheres and the
-/// measured 0.285 at Ψ = 0.53 (D = 6 L, pour); the pseudo-2D boxes hold a
-/// little less near their walls (×0.9).
+/// Packing fraction of the poured bed, counted up to its highest point
+/// (what the height rule and the pour's stop see), measured on pours
+/// (docs/performance.md, "Predicting a run"): 3D stars 0.169 at Ψ = 0.419
+/// (D = 10 L) and 0.266 at Ψ = 0.53 (D = 6 L), a power law `Ψ^1.93`
+/// through both, at most 0.6; pseudo-2D boxes ×0.9 (their walls); 2D
+/// crosses 0.349 at Ψ = 0.473 (W = 30 L), linear up to 0.80 for discs.
+/// Spheres: 0.60 (3D), 0.80 (2D), assumed.
 pub fn bed_packing_fraction(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
     match (domain, shape) {
-        (Domain::TwoD, ShapeKind::Sphere) => 0.82,
-        (Domain::TwoD, _) => (0.82 - 0.38 * (1.0 - psi)).clamp(0.5, 0.85),
+        (Domain::TwoD, ShapeKind::Sphere) => 0.80,
+        (Domain::TwoD, _) => (0.349 + 0.856 * (psi - 0.473)).clamp(0.2, 0.80),
         (_, ShapeKind::Sphere) => 0.60,
-        (Domain::ThreeD, _) => 0.62 * psi.powf(1.22),
-        (_, _) => 0.9 * 0.62 * psi.powf(1.22),
+        (Domain::ThreeD, _) => (0.266 * (psi / 0.53).powf(1.93)).min(0.6),
+        (_, _) => 0.9 * (0.266 * (psi / 0.53).powf(1.93)).min(0.6),
     }
 }
 
 /// Solid fraction the placer reaches in a slab before a particle fails its
-/// tries (random sequential addition saturates): near spheres about the
-/// jamming limit of random sequential addition (0.38 in 3D, 0.55 in 2D),
-/// falling as `Ψ^2.5` through the measured 0.078 of stars at Ψ = 0.53.
+/// tries (random sequential addition saturates), measured: 3D stars 0.042
+/// at Ψ = 0.419 and 0.077 at Ψ = 0.53, i.e. `0.38 Ψ^2.5` (0.38 the jamming
+/// limit of random sequential addition of spheres); 2D crosses 0.173 at
+/// Ψ = 0.473, `0.55 Ψ^1.55` (0.55 for discs).
 fn slab_fill_reached(domain: Domain, psi: f64) -> f64 {
-    let near_spheres = if domain.is_planar() { 0.55 } else { 0.38 };
-    near_spheres * psi.powf(2.5)
+    if domain.is_planar() {
+        0.55 * psi.powf(1.55)
+    } else {
+        0.38 * psi.powf(2.5)
+    }
 }
 
 /// Time from one batch to the next [s]: the free fall through the slab

@@ -39,6 +39,26 @@ fn data_array<T: Display>(
     components: usize,
     values: impl IntoIterator<Item = T>,
 ) -> io::Result<()> {
+    data_array_lines(out, ty, name, components, components, values)
+}
+
+/// The two point indices of each line cell: a one-component `connectivity`
+/// array (VTK refuses any other component count there: "the connectivity
+/// array could not be created with one component", and then reads no
+/// cells), laid out one cell a line for the human reader.
+fn connectivity(out: &mut impl Write, n_points: usize) -> io::Result<()> {
+    data_array_lines(out, "Int64", "connectivity", 1, 2, 0..n_points)
+}
+
+/// One ASCII `DataArray` of `components`-tuples, `per_line` values a line.
+fn data_array_lines<T: Display>(
+    out: &mut impl Write,
+    ty: &str,
+    name: &str,
+    components: usize,
+    per_line: usize,
+    values: impl IntoIterator<Item = T>,
+) -> io::Result<()> {
     write!(out, "<DataArray type=\"{ty}\" Name=\"{name}\"")?;
     if components != 1 {
         write!(out, " NumberOfComponents=\"{components}\"")?;
@@ -51,7 +71,7 @@ fn data_array<T: Display>(
         }
         write!(out, "{v}")?;
         in_line += 1;
-        if in_line == components {
+        if in_line == per_line {
             writeln!(out)?;
             in_line = 0;
         }
@@ -183,7 +203,7 @@ pub fn write_packing_vtu(
     writeln!(w, "</Points>")?;
 
     writeln!(w, "<Cells>")?;
-    data_array(&mut w, "Int64", "connectivity", 2, 0..n_points)?;
+    connectivity(&mut w, n_points)?;
     data_array(&mut w, "Int64", "offsets", 1, (1..=n_cells).map(|c| 2 * c))?;
     data_array(
         &mut w,
@@ -301,7 +321,7 @@ pub fn write_contacts_vtp(packing: &Packing, out: &mut impl Write) -> io::Result
     writeln!(w, "</Points>")?;
 
     writeln!(w, "<Lines>")?;
-    data_array(&mut w, "Int64", "connectivity", 2, 0..2 * n_lines)?;
+    connectivity(&mut w, 2 * n_lines)?;
     data_array(&mut w, "Int64", "offsets", 1, (1..=n_lines).map(|c| 2 * c))?;
     writeln!(w, "</Lines>")?;
 
@@ -788,6 +808,18 @@ mod tests {
             .map(|v| v.parse::<f64>().unwrap().to_bits())
             .collect();
         assert_eq!(nf[0], AWKWARD[3].to_bits());
+    }
+
+    /// VTK reads `connectivity`, `offsets` and `types` only as
+    /// one-component arrays; with any `NumberOfComponents` it reads no cells.
+    #[test]
+    fn topology_arrays_have_one_component() {
+        let p = packing();
+        for (xml, section_name) in [(vtu(&p, None), "Cells"), (vtp(&p), "Lines")] {
+            let topo = section(&xml, section_name);
+            assert!(topo.contains("Name=\"connectivity\""), "{topo}");
+            assert!(!topo.contains("NumberOfComponents"), "{topo}");
+        }
     }
 
     #[test]

@@ -28,6 +28,7 @@ fn sbatch_script_matches_its_snapshot() {
         checkpoint_dir: "/scratch/sweep/runs".into(),
         db: "postgres://sweep@db.cluster:5432/campaigns".into(),
         binary: "/home/me/bin/campaign".into(),
+        sbatch_args: vec!["--qos=long".into(), "--mem=8G".into()],
     };
     let script = sbatch_script(&job);
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/snapshots/job_array.sbatch");

@@ -28,6 +28,85 @@ pub struct JobArray {
     pub db: String,
     /// The `campaign` binary the tasks run.
     pub binary: PathBuf,
+    /// Further sbatch options, one `#SBATCH` line each, as returned by
+    /// [`sbatch_arg`] (e.g. `--qos=long`, `--mem=8G`).
+    pub sbatch_args: Vec<String>,
+}
+
+/// Options the script sets itself, long and short form, with the flag of
+/// `campaign slurm` that sets them where there is one.
+const OWN_OPTIONS: [(&str, Option<char>, Option<&str>); 9] = [
+    ("job-name", Some('J'), None),
+    ("array", Some('a'), Some("--workers")),
+    ("ntasks", Some('n'), None),
+    ("cpus-per-task", Some('c'), Some("--threads-per-run")),
+    ("time", Some('t'), Some("--time")),
+    ("signal", None, None),
+    ("output", Some('o'), Some("--checkpoint-dir")),
+    ("partition", Some('p'), Some("--partition")),
+    ("account", Some('A'), Some("--account")),
+];
+
+/// Check one `--sbatch-arg` and give it as its `#SBATCH` line carries it:
+/// one sbatch option, `--name=value`, `--name value`, `-x value` or a bare
+/// `--flag`. A value with spaces is put in double quotes. Refused: line
+/// breaks or other control characters (they would start a line of their
+/// own in the script), quotes and backslashes, anything that is not an
+/// option, and the options the script sets itself.
+pub fn sbatch_arg(arg: &str) -> Result<String, String> {
+    let shown = arg.escape_debug();
+    if let Some(c) = arg.chars().find(|c| c.is_control()) {
+        return Err(format!(
+            "--sbatch-arg \"{shown}\" contains the control character {:?}: give one sbatch option on one line, e.g. --sbatch-arg=--qos=long",
+            c
+        ));
+    }
+    if let Some(c) = arg.chars().find(|c| matches!(c, '"' | '\'' | '\\' | '`')) {
+        return Err(format!(
+            "--sbatch-arg \"{shown}\" contains {c}: write the value without quotes (a value with spaces is quoted for you)"
+        ));
+    }
+    let arg = arg.trim();
+    let (option, value) = match arg.split_once(['=', ' ']) {
+        Some((o, v)) => (o, Some(v.trim())),
+        None => (arg, None),
+    };
+    let name = option
+        .strip_prefix("--")
+        .or_else(|| option.strip_prefix('-').filter(|n| n.chars().count() == 1));
+    let valid_name = name.is_some_and(|n| {
+        n.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
+            && n.chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    });
+    let Some(name) = name.filter(|_| valid_name) else {
+        return Err(format!(
+            "--sbatch-arg \"{shown}\" is not an sbatch option: give one such as --sbatch-arg=--qos=long, --sbatch-arg=--mem=8G or --sbatch-arg='-C gpu'"
+        ));
+    };
+    for (long, short, flag) in OWN_OPTIONS {
+        let same = name == long || (name.len() == 1 && short.is_some_and(|s| name.starts_with(s)));
+        if same {
+            let how = match flag {
+                Some(f) => format!("use {f} of campaign slurm"),
+                None => "campaign slurm sets it itself".to_string(),
+            };
+            return Err(format!(
+                "--sbatch-arg \"{shown}\" sets --{long}, which the job script sets already: {how}"
+            ));
+        }
+    }
+    Ok(match value {
+        None => option.to_string(),
+        Some("") => {
+            return Err(format!(
+                "--sbatch-arg \"{shown}\" has an empty value: give --{name}=VALUE"
+            ));
+        }
+        Some(v) if v.contains(' ') => format!("{option}=\"{v}\""),
+        Some(v) if option.starts_with("--") => format!("{option}={v}"),
+        Some(v) => format!("{option} {v}"),
+    })
 }
 
 /// Why Slurm could not take the job.
@@ -118,6 +197,9 @@ pub fn sbatch_script(job: &JobArray) -> String {
     }
     if let Some(a) = &job.account {
         directive("account", a);
+    }
+    for arg in &job.sbatch_args {
+        s.push_str(&format!("#SBATCH {arg}\n"));
     }
     s.push_str("set -euo pipefail\n");
     s.push_str(&format!(
@@ -228,6 +310,39 @@ mod tests {
         assert_eq!(parse_job_id("4242;cluster1\n").unwrap(), "4242");
         assert!(parse_job_id("Submitted batch job 4242").is_err());
         assert!(parse_job_id("").is_err());
+    }
+
+    #[test]
+    fn sbatch_args_are_one_option_on_one_line() {
+        assert_eq!(sbatch_arg("--qos=long").unwrap(), "--qos=long");
+        assert_eq!(sbatch_arg("--mem 8G").unwrap(), "--mem=8G");
+        assert_eq!(sbatch_arg("-C gpu").unwrap(), "-C gpu");
+        assert_eq!(sbatch_arg("--exclusive").unwrap(), "--exclusive");
+        assert_eq!(
+            sbatch_arg("--comment=two words").unwrap(),
+            "--comment=\"two words\""
+        );
+        for (bad, says) in [
+            ("--qos=long\n#SBATCH --time=99:00:00", "control character"),
+            ("--qos=long\rx", "control character"),
+            ("--comment=\"x\"", "quotes"),
+            ("qos=long", "not an sbatch option"),
+            ("", "not an sbatch option"),
+            ("-", "not an sbatch option"),
+            ("--=x", "not an sbatch option"),
+            ("--time=1:00:00", "use --time"),
+            ("-t 1:00:00", "use --time"),
+            ("--array=0-3", "use --workers"),
+            ("-p big", "use --partition"),
+            ("--signal=B:USR1@60", "sets it itself"),
+            ("--mem=", "empty value"),
+        ] {
+            let err = sbatch_arg(bad).unwrap_err();
+            assert!(
+                err.contains(says) || (says == "quotes" && err.contains("without quotes")),
+                "{bad:?}: {err}"
+            );
+        }
     }
 
     #[test]

@@ -8,7 +8,9 @@ use clap::Args;
 
 use super::queue::{DbArgs, open_writable_existing, runtime, store_error};
 use super::usage;
-use crate::campaign::slurm::{JobArray, parse_time_limit, sbatch_script, script_path, submit};
+use crate::campaign::slurm::{
+    JobArray, parse_time_limit, sbatch_arg, sbatch_script, script_path, submit,
+};
 use crate::campaign::store::{DbLocation, SlurmJob, now_ms};
 
 #[derive(Debug, Args)]
@@ -17,16 +19,16 @@ pub struct SlurmArgs {
     pub name: String,
     #[command(flatten)]
     pub db: DbArgs,
-    /// Array tasks, one worker (one run at a time) each.
+    /// Array tasks, one worker (one run at a time) each (required).
     #[arg(long)]
     pub workers: usize,
-    /// Time limit of each task, HH:MM:SS (or D-HH:MM:SS).
+    /// Time limit of each task, HH:MM:SS (or D-HH:MM:SS) (required).
     #[arg(long)]
     pub time: String,
     /// Slurm partition (default: the cluster's default partition).
     #[arg(long)]
     pub partition: Option<String>,
-    /// Account the allocation is charged to.
+    /// Account the allocation is charged to (default: your default account).
     #[arg(long)]
     pub account: Option<String>,
     /// CPUs per task = threads of its run (default: the campaign's
@@ -40,6 +42,11 @@ pub struct SlurmArgs {
     /// Write and print the script, do not submit it.
     #[arg(long)]
     pub dry_run: bool,
+    /// A further sbatch option for the job script, written as an `#SBATCH`
+    /// line (repeatable): e.g. --sbatch-arg=--qos=long --sbatch-arg=--mem=8G.
+    /// One option per ARG; line breaks and quotes are refused.
+    #[arg(long = "sbatch-arg", value_name = "ARG", allow_hyphen_values = true)]
+    pub sbatch_args: Vec<String>,
 }
 
 pub fn slurm(args: SlurmArgs) -> Result<ExitCode> {
@@ -50,6 +57,25 @@ pub fn slurm(args: SlurmArgs) -> Result<ExitCode> {
         return Err(usage("--threads-per-run must be at least 1"));
     }
     let time_limit_s = parse_time_limit(&args.time).map_err(usage)?;
+    for (flag, value) in [
+        ("--partition", &args.partition),
+        ("--account", &args.account),
+    ] {
+        if let Some(v) = value
+            && (v.is_empty() || v.chars().any(|c| c.is_control() || c.is_whitespace()))
+        {
+            return Err(usage(format!(
+                "{flag} \"{}\" is not a Slurm name: give it without spaces or line breaks",
+                v.escape_debug()
+            )));
+        }
+    }
+    let sbatch_args = args
+        .sbatch_args
+        .iter()
+        .map(|a| sbatch_arg(a))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(usage)?;
     let db = &args.db.db;
     warn_about(db);
     let rt = runtime()?;
@@ -94,6 +120,7 @@ pub fn slurm(args: SlurmArgs) -> Result<ExitCode> {
             checkpoint_dir,
             db: db.for_jobs(),
             binary: std::env::current_exe().context("cannot find the campaign binary")?,
+            sbatch_args,
         };
         let script = sbatch_script(&job);
         let path = script_path(&job, (now_ms() / 1000) as u64);

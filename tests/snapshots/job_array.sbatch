@@ -12,6 +12,8 @@
 #SBATCH --output=/scratch/sweep/runs/slurm/%x-%A_%a.out
 #SBATCH --partition=compute
 #SBATCH --account=granular
+#SBATCH --qos=long
+#SBATCH --mem=8G
 set -euo pipefail
 # No run is claimed that would not end 300 s before the limit.
 deadline=$(( $(date +%s) + 43200 - 300 ))

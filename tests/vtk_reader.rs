@@ -30,7 +30,12 @@ fn vtk_available() -> bool {
     let ok = matches!(&probe, Ok(o) if o.status.success());
     if !ok {
         let why = match probe {
-            Ok(o) => String::from_utf8_lossy(&o.stderr).trim().to_string(),
+            Ok(o) => String::from_utf8_lossy(&o.stderr)
+                .lines()
+                .last()
+                .unwrap_or("no message")
+                .trim()
+                .to_string(),
             Err(e) => format!("python3 not runnable: {e}"),
         };
         assert!(

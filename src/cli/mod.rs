@@ -2,6 +2,7 @@
 //! fix (bad input) exit with code 2, failures of a run with code 1.
 
 mod queue;
+mod results;
 mod slurm;
 
 use std::process::ExitCode;
@@ -23,8 +24,23 @@ use crate::run::spec::{Domain, ParticleCount, RunSpec, SettleRule};
 
 /// DEM packings of spherocylinder clusters and campaigns of them.
 #[derive(Debug, Parser)]
-#[command(name = "campaign", version, about)]
+#[command(
+    name = "campaign",
+    version,
+    about,
+    after_help = "Logging: -q shows only warnings and errors, -v adds campaign's debug lines, \
+                  -vv also sqlx's SQL statements, -vvv everything. RUST_LOG (e.g. \
+                  RUST_LOG=debug), when set, chooses instead; SQL statements then stay off \
+                  unless it names sqlx (RUST_LOG=debug,sqlx=debug) or -vv is given."
+)]
 struct Cli {
+    /// Only warnings and errors on standard error: no per-run lines, no
+    /// progress (data on standard output is still printed).
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    quiet: bool,
+    /// More log lines on standard error; repeat for more (-v, -vv, -vvv).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
     #[command(subcommand)]
     command: Command,
 }
@@ -50,75 +66,95 @@ enum Command {
     /// Queue a campaign's failed (and cancelled) runs again.
     Retry(queue::RetryArgs),
     /// The campaigns of the database.
-    List(queue::DbArgs),
+    List(queue::ListArgs),
     /// k(Ψ) per domain with fits, Ψ_crit, figures and tables of a campaign.
     Report(queue::ReportArgs),
+    /// A campaign's runs as a table (CSV or JSON), one row per run: spec and
+    /// result fields.
+    Results(results::ResultsArgs),
     /// Submit a Slurm job array of workers for a campaign.
     Slurm(slurm::SlurmArgs),
+    /// Print a shell completion script (e.g. `campaign completions bash >
+    /// ~/.local/share/bash-completion/completions/campaign`).
+    Completions(CompletionsArgs),
+}
+
+#[derive(Debug, Args)]
+struct CompletionsArgs {
+    /// bash, elvish, fish, powershell or zsh.
+    shell: clap_complete::Shell,
 }
 
 #[derive(Debug, Args)]
 struct RunArgs {
-    /// Run spec (TOML); flags given as well override its fields.
+    /// Run spec (TOML); flags given as well override its fields (default:
+    /// none, the paper's spec for --domain and --psi).
     #[arg(long)]
     spec: Option<PathBuf>,
-    /// 2d, pseudo2d-T1, pseudo2d-T2 or 3d.
+    /// 2d, pseudo2d-T1, pseudo2d-T2 or 3d (required without --spec).
     #[arg(long)]
     domain: Option<Domain>,
     /// sphere, cross or star (default: cross in 2d, star elsewhere).
     #[arg(long)]
     shape: Option<ShapeKind>,
-    /// Sphericity Ψ (1 for spheres, the default for --shape sphere).
+    /// Sphericity Ψ (required without --spec, except for --shape sphere,
+    /// whose Ψ is 1).
     #[arg(long, allow_negative_numbers = true)]
     psi: Option<f64>,
+    /// Random seed of the particle sizes, positions and orientations
+    /// (default: 1).
     #[arg(long)]
     seed: Option<u64>,
-    /// Number of particles, or "auto".
+    /// Number of particles, or "auto" (default: auto, the paper's fill
+    /// height for the domain).
     #[arg(long)]
     n: Option<ParticleCount>,
-    /// Box width or cylinder diameter over the nominal length L.
+    /// Box width or cylinder diameter over the nominal length L (default:
+    /// 30, 10 in 3d).
     #[arg(long, allow_negative_numbers = true)]
     width_over_length: Option<f64>,
-    /// Size-factor half-width p (default: SPEC's table).
+    /// Size-factor half-width p (default: the table of docs/spec.md §2,
+    /// by domain, shape and Ψ).
     #[arg(long, allow_negative_numbers = true)]
     polydispersity: Option<f64>,
-    /// Force on the top wall that ends the compression [N].
+    /// Force on the top wall that ends the compression [N] (default: 500).
     #[arg(long, allow_negative_numbers = true)]
     target_force: Option<f64>,
-    /// Top-wall speed [m/s].
+    /// Top-wall speed [m/s] (default: 0.25).
     #[arg(long, allow_negative_numbers = true)]
     compression_speed: Option<f64>,
-    /// Time to hold the wall after reaching the target [s].
+    /// Time to hold the wall after reaching the target [s] (default: 0).
     #[arg(long, allow_negative_numbers = true)]
     hold_time: Option<f64>,
-    /// paper or early-stop.
+    /// Settling rule: paper or early-stop (default: paper).
     #[arg(long)]
     settle: Option<SettleRule>,
-    /// Early-stop tolerance: mean displacement per step [m].
+    /// Early-stop tolerance: mean displacement per step [m] (default:
+    /// 1e-12).
     #[arg(long)]
     settle_tolerance: Option<f64>,
-    /// Time step [s].
+    /// Time step [s] (default: 2e-6).
     #[arg(long, allow_negative_numbers = true)]
     dt: Option<f64>,
-    /// Particle density [kg/m³].
+    /// Particle density [kg/m³] (default: 1000).
     #[arg(long, allow_negative_numbers = true)]
     density: Option<f64>,
-    /// Normal stiffness kn [N/m].
+    /// Normal stiffness kn [N/m] (default: 1e5).
     #[arg(long, allow_negative_numbers = true)]
     kn: Option<f64>,
-    /// Tangential stiffness kt [N/m].
+    /// Tangential stiffness kt [N/m] (default: 5e4).
     #[arg(long, allow_negative_numbers = true)]
     kt: Option<f64>,
-    /// Normal damping factor ηn.
+    /// Normal damping factor ηn (default: 0.2).
     #[arg(long, allow_negative_numbers = true)]
     eta_n: Option<f64>,
-    /// Tangential damping factor ηt.
+    /// Tangential damping factor ηt (default: 0.2).
     #[arg(long, allow_negative_numbers = true)]
     eta_t: Option<f64>,
-    /// Friction coefficient μ.
+    /// Friction coefficient μ (default: 0.5).
     #[arg(long, allow_negative_numbers = true)]
     mu: Option<f64>,
-    /// Element diameter d [m].
+    /// Element diameter d [m] (default: 0.005).
     #[arg(long, allow_negative_numbers = true)]
     diameter: Option<f64>,
     /// Output directory.
@@ -149,7 +185,7 @@ struct AnalyzeArgs {
 
 #[derive(Debug, Args)]
 struct SimulateArgs {
-    /// Scene file (JSON; see README).
+    /// Scene file (JSON; its format: docs/scene-format.md).
     scene: PathBuf,
     /// Trajectory output (JSON lines); standard output if absent.
     #[arg(long)]
@@ -164,14 +200,14 @@ struct ShapeArgs {
     /// sphere, cross or star.
     #[arg(long)]
     shape: ShapeKind,
-    /// Sphericity Ψ of the union of the arms.
+    /// Sphericity Ψ of the union of the arms (or give --aspect-ratio).
     #[arg(
         long,
         conflicts_with = "aspect_ratio",
         required_unless_present = "aspect_ratio"
     )]
     psi: Option<f64>,
-    /// Tip-to-tip arm length over element diameter, L/d.
+    /// Tip-to-tip arm length over element diameter, L/d (or give --psi).
     #[arg(long, allow_negative_numbers = true)]
     aspect_ratio: Option<f64>,
     /// Element diameter d [m].
@@ -193,8 +229,10 @@ pub struct UsageError(pub String);
 /// Entry point of the binary: run the command, print the cause chain of an
 /// error and map it to an exit code.
 pub fn main() -> ExitCode {
+    die_on_closed_pipe();
     let cli = Cli::parse();
-    init_logging();
+    init_logging(cli.quiet, cli.verbose);
+    QUIET.store(cli.quiet, std::sync::atomic::Ordering::Relaxed);
     match dispatch(cli) {
         Ok(code) => code,
         Err(err) => {
@@ -212,9 +250,56 @@ pub fn main() -> ExitCode {
 /// checkpoint (sysexits' EX_TEMPFAIL: try again later).
 pub const EXIT_INTERRUPTED: u8 = 75;
 
-fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,sqlx=warn"));
+/// Whether `-q/--quiet` was given.
+static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether `-q/--quiet` was given: the commands then leave out their
+/// progress lines on standard error.
+pub(crate) fn quiet() -> bool {
+    QUIET.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// End the process on a write to a closed pipe (`campaign status | head -1`,
+/// `campaign submit … 2>&1 | head -5`) as the signal's default action does,
+/// like every Unix tool. Rust programs ignore SIGPIPE, which makes each
+/// `println!` into a closed pipe a panic (exit 101), and lets a command
+/// whose output only goes through the logger (which drops write errors)
+/// work on silently after its reader has gone — a pipeline that "hangs"
+/// until the whole campaign is done. Sockets are unaffected: Rust's and
+/// tokio's TCP writes pass MSG_NOSIGNAL.
+fn die_on_closed_pipe() {
+    let always = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    if let Err(e) =
+        signal_hook::flag::register_conditional_default(signal_hook::consts::SIGPIPE, always)
+    {
+        eprintln!("warning: cannot restore the default action of SIGPIPE: {e}");
+    }
+}
+
+/// The log filter: RUST_LOG when set (SQL statements still off unless it
+/// names sqlx or -vv asks), else from -q/-v.
+fn log_filter(quiet: bool, verbose: u8, rust_log: Option<&str>) -> String {
+    let sqlx = if verbose >= 2 { "" } else { ",sqlx=warn" };
+    match rust_log.map(str::trim).filter(|v| !v.is_empty()) {
+        Some(env) if env.contains("sqlx") => env.to_string(),
+        Some(env) => format!("{env}{sqlx}"),
+        None if quiet => "warn".to_string(),
+        None => match verbose {
+            0 => "info,sqlx=warn".to_string(),
+            1 => "info,granular_campaign=debug,sqlx=warn".to_string(),
+            2 => "debug".to_string(),
+            _ => "trace".to_string(),
+        },
+    }
+}
+
+fn init_logging(quiet: bool, verbose: u8) {
+    let rust_log = std::env::var("RUST_LOG").ok();
+    let wanted = log_filter(quiet, verbose, rust_log.as_deref());
+    let filter = tracing_subscriber::EnvFilter::try_new(&wanted).unwrap_or_else(|e| {
+        eprintln!("warning: RUST_LOG='{wanted}' is not a log filter ({e}); using info");
+        tracing_subscriber::EnvFilter::new("info,sqlx=warn")
+    });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -236,7 +321,13 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Retry(args) => queue::retry(args),
         Command::List(args) => queue::list(args),
         Command::Report(args) => queue::report(args),
+        Command::Results(args) => results::results(args),
         Command::Slurm(args) => slurm::slurm(args),
+        Command::Completions(args) => {
+            let mut command = <Cli as clap::CommandFactory>::command();
+            clap_complete::generate(args.shell, &mut command, "campaign", &mut std::io::stdout());
+            Ok(ExitCode::SUCCESS)
+        }
     }
 }
 
@@ -401,6 +492,9 @@ fn run(args: RunArgs) -> Result<ExitCode> {
     let interrupt = interrupt_flag().context("cannot install the SIGINT/SIGTERM handler")?;
     match execute(&spec, &options, &interrupt) {
         Ok(RunOutcome::Completed(result)) => {
+            if quiet() {
+                return Ok(ExitCode::SUCCESS);
+            }
             eprintln!(
                 "done: {} particles, {} steps, top wall {:.1} N, results in {}",
                 result["n_particles"],
@@ -425,6 +519,9 @@ fn run(args: RunArgs) -> Result<ExitCode> {
 fn analyze(args: AnalyzeArgs) -> Result<ExitCode> {
     match reanalyze(&args.dir) {
         Ok(result) => {
+            if quiet() {
+                return Ok(ExitCode::SUCCESS);
+            }
             eprintln!(
                 "analysis of {} rewritten: k = {}, {} force contacts",
                 args.dir.display(),
@@ -435,5 +532,125 @@ fn analyze(args: AnalyzeArgs) -> Result<ExitCode> {
         }
         Err(e @ (ReanalysisError::Read { .. } | ReanalysisError::Parse { .. })) => Err(usage(e)),
         Err(e) => Err(e.into()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    /// Every argument of every subcommand: its help text, and whether a
+    /// value-taking optional argument says what happens without it.
+    fn problems(cmd: &clap::Command, path: &str, out: &mut Vec<String>) {
+        for arg in cmd.get_arguments() {
+            let id = arg.get_id().as_str();
+            if matches!(id, "help" | "version") || arg.is_hide_set() {
+                continue;
+            }
+            let help = arg.get_help().map(|h| h.to_string()).unwrap_or_default();
+            if help.trim().is_empty() {
+                out.push(format!("{path} {id}: no help text"));
+                continue;
+            }
+            let takes_value = arg.get_num_args().is_some_and(|n| n.takes_values());
+            if takes_value && arg.is_hide_default_value_set() {
+                out.push(format!("{path} {id}: hides its default"));
+            }
+            let says_default = ["default", "absent", "or give", "required", "repeatable"]
+                .iter()
+                .any(|w| help.contains(w));
+            if takes_value
+                && !arg.is_positional()
+                && !arg.is_required_set()
+                && arg.get_default_values().is_empty()
+                && !says_default
+            {
+                out.push(format!(
+                    "{path} --{id}: optional, no default value, and its help does not say what happens without it: {help}"
+                ));
+            }
+        }
+        for sub in cmd.get_subcommands() {
+            problems(sub, &format!("{path} {}", sub.get_name()), out);
+        }
+    }
+
+    #[test]
+    fn every_flag_has_help_and_shows_its_default() {
+        let mut cli = Cli::command();
+        cli.build(); // settles each argument's number of values
+        let mut out = Vec::new();
+        problems(&cli, "campaign", &mut out);
+        assert!(out.is_empty(), "{}", out.join("\n"));
+        // The check above did look at value-taking arguments.
+        let run = cli.find_subcommand("run").unwrap();
+        let dt = run.get_arguments().find(|a| a.get_id() == "dt").unwrap();
+        assert!(dt.get_num_args().is_some_and(|n| n.takes_values()));
+    }
+
+    #[test]
+    fn run_help_defaults_are_the_paper_spec() {
+        let spec = RunSpec::paper(Domain::TwoD, 0.7, 1);
+        let m = &spec.material;
+        let expected = [
+            ("seed", spec.seed as f64),
+            ("target_force", spec.target_force),
+            ("compression_speed", spec.compression_speed),
+            ("hold_time", spec.hold_time),
+            ("settle_tolerance", spec.settle_tolerance),
+            ("dt", spec.dt),
+            ("density", m.density),
+            ("kn", m.kn),
+            ("kt", m.kt),
+            ("eta_n", m.eta_n),
+            ("eta_t", m.eta_t),
+            ("mu", m.mu),
+            ("diameter", m.diameter),
+        ];
+        let cli = Cli::command();
+        let run = cli.find_subcommand("run").unwrap();
+        for (id, value) in expected {
+            let arg = run.get_arguments().find(|a| a.get_id() == id).unwrap();
+            let help = arg.get_help().unwrap().to_string().replace('\n', " ");
+            let shown = help
+                .split("default: ")
+                .nth(1)
+                .and_then(|t| t.split([')', ',']).next())
+                .unwrap_or_else(|| panic!("--{id}: no default in {help}"));
+            assert_eq!(
+                shown.trim().parse::<f64>().unwrap(),
+                value,
+                "--{id}: {help}"
+            );
+        }
+    }
+
+    #[test]
+    fn log_filter_keeps_sql_off_unless_asked() {
+        assert_eq!(log_filter(false, 0, None), "info,sqlx=warn");
+        assert_eq!(log_filter(true, 0, None), "warn");
+        assert_eq!(
+            log_filter(false, 1, None),
+            "info,granular_campaign=debug,sqlx=warn"
+        );
+        assert_eq!(log_filter(false, 2, None), "debug");
+        assert_eq!(log_filter(false, 3, None), "trace");
+        assert_eq!(log_filter(false, 0, Some("debug")), "debug,sqlx=warn");
+        assert_eq!(log_filter(false, 2, Some("debug")), "debug");
+        assert_eq!(
+            log_filter(false, 0, Some("debug,sqlx=debug")),
+            "debug,sqlx=debug"
+        );
+        assert_eq!(log_filter(false, 0, Some("  ")), "info,sqlx=warn");
+    }
+
+    #[test]
+    fn quiet_and_verbose_are_global_and_exclusive() {
+        let cli = Cli::try_parse_from(["campaign", "list", "-vv"]).unwrap();
+        assert_eq!(cli.verbose, 2);
+        let cli = Cli::try_parse_from(["campaign", "-q", "list"]).unwrap();
+        assert!(cli.quiet);
+        assert!(Cli::try_parse_from(["campaign", "-q", "-v", "list"]).is_err());
     }
 }

@@ -8,11 +8,12 @@ use anyhow::{Context, Result};
 use clap::Args;
 use serde_json::json;
 
-use super::usage;
-use crate::campaign::report::{ReportError, report_campaign_with_runs, terminal_summary};
+use super::{quiet, usage};
+use crate::campaign::report::{Report, ReportError, report_campaign_with_runs, terminal_summary};
 use crate::campaign::spec::load_campaign;
 use crate::campaign::store::{CampaignStatus, DbLocation, Store, StoreError};
-use crate::campaign::worker::{WorkerConfig, run_worker};
+use crate::campaign::worker::{WorkerConfig, run_dir, run_worker};
+use crate::run::spec::Domain;
 
 /// Database location shared by the queue commands.
 #[derive(Debug, Args, Clone)]
@@ -56,7 +57,8 @@ pub struct SubmitArgs {
     /// Only queue the runs; do not start workers here.
     #[arg(long)]
     pub detach: bool,
-    /// Submit under this name instead of the file's (for a changed spec).
+    /// Submit under this name instead of the file's (for a changed spec;
+    /// default: the name in the file).
     #[arg(long)]
     pub new_name: Option<String>,
     #[command(flatten)]
@@ -69,12 +71,62 @@ pub struct StatusArgs {
     pub name: Option<String>,
     #[command(flatten)]
     pub db: DbArgs,
-    /// One JSON object instead of tables.
+    /// One JSON object instead of tables (with --watch, one per refresh,
+    /// a line each).
     #[arg(long)]
     pub json: bool,
-    /// Refresh every two seconds until interrupted.
+    /// Refresh every two seconds until no run is queued or running (then
+    /// exit 0) or until interrupted.
     #[arg(long)]
     pub watch: bool,
+    /// Only runs of this domain: 2d, pseudo2d-T1, pseudo2d-T2 or 3d (default:
+    /// every domain).
+    #[arg(long)]
+    pub domain: Option<Domain>,
+    /// Only runs of this sphericity Ψ, as written in the campaign file
+    /// (default: every Ψ).
+    #[arg(long)]
+    pub psi: Option<f64>,
+    /// Only runs in this state: queued, running, done, failed or cancelled
+    /// (default: every state).
+    #[arg(long)]
+    pub state: Option<RunState>,
+    /// Where the run directories are, for each run's `dir` in --json
+    /// (default: runs/ beside a SQLite database, ./runs for PostgreSQL).
+    #[arg(long)]
+    pub runs_dir: Option<PathBuf>,
+}
+
+/// A run's state in the queue.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RunState {
+    Queued,
+    Running,
+    Done,
+    Failed,
+    Cancelled,
+}
+
+impl RunState {
+    fn name(self) -> &'static str {
+        match self {
+            RunState::Queued => "queued",
+            RunState::Running => "running",
+            RunState::Done => "done",
+            RunState::Failed => "failed",
+            RunState::Cancelled => "cancelled",
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct ListArgs {
+    #[command(flatten)]
+    pub db: DbArgs,
+    /// One JSON object ({"campaigns": [{name, total, queued, running, done,
+    /// failed, cancelled}]}) instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -84,12 +136,12 @@ pub struct WorkerArgs {
     /// Stop when no run is queued or running.
     #[arg(long)]
     pub exit_when_empty: bool,
-    /// Only work on this campaign.
+    /// Only work on this campaign (default: every campaign of the database).
     #[arg(long)]
     pub campaign: Option<String>,
     /// Unix time [s] by which every run must have ended (the end of a batch
     /// allocation): no run is claimed that the campaign's median finished
-    /// run says would not fit.
+    /// run says would not fit (default: no deadline).
     #[arg(long)]
     pub deadline: Option<i64>,
     #[command(flatten)]
@@ -110,6 +162,11 @@ pub struct ReportArgs {
     /// the --checkpoint-dir given to `campaign slurm`).
     #[arg(long)]
     pub runs_dir: Option<PathBuf>,
+    /// Print each campaign's summary.json (k(Ψ) per domain, fits, Ψ_crit)
+    /// on standard output instead of the text summary: one JSON object,
+    /// {"reports": [{"campaign", "out", "summary"}]}.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -165,6 +222,7 @@ fn worker_config(pool: &PoolArgs, db: &DbLocation) -> Result<WorkerConfig> {
         }
     }
     let mut config = WorkerConfig::new(runs_dir, binary);
+    config.verbose = !quiet();
     config.threads_per_run = pool.threads_per_run;
     if let Some(t) = pool.threads_per_run {
         if t == 0 {
@@ -199,10 +257,12 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
             .await
             .map_err(store_error)?;
         let summary = store.submit(&campaign, &name).await.map_err(store_error)?;
-        eprintln!(
-            "campaign '{}': {} runs added, {} already present (database {})",
-            summary.campaign, summary.added, summary.already_present, args.db.db
-        );
+        if !quiet() {
+            eprintln!(
+                "campaign '{}': {} runs added, {} already present (database {})",
+                summary.campaign, summary.added, summary.already_present, args.db.db
+            );
+        }
         if args.detach {
             store.close().await;
             return Ok(ExitCode::SUCCESS);
@@ -248,36 +308,76 @@ pub fn worker(args: WorkerArgs) -> Result<ExitCode> {
         config.campaign = args.campaign.clone();
         config.deadline_ms = args.deadline.map(|s| s.saturating_mul(1000));
         let summary = run_worker(&store, &config).await.map_err(store_error)?;
-        eprintln!(
-            "worker stopped: {} done, {} failed, {} interrupted, {} leases lost",
-            summary.done, summary.failed, summary.interrupted, summary.lost
-        );
+        if !quiet() {
+            eprintln!(
+                "worker stopped: {} done, {} failed, {} interrupted, {} leases lost",
+                summary.done, summary.failed, summary.interrupted, summary.lost
+            );
+        }
         store.close().await;
         Ok(ExitCode::SUCCESS)
     })
 }
 
 pub fn status(args: StatusArgs) -> Result<ExitCode> {
+    if let Some(psi) = args.psi
+        && !(psi.is_finite() && psi > 0.0 && psi <= 1.0)
+    {
+        return Err(usage(format!(
+            "--psi {psi} is not a sphericity: give a value in (0, 1], as in the campaign file"
+        )));
+    }
+    let filter = RunFilter {
+        domain: args.domain.map(|d| d.to_string()),
+        psi: args.psi,
+        state: args.state,
+    };
+    let runs_dir = args
+        .runs_dir
+        .clone()
+        .unwrap_or_else(|| args.db.db.default_runs_dir());
+    // Clear-screen codes only for a terminal; a pipe or file gets the
+    // refreshes one after another.
+    let terminal = std::io::IsTerminal::is_terminal(&std::io::stdout());
     let rt = runtime()?;
     rt.block_on(async {
         let store = Store::open_existing(&args.db.db)
             .await
             .map_err(store_error)?;
+        let mut first = true;
         loop {
             let mut status = store
                 .status(args.name.as_deref())
                 .await
                 .map_err(store_error)?;
             ask_squeue(&mut status);
+            // Whether anything is left, judged before the filters.
+            let active = status.iter().any(|c| c.queued + c.running > 0);
+            for c in &mut status {
+                filter.apply(c);
+            }
             if args.json {
-                println!("{}", json!({ "campaigns": status }));
+                let mut campaigns = Vec::with_capacity(status.len());
+                for c in &status {
+                    campaigns.push(status_json(&store, c, &runs_dir).await?);
+                }
+                println!("{}", json!({ "campaigns": campaigns }));
             } else {
-                if args.watch {
+                if args.watch && terminal {
                     print!("\x1b[2J\x1b[H");
+                } else if !first {
+                    println!();
                 }
                 print_status(&status);
             }
+            first = false;
             if !args.watch {
+                break;
+            }
+            if !active {
+                if !args.json && !quiet() {
+                    eprintln!("nothing queued or running: done watching");
+                }
                 break;
             }
             tokio::time::sleep(std::time::Duration::from_secs(2)).await;
@@ -285,6 +385,77 @@ pub fn status(args: StatusArgs) -> Result<ExitCode> {
         store.close().await;
         Ok(ExitCode::SUCCESS)
     })
+}
+
+/// The `--domain`, `--psi` and `--state` filters of `status`.
+struct RunFilter {
+    domain: Option<String>,
+    psi: Option<f64>,
+    state: Option<RunState>,
+}
+
+impl RunFilter {
+    fn keeps(&self, r: &crate::campaign::store::RunStatus) -> bool {
+        self.domain.as_ref().is_none_or(|d| &r.domain == d)
+            && self.psi.is_none_or(|p| same_psi(r.psi, p))
+            && self.state.is_none_or(|s| r.state == s.name())
+    }
+
+    /// Keep the runs that pass, and count only those.
+    fn apply(&self, c: &mut CampaignStatus) {
+        if self.domain.is_none() && self.psi.is_none() && self.state.is_none() {
+            return;
+        }
+        c.runs.retain(|r| self.keeps(r));
+        let of = |s: &str| c.runs.iter().filter(|r| r.state == s).count();
+        c.total = c.runs.len();
+        c.queued = of("queued");
+        c.running = of("running");
+        c.done = of("done");
+        c.failed = of("failed");
+        c.cancelled = of("cancelled");
+    }
+}
+
+/// Whether a stored Ψ is the value `wanted` of a campaign file: equal to 9
+/// significant digits (stored values of a range may carry float noise).
+fn same_psi(stored: f64, wanted: f64) -> bool {
+    (stored - wanted).abs() <= 1e-9 * wanted.abs().max(1.0)
+}
+
+/// A campaign of `status --json`: the store's fields, and for each run its
+/// directory and, once done, its wall time [s] and k.
+async fn status_json(
+    store: &Store,
+    c: &CampaignStatus,
+    runs_dir: &Path,
+) -> Result<serde_json::Value> {
+    let results: std::collections::HashMap<String, serde_json::Value> = if c.done > 0 {
+        store
+            .results(&c.name)
+            .await
+            .map_err(store_error)?
+            .into_iter()
+            .collect()
+    } else {
+        Default::default()
+    };
+    let mut value = serde_json::to_value(c).context("status as JSON")?;
+    if let Some(runs) = value.get_mut("runs").and_then(|r| r.as_array_mut()) {
+        for (run, r) in runs.iter_mut().zip(&c.runs) {
+            let result = results.get(&r.run_key);
+            let field = |k: &str| result.and_then(|v| v.get(k)).cloned().unwrap_or_default();
+            if let Some(obj) = run.as_object_mut() {
+                obj.insert(
+                    "dir".into(),
+                    json!(run_dir(runs_dir, &c.name, &r.run_key).display().to_string()),
+                );
+                obj.insert("wall_time_s".into(), field("wall_time_s"));
+                obj.insert("k".into(), field("k"));
+            }
+        }
+    }
+    Ok(value)
 }
 
 pub fn cancel(args: NameArgs) -> Result<ExitCode> {
@@ -312,20 +483,40 @@ pub fn retry(args: RetryArgs) -> Result<ExitCode> {
     })
 }
 
-pub fn list(db: DbArgs) -> Result<ExitCode> {
+pub fn list(args: ListArgs) -> Result<ExitCode> {
     let rt = runtime()?;
     rt.block_on(async {
-        let store = Store::open_existing(&db.db).await.map_err(store_error)?;
+        let store = Store::open_existing(&args.db.db)
+            .await
+            .map_err(store_error)?;
         let status = store.status(None).await.map_err(store_error)?;
-        println!(
-            "{:<24} {:>6} {:>6} {:>7} {:>6} {:>6} {:>9}",
-            "campaign", "total", "queued", "running", "done", "failed", "cancelled"
-        );
-        for c in &status {
+        if args.json {
+            let campaigns: Vec<_> = status
+                .iter()
+                .map(|c| {
+                    json!({
+                        "name": c.name,
+                        "total": c.total,
+                        "queued": c.queued,
+                        "running": c.running,
+                        "done": c.done,
+                        "failed": c.failed,
+                        "cancelled": c.cancelled,
+                    })
+                })
+                .collect();
+            println!("{}", json!({ "campaigns": campaigns }));
+        } else {
             println!(
                 "{:<24} {:>6} {:>6} {:>7} {:>6} {:>6} {:>9}",
-                c.name, c.total, c.queued, c.running, c.done, c.failed, c.cancelled
+                "campaign", "total", "queued", "running", "done", "failed", "cancelled"
             );
+            for c in &status {
+                println!(
+                    "{:<24} {:>6} {:>6} {:>7} {:>6} {:>6} {:>9}",
+                    c.name, c.total, c.queued, c.running, c.done, c.failed, c.cancelled
+                );
+            }
         }
         store.close().await;
         Ok(ExitCode::SUCCESS)
@@ -353,13 +544,26 @@ pub fn report(args: ReportArgs) -> Result<ExitCode> {
                 "--out needs a campaign NAME when the database has several campaigns",
             ));
         }
+        let mut reports = Vec::new();
         for name in &names {
             let out = args.out.clone().unwrap_or_else(|| default_report_dir(name));
             let runs_dir = args
                 .runs_dir
                 .clone()
                 .unwrap_or_else(|| store.location().default_runs_dir());
-            write_report(&store, name, &out, &runs_dir).await?;
+            if args.json {
+                let report = build_report(&store, name, &out, &runs_dir).await?;
+                reports.push(json!({
+                    "campaign": name,
+                    "out": out.display().to_string(),
+                    "summary": report,
+                }));
+            } else {
+                write_report(&store, name, &out, &runs_dir).await?;
+            }
+        }
+        if args.json {
+            println!("{}", json!({ "reports": reports }));
         }
         store.close().await;
         Ok(ExitCode::SUCCESS)
@@ -370,16 +574,24 @@ fn default_report_dir(name: &str) -> PathBuf {
     Path::new("report").join(name)
 }
 
-/// Write a campaign's report and print its summary.
-async fn write_report(store: &Store, name: &str, out: &Path, runs_dir: &Path) -> Result<()> {
+/// Write a campaign's report files.
+async fn build_report(store: &Store, name: &str, out: &Path, runs_dir: &Path) -> Result<Report> {
     let report = report_campaign_with_runs(store, name, out, Some(runs_dir))
         .await
         .map_err(|e| match e {
             ReportError::Store(s) => store_error(s),
             other => other.into(),
         })?;
+    if !quiet() {
+        eprintln!("report written to {}", out.display());
+    }
+    Ok(report)
+}
+
+/// Write a campaign's report and print its summary.
+async fn write_report(store: &Store, name: &str, out: &Path, runs_dir: &Path) -> Result<()> {
+    let report = build_report(store, name, out, runs_dir).await?;
     print!("{}", terminal_summary(&report));
-    eprintln!("report written to {}", out.display());
     Ok(())
 }
 
@@ -450,11 +662,12 @@ pub fn print_status(status: &[CampaignStatus]) {
             };
             let total = c.runs.iter().filter(|r| r.domain == d).count();
             println!(
-                "  {d:<12} {total:>4} runs: {} done, {} running, {} queued, {} failed",
+                "  {d:<12} {total:>4} runs: {} done, {} running, {} queued, {} failed, {} cancelled",
                 of("done"),
                 of("running"),
                 of("queued"),
-                of("failed")
+                of("failed"),
+                of("cancelled")
             );
         }
         for r in c.runs.iter().filter(|r| r.state == "running") {

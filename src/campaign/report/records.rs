@@ -171,8 +171,13 @@ impl RunRecord {
     pub fn from_value(v: &Value) -> Result<RunRecord, String> {
         let domain = text(v, "domain").ok_or("no domain")?;
         let shape = text(v, "shape").ok_or("no shape")?;
-        let psi = num(v, "psi")
-            .or_else(|| v.get("spec").and_then(|s| num(s, "psi")))
+        // Ψ as the campaign file gives it (the spec's), not the particle
+        // template's recomputed Ψ, which carries float noise
+        // (0.9600000000000116 for 0.96) and would defeat `psi == 0.96`.
+        let psi = v
+            .get("spec")
+            .and_then(|s| num(s, "psi"))
+            .or_else(|| num(v, "psi"))
             .ok_or("no finite psi")?;
         let key = v
             .get("run_key")

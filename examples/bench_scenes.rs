@@ -2,7 +2,7 @@
 //! particle-steps per second: `cargo run --release --example bench_scenes --
 //! SCENE THREADS REPEATS [STEPS]` with SCENE one of
 //!
-//! - `spheres`: 7,452 monodisperse spheres (d = 5 mm, SPEC Table I) on the
+//! - `spheres`: 7,452 monodisperse spheres (d = 5 mm, paper Table I) on the
 //!   simple-cubic lattice of pitch 5.2 mm inside x, z ∈ [3, 97] mm,
 //!   y ∈ [3, 120] mm of a frictionless 0.1 × 0.5 × 0.1 m box, settled 60,000
 //!   steps, then timed;

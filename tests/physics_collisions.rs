@@ -1,4 +1,4 @@
-//! Binary collisions against the contact law of SPEC §3.
+//! Binary collisions against the contact law of docs/spec.md §3.
 //!
 //! Normal law: `Fn = max(0, (kn/2) δ − ηn sqrt(2 m_ij kn) vn)`, `vn = −δ̇`.
 //! Along the normal `m_ij δ̈ = −Fn`, so while the force is positive
@@ -178,7 +178,7 @@ fn check_impact(name: &str, run: fn(f64) -> (Impact, Material, f64)) {
             (measured - t_star).abs() <= 2.0 * impact.dt,
             "{name}: force lasted {measured} s, t* = {t_star} s"
         );
-        // SPEC's t_col assumes the spring kn; the contact spring is kn/2, so
+        // The t_col of docs/spec.md §3 assumes the spring kn; the contact spring is kn/2, so
         // t*/t_col = √2 (π − 2 arcsin ηn)/π = 1.2329 for ηn = 0.2.
         let ratio = 2f64.sqrt() * (PI - 2.0 * material.eta_n.asin()) / PI;
         assert!((t_star / t_col - ratio).abs() < 1e-12);

@@ -1,4 +1,4 @@
-//! Contact geometry and force bookkeeping of clusters (SPEC §3): the 2°
+//! Contact geometry and force bookkeeping of clusters (docs/spec.md §3): the 2°
 //! parallel rule, several contacts per particle pair, resting on walls, and
 //! the planar mode.
 
@@ -55,7 +55,7 @@ struct Sample {
 /// at 0.5 m/s while spinning about y (its symmetry axis) so that θ falls
 /// through 2° near the deepest compression.
 ///
-/// What SPEC §3 implies at the switch: the overlap is that of the closest
+/// What docs/spec.md §3 implies at the switch: the overlap is that of the closest
 /// points on both sides, so the spring part (kn/2) δ is continuous; the
 /// contact point jumps from the tip to the middle of the overlapping
 /// stretch and the normal turns to the perpendicular of A1. The damping

@@ -1,4 +1,4 @@
-//! Packing runs end to end (SPEC §4–5) at tiny sizes: every domain
+//! Packing runs end to end (docs/spec.md §4–5) at tiny sizes: every domain
 //! completes, holds its particles, balances its forces, reproduces itself
 //! bit for bit and resumes from checkpoints bit-identically.
 

@@ -1,5 +1,5 @@
 //! Fits to a normalised force distribution `P(f)` (Conzelmann et al., PRE
-//! 2020; SPEC §6):
+//! 2020; docs/spec.md §6):
 //!
 //! - the exponential tail `P(f) = A e^{−k f}` for `f > 1` (paper Eq. 2), by
 //!   weighted least squares on `ln P` ([`tail_exponent`]) and, as a check, by
@@ -20,7 +20,7 @@ use super::forces::Histogram;
 pub const MIN_TAIL_BINS: usize = 5;
 /// Smallest count a bin needs to enter the least-squares tail fit.
 ///
-/// The SPEC asks for the bins with a non-zero count. Bins with counts of a
+/// docs/spec.md §6 asks for the bins with a non-zero count. Bins with counts of a
 /// few are both rare (so selected by upward fluctuations: a zero is
 /// dropped, a one kept) and far out in f (high leverage); together they
 /// bias k by about +0.3 standard errors at k = 1.8. Requiring 5 counts
@@ -101,7 +101,7 @@ fn student_t_975(dof: usize) -> Result<f64, String> {
 /// *expected* count `N Δf A e^{−k f_b}` of the current fit, iterated from
 /// the observed counts to convergence (iteratively reweighted least
 /// squares). Weighting by the observed counts themselves, the plain
-/// reading of the SPEC, correlates weight and noise (a bin that fluctuates
+/// reading of docs/spec.md §6, correlates weight and noise (a bin that fluctuates
 /// up gets more weight), which biases k low by about one standard error
 /// and drops the coverage of the interval to ≈ 83 % at k = 1.3 (measured
 /// in the module tests); the expected counts do not.
@@ -491,7 +491,7 @@ pub fn fit_mueth(hist: &Histogram) -> Result<Mueth, String> {
 /// f ≈ 1" for type A [-].
 pub const TYPE_A_WINDOW: [f64; 2] = [0.5, 1.5];
 
-/// Shape type of `P(f)` (SPEC §6, paper Fig. 1).
+/// Shape type of `P(f)` (docs/spec.md §6, paper Fig. 1).
 ///
 /// Let `m` be the bin of the largest density (the lowest-f bin among
 /// ties). **B** when `m` is the first bin (monotone decay from `f = 0`;

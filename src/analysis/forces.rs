@@ -2,7 +2,7 @@
 //! `P(f)`, `f = F_n/⟨F_n⟩` (Conzelmann et al., PRE 2020, Sec. II E), and the
 //! stress-invariant distribution `P(i)`, `i = I_1/⟨I_1⟩` (same binning).
 //!
-//! Binning (SPEC §6): 50 bins of width 0.2 on `[0, 10]`. A value equal to
+//! Binning (docs/spec.md §6): 50 bins of width 0.2 on `[0, 10]`. A value equal to
 //! the upper edge 10 goes into the last bin. Densities are normalised by the
 //! number of *all* finite values, including those outside `[0, 10]`, so that
 //! `densities[b]` estimates the probability density of the whole
@@ -11,7 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Number of bins of a force or stress histogram (SPEC §6).
+/// Number of bins of a force or stress histogram (docs/spec.md §6).
 pub const FORCE_BINS: usize = 50;
 /// Bin width of a force or stress histogram, in units of the mean [-].
 pub const FORCE_BIN_WIDTH: f64 = 0.2;
@@ -77,7 +77,7 @@ impl Histogram {
 }
 
 /// `P(f)` (or `P(i)`) histogram of already normalised values: 50 bins of 0.2
-/// on `[0, 10]`, density-normalised (SPEC §6; paper Sec. II E).
+/// on `[0, 10]`, density-normalised (docs/spec.md §6; paper Sec. II E).
 pub fn force_histogram(values: &[f64]) -> Histogram {
     Histogram::of(values, FORCE_BINS, FORCE_BIN_WIDTH)
 }

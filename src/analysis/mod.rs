@@ -1,4 +1,4 @@
-//! Analysis of a compressed packing (SPEC §6; Conzelmann et al., Phys.
+//! Analysis of a compressed packing (docs/spec.md §6; Conzelmann et al., Phys.
 //! Rev. E 102, 062902, 2020): contact-force distribution `P(f)` and its
 //! tail exponent k (Eq. 2) and Mueth form (Eq. 1), shape type A/B,
 //! particle stresses (Eq. 8) and `P(i)`, the radial distribution function
@@ -114,7 +114,7 @@ fn max_of(values: &[f64]) -> Option<f64> {
         .reduce(f64::max)
 }
 
-/// Analyse a packing (SPEC §6). Never panics and never produces NaN; each
+/// Analyse a packing (docs/spec.md §6). Never panics and never produces NaN; each
 /// quantity that cannot be computed is `None` with its reason in `notes`.
 pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
     let mut notes = BTreeMap::new();
@@ -122,7 +122,7 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
         notes.insert(key.to_string(), why);
     };
 
-    // --- P(f) over particle–particle contacts with Fn > 0 (SPEC §6).
+    // --- P(f) over particle–particle contacts with Fn > 0 (docs/spec.md §6).
     let carrying =
         |c: &&crate::dem::scene::ContactRecord| c.normal_force > 0.0 && c.normal_force.is_finite();
     let fn_particles: Vec<f64> = packing

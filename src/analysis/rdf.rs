@@ -1,12 +1,12 @@
 //! Radial distribution function of particle centres of mass (Conzelmann et
-//! al., PRE 2020, Eqs. 9–10; SPEC §6).
+//! al., PRE 2020, Eqs. 9–10; docs/spec.md §6).
 //!
 //! `G(r) = N_pairs(r) / (shell(r) · N_ref · ρ_N)`, where `N_pairs(r)`
 //! counts, over the `N_ref` reference particles, the particles (among all)
 //! whose centre lies in the bin of width `Δr` at distance `r`;
 //! `shell(r) = 2π r Δr` on the `(x, y)` positions in 2D and pseudo-2D
 //! (`ρ_N` per area), `4π r² Δr` in 3D (`ρ_N` per volume), with `r` the bin
-//! centre. (The paper's Eq. 9 prints `4 r² Δr`; the SPEC's `4π r² Δr` is
+//! centre. (The paper's Eq. 9 prints `4 r² Δr`; docs/spec.md §6's `4π r² Δr` is
 //! the shell volume.) Bins: `r/L` from 0 to 3 in steps of 0.01.
 //!
 //! Reference particles (Eq. 10, `N_10L`): centres at least the margin from

@@ -1,4 +1,4 @@
-//! Particle stress tensors (Conzelmann et al., PRE 2020, Eq. 8; SPEC §6).
+//! Particle stress tensors (Conzelmann et al., PRE 2020, Eq. 8; docs/spec.md §6).
 //!
 //! `σ_p = (1/V_p) Σ_c F_c ⊗ r_c`, component `σ_ab = (1/V_p) Σ_c F_a r_b`
 //! [Pa], over all contacts `c` of particle `p`, wall contacts included,

@@ -1,5 +1,5 @@
 //! Structure of a packing: the domain read back from its walls, packing
-//! fraction, coordination number and rattlers (SPEC §6 "Also"), and the
+//! fraction, coordination number and rattlers (docs/spec.md §6 "Also"), and the
 //! RDF region of paper Eq. 10.
 
 use std::collections::BTreeSet;

@@ -1,4 +1,4 @@
-//! Contact force law between elements (SPEC §3, paper Eqs. 3 and 5) and the
+//! Contact force law between elements (docs/spec.md §3, paper Eqs. 3 and 5) and the
 //! contact geometry of two spherocylinders, with the 2° parallel rule.
 
 use nalgebra::Vector3;
@@ -7,7 +7,7 @@ use super::material::Material;
 use crate::geometry::segment::{closest_points_segment_segment, projection_overlap};
 
 /// Below this angle between two axes [rad] a contact acts at the middle of
-/// the overlapping stretch of the segments (SPEC §3: 2°).
+/// the overlapping stretch of the segments (docs/spec.md §3: 2°).
 pub const PARALLEL_ANGLE: f64 = 2.0 * std::f64::consts::PI / 180.0;
 
 /// Where and how deep two spherocylinders overlap.

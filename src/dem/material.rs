@@ -1,4 +1,4 @@
-//! Material parameters of the contact law (SPEC §3, paper Table I).
+//! Material parameters of the contact law (docs/spec.md §3, paper Table I).
 
 use serde::{Deserialize, Serialize};
 
@@ -20,7 +20,7 @@ pub struct Material {
     /// Particle–particle friction coefficient μ [-].
     pub mu: f64,
     /// Particle–wall friction coefficient μ_w [-]; walls are frictionless
-    /// (SPEC §3), so only 0 is accepted.
+    /// (docs/spec.md §3), so only 0 is accepted.
     pub mu_wall: f64,
     /// Nominal element diameter d_p [m].
     pub diameter: f64,
@@ -69,14 +69,15 @@ impl Material {
         }
         if self.mu_wall != 0.0 {
             out.push(format!(
-                "material.mu_wall = {} is not supported: walls are frictionless (SPEC §3), set it to 0",
+                "material.mu_wall = {} is not supported: walls are frictionless (docs/spec.md §3), set it to 0",
                 self.mu_wall
             ));
         }
         out
     }
 
-    /// SPEC's collision time `t_col = π / sqrt((k_n/m_ij)(1 − η_n²))` [s] for
+    /// The collision time of docs/spec.md §3 (paper Eq. 6),
+    /// `t_col = π / sqrt((k_n/m_ij)(1 − η_n²))` [s] for
     /// a pair of effective mass `m_ij` [kg]. Note that the contact spring is
     /// `k_n/2`, so the force of a real collision lasts about `√2 · t_col`
     /// (see `docs/physics.md`); the rule `dt ≤ t_col/20` is therefore

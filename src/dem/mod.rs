@@ -1,5 +1,5 @@
 //! The simulator: spherocylinder-cluster particles, their contacts with each
-//! other and with walls, and rigid-body dynamics (SPEC §3).
+//! other and with walls, and rigid-body dynamics (docs/spec.md §3).
 
 pub mod checkpoint;
 pub mod contact;

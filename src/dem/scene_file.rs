@@ -15,7 +15,7 @@ use super::walls::Wall;
 use crate::geometry::ShapeKind;
 
 /// A scene as written in JSON. Every field but `duration` and `particles`
-/// has a default (SPEC Table I for the material).
+/// has a default (paper Table I for the material).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneSpec {

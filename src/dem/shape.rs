@@ -1,5 +1,5 @@
 //! Particle templates: sphere, cross and star clusters of spherocylinders
-//! (SPEC §2) with the mass properties of their union.
+//! (docs/spec.md §2) with the mass properties of their union.
 //!
 //! A template is built once per (shape, L/d, d) and describes the particle of
 //! size factor `s = 1`; a particle of size factor `s` has its lengths scaled
@@ -13,7 +13,7 @@ use crate::geometry::union::{
     MAX_ASPECT_RATIO, aspect_ratio_for_sphericity, sphericity, sphericity_range, union_geometry,
 };
 
-/// Nominal element diameter of the study, `d_p` [m] (SPEC §2).
+/// Nominal element diameter of the study, `d_p` [m] (docs/spec.md §2).
 pub const PAPER_DIAMETER: f64 = 0.005;
 
 /// Aspect ratio below which an arm's straight part can touch another
@@ -29,7 +29,7 @@ pub fn critical_aspect_ratio(kind: ShapeKind) -> Option<f64> {
     }
 }
 
-/// Geometric Ψ_crit (SPEC §7): the sphericity at [`critical_aspect_ratio`].
+/// Geometric Ψ_crit (docs/spec.md §7): the sphericity at [`critical_aspect_ratio`].
 pub fn critical_sphericity(kind: ShapeKind) -> Option<f64> {
     critical_aspect_ratio(kind).map(|a| sphericity(kind, a))
 }

@@ -1,5 +1,5 @@
 //! Frictionless walls: planes (optionally moving) and the inner surface of a
-//! cylinder (SPEC §3–4).
+//! cylinder (docs/spec.md §3–4).
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -156,7 +156,7 @@ impl Wall {
     /// plays particle i, the element particle j). The element touches at the
     /// point of its segment deepest into the wall, or at the segment's
     /// midpoint when within 2° of parallel to the plane or the cylinder axis
-    /// (SPEC §3). The contact point is halfway between the wall surface and
+    /// (docs/spec.md §3). The contact point is halfway between the wall surface and
     /// the deepest point of the element's surface.
     pub fn contact(&self, s0: &Vector3<f64>, s1: &Vector3<f64>, r: f64) -> Option<ContactGeometry> {
         match self {

@@ -6,7 +6,7 @@ pub mod union;
 
 use serde::{Deserialize, Serialize};
 
-/// The three particle shapes of the study (SPEC §2). In the body frame every
+/// The three particle shapes of the study (docs/spec.md §2). In the body frame every
 /// element is centred on the origin: a cross has arms along `x` and `y`
 /// (plane normal `z`), a star has arms along `x`, `y` and `z`, a sphere is one
 /// element of zero segment length.

@@ -1253,7 +1253,7 @@ mod tests {
     /// the plane), so D1/L = sqrt(d² + ((L + d)/2)²)/L depends on Ψ only
     /// through L/d: the table checks our Ψ → L/d inverse. With d = 1, L = a:
     /// Ψ: 0.473 → 0.55, 0.518 → 0.57, 0.585 → 0.61, 0.754 → 0.75.
-    /// (The Ψ = 0.995 row is not of this configuration: see SPEC §2.)
+    /// (The Ψ = 0.995 row is not of this configuration: see docs/spec.md §2.)
     /// Star: J1/L = √3/a (J1 = √3 d) at Ψ = 0.702 → 0.58.
     #[test]
     fn paper_length_ratios_via_inverse() {

@@ -166,7 +166,7 @@ intervals Student-t. Ψ_crit is the breakpoint of a continuous hinge \
 its interval a percentile bootstrap (1000 resamples of the runs within \
 each Ψ, seeded; of the residuals when every Ψ has a single run). The geometric Ψ_crit is the sphericity below which \
 straight arm parts can touch (docs/physics.md); the paper's values are \
-those of Conzelmann et al., Phys. Rev. E 102, 062902 (2020), as SPEC §7 \
+those of Conzelmann et al., Phys. Rev. E 102, 062902 (2020), Sec. III and Fig. 6a, as docs/spec.md §7 \
 reads them (its printed 2D slope +0.18 has a sign typo).";
 
 /// `report.md`: the tables, with the figures linked as PNG.

@@ -1,4 +1,4 @@
-//! Fits of the tail exponent k(Ψ) across sphericity (SPEC §7).
+//! Fits of the tail exponent k(Ψ) across sphericity (docs/spec.md §7).
 //!
 //! **Points.** Every fit takes one point per finished run, `(Ψ, k)`, all
 //! equally weighted: the seed-to-seed scatter of k is the uncertainty that

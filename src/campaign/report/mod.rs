@@ -1,4 +1,4 @@
-//! The campaign report (SPEC §7; Conzelmann et al., Phys. Rev. E 102,
+//! The campaign report (docs/spec.md §7; Conzelmann et al., Phys. Rev. E 102,
 //! 062902, 2020, Figs. 5–8): per (domain, shape, Ψ) aggregates over seeds,
 //! fits of k(Ψ) across sphericity with Ψ_crit, the paper's values beside
 //! ours, figures, tables and tidy CSV files.

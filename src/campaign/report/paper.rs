@@ -1,5 +1,5 @@
 //! Reference values of Conzelmann et al., Phys. Rev. E 102, 062902 (2020),
-//! as SPEC §7 reads them, and the analytic distances and geometric Ψ_crit
+//! as docs/spec.md §7 reads them, and the analytic distances and geometric Ψ_crit
 //! the report prints beside the measured ones. All values dimensionless.
 
 use serde::Serialize;
@@ -13,7 +13,7 @@ pub const K_2D_HIGH: (f64, f64) = (0.995, 1.42);
 /// 2D crosses: k = 1.32 at Ψ = 0.47.
 pub const K_2D_LOW: (f64, f64) = (0.47, 1.32);
 /// The linear fit as printed in the paper's Fig. 6 caption, `(a, b)`; the
-/// sign of `a` is a typo (SPEC §7).
+/// sign of `a` is a typo (docs/spec.md §7).
 pub const LINEAR_PRINTED: (f64, f64) = (0.18, 1.43);
 /// Pseudo-2D T = 2L: `k = −A(1 − Ψ)^B + C`, `(A, B, C)` (Fig. 6 caption).
 pub const PAPER_FORM_T2: (f64, f64, f64) = (2.03, 2.43, 1.29);
@@ -73,7 +73,7 @@ fn is_three_dimensional(domain: &str) -> bool {
     domain.starts_with("pseudo2d") || domain == "3d"
 }
 
-/// The paper's values for a domain and shape (SPEC §7).
+/// The paper's values for a domain and shape (docs/spec.md §7).
 pub fn paper_values(domain: &str, shape: &str) -> PaperValues {
     let (cross, star, sphere) = (shape == "cross", shape == "star", shape == "sphere");
     let two_d_crosses = cross && domain == "2d";
@@ -141,7 +141,7 @@ pub struct Interlock {
 ///   notch, touching both its arms, `D1 = sqrt(d² + ((L + d)/2)²)`.
 /// - `L/d < 3`: that configuration does not fit (it needs arms longer than
 ///   `d` beyond the core, `docs/physics.md`); the closest one is an arm tip
-///   nested between the tips of a neighbour turned by 45° (SPEC §2, the
+///   nested between the tips of a neighbour turned by 45° (docs/spec.md §2, the
 ///   paper's Table II row Ψ = 0.995): with `h = (L − d)/2`,
 ///   `D1 = h(1 + 1/√2) + sqrt(d² − h²/2)`, which gives `D1/L = 0.98` at
 ///   `L/d = 1.17`.
@@ -200,7 +200,7 @@ mod tests {
         let r: Vec<f64> = d.iter().map(|x| x.r_over_l).collect();
         assert!((r[0] - 0.745).abs() < 0.006 && (r[1] - 1.49).abs() < 0.01);
         assert!((r[2] - 2.24).abs() < 0.01);
-        // Ψ = 0.995 (L/d = 1.17): 0.98, 1.95, 2.93 (Table II, SPEC §2).
+        // Ψ = 0.995 (L/d = 1.17): 0.98, 1.95, 2.93 (Table II, docs/spec.md §2).
         let d = interlocking_distances("cross", Some(1.17));
         let want = [0.98, 1.95, 2.93];
         assert!(

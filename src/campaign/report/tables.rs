@@ -354,7 +354,7 @@ fn k_over(d: &DomainReport, keep: impl Fn(&PsiPoint) -> bool) -> String {
     }
 }
 
-/// Our values beside the paper's single numbers (SPEC §7).
+/// Our values beside the paper's single numbers (docs/spec.md §7).
 pub fn comparison_table(d: &DomainReport) -> Table {
     let mut t = Table::new(&["quantity", "ours", "paper"]);
     let pv = &d.paper;

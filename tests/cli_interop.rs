@@ -196,10 +196,11 @@ fn debug_logging_into_a_closed_pipe_ends_submit() {
         );
         assert_eq!(shown.lines().count(), 5, "{shown}");
         assert!(!shown.contains("panicked"), "{shown}");
-        assert_eq!(
-            status.code(),
-            Some(128 + 13),
-            "{what}: submit should end by SIGPIPE: {status:?}"
+        // SIGPIPE at its next write, or SIGTERM from its output watch
+        // (before the worker's own SIGTERM handler is installed).
+        assert!(
+            matches!(status.code(), Some(141 | 143)),
+            "{what}: submit should end by SIGPIPE or SIGTERM: {status:?}"
         );
         // It ended because the pipe closed, not because the work was done
         // (with -vv the SQL of opening the database may fill head already:
@@ -220,6 +221,54 @@ fn debug_logging_into_a_closed_pipe_ends_submit() {
             assert!(err.contains("no campaign"), "{what}: {err}");
         }
     }
+}
+
+/// `campaign submit FILE 2>&1 | head -2` with nothing more to say for a
+/// while (one long run): submit notices head leaving at once, not at its
+/// next line minutes later, and hands its run back like on SIGTERM.
+#[test]
+fn submit_stops_when_its_reader_leaves_and_hands_the_run_back() {
+    let dir = scratch("reader");
+    // One 3D run of about a minute.
+    let long = TINY
+        .replace("n = 16", "n = 120")
+        .replace("settle = \"early-stop\"", "settle = \"paper\"");
+    let long = long[..long.find("[[domain]]").unwrap()].to_string()
+        + "[[domain]]\ndomain = \"3d\"\npsi = [0.86]\n";
+    let (file, db) = tiny_campaign(&dir, &long);
+    let start = Instant::now();
+    let mut child = Process::new("bash")
+        .arg("-c")
+        .arg(format!(
+            "'{}' submit '{}' --db '{}' --jobs 1 2>&1 | head -2; exit ${{PIPESTATUS[0]}}",
+            bin().display(),
+            file.display(),
+            db.display()
+        ))
+        .current_dir(&dir)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut shown = String::new();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut shown)
+        .unwrap();
+    let status = wait_at_most(&mut child, Duration::from_secs(30), "submit | head -2");
+    let took = start.elapsed().as_secs_f64();
+    eprintln!("submit … 2>&1 | head -2 ended after {took:.1} s ({status:?}):\n{shown}");
+    assert!(!shown.contains("panicked"), "{shown}");
+    let out = campaign(&dir)
+        .args(["status", "--json", "--db"])
+        .arg(&db)
+        .assert()
+        .success();
+    let c = &json_of(&out.get_output().stdout)["campaigns"][0];
+    assert_eq!(c["running"], 0, "{c}");
+    assert!(c["queued"].as_u64().unwrap() >= 1, "handed back: {c}");
+    assert_eq!(c["failed"], 0, "{c}");
 }
 
 #[test]

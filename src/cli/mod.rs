@@ -470,6 +470,10 @@ fn run_spec(args: &RunArgs) -> Result<RunSpec> {
 }
 
 fn run(args: RunArgs) -> Result<ExitCode> {
+    // First of all, so that a SIGTERM from a worker that stops right after
+    // starting this run checkpoints it instead of killing it (which would
+    // count as a failed attempt).
+    let interrupt = interrupt_flag().context("cannot install the SIGINT/SIGTERM handler")?;
     if args.threads == 0 {
         return Err(usage("--threads must be at least 1"));
     }
@@ -489,7 +493,6 @@ fn run(args: RunArgs) -> Result<ExitCode> {
             .then(std::os::unix::process::parent_id),
         ..RunOptions::new(&args.out)
     };
-    let interrupt = interrupt_flag().context("cannot install the SIGINT/SIGTERM handler")?;
     match execute(&spec, &options, &interrupt) {
         Ok(RunOutcome::Completed(result)) => {
             if quiet() {

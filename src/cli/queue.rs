@@ -196,6 +196,54 @@ pub(super) fn runtime() -> Result<tokio::runtime::Runtime> {
         .context("cannot start the async runtime")
 }
 
+/// Stop this process gracefully (SIGTERM: a worker checkpoints its runs and
+/// hands them back) as soon as the reader of its standard output or error
+/// is gone, e.g. `campaign submit FILE 2>&1 | head -5` once head has its
+/// lines. Without this a submit learns of the closed pipe only at its next
+/// write, which may be a run's "done" line many minutes later; until then
+/// the pipeline seems to hang. Pipes and sockets only: files (Slurm's logs)
+/// cannot be watched and terminals never report an error.
+fn stop_when_output_reader_leaves() {
+    use rustix::event::{PollFd, PollFlags, poll};
+    use std::os::fd::AsFd;
+    let fds: Vec<_> = [
+        std::io::stdout().as_fd().try_clone_to_owned(),
+        std::io::stderr().as_fd().try_clone_to_owned(),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    let spawned = std::thread::Builder::new()
+        .name("output-watch".into())
+        .spawn(move || {
+            // No events asked: poll reports only errors and hangups. A
+            // pipe's write end reports POLLERR once its reader has gone.
+            let mut watched: Vec<PollFd<'_>> = fds
+                .iter()
+                .map(|fd| PollFd::new(fd, PollFlags::empty()))
+                .collect();
+            loop {
+                match poll(&mut watched, None) {
+                    Ok(_) if watched.iter().any(|p| p.revents().contains(PollFlags::ERR)) => {
+                        // A grace second: a run started just now must get
+                        // to install its SIGTERM handler, or the worker's
+                        // SIGTERM kills it (a burnt attempt) instead of
+                        // making it checkpoint.
+                        std::thread::sleep(std::time::Duration::from_secs(1));
+                        let _ = signal_hook::low_level::raise(signal_hook::consts::SIGTERM);
+                        return;
+                    }
+                    // A terminal's hangup (SIGHUP deals with it) or EINTR:
+                    // do not spin.
+                    _ => std::thread::sleep(std::time::Duration::from_millis(500)),
+                }
+            }
+        });
+    if let Err(e) = spawned {
+        tracing::debug!("cannot watch the output pipes: {e}");
+    }
+}
+
 /// Store errors a user can act on exit with 2.
 pub(super) fn store_error(e: StoreError) -> anyhow::Error {
     match e {
@@ -253,6 +301,7 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
         .unwrap_or_else(|| campaign.name.clone());
     let rt = runtime()?;
     rt.block_on(async {
+        stop_when_output_reader_leaves();
         let store = Store::open_for_writing(&args.db.db)
             .await
             .map_err(store_error)?;
@@ -300,6 +349,7 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
 pub fn worker(args: WorkerArgs) -> Result<ExitCode> {
     let rt = runtime()?;
     rt.block_on(async {
+        stop_when_output_reader_leaves();
         let store = Store::open_existing(&args.db.db)
             .await
             .map_err(store_error)?;

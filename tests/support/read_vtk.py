@@ -27,8 +27,9 @@ else:
 messages = []
 
 
-def record(obj, event, *args):
-    messages.append(f"{event}: {obj.GetClassName()}")
+@vtk.calldata_type(vtk.VTK_STRING)
+def record(obj, event, text=None):
+    messages.append(f"{event} from {obj.GetClassName()}: {(text or '').strip()}")
 
 
 # Errors also go to the output window: capture them as text.

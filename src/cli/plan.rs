@@ -18,7 +18,8 @@ pub struct PlanArgs {
     /// One JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
-    /// Warn about runs predicted to take longer than this [h].
+    /// Warn about runs predicted to take longer than this [h] (default: no
+    /// limit, no such warning).
     #[arg(long)]
     pub max_hours: Option<f64>,
 }

@@ -1243,7 +1243,7 @@ fn particle_problems(k: usize, p: &ParticleInit, planar: bool) -> Vec<String> {
     out
 }
 
-/// SPEC §3: `dt ≤ t_col/20` for the lightest pair (two of the lightest
+/// docs/spec.md §3: `dt ≤ t_col/20` for the lightest pair (two of the lightest
 /// particles: `m_ij = m_min/2`).
 fn time_step_problem(settings: &Settings, particles: &[ParticleInit]) -> Option<String> {
     let rho = settings.material.density;

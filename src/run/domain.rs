@@ -1,4 +1,4 @@
-//! The domains of SPEC §4 and the lattice fill of SPEC §5.1.
+//! The domains of docs/spec.md §4 and the lattice fill of docs/spec.md §5.1.
 //!
 //! Frame: `y` up, the bottom wall at `y = 0`. Boxes span `x ∈ [0, W]` and
 //! (pseudo-2D) `z ∈ [0, T]`; the cylinder's axis is the `y` axis. Walls are
@@ -182,7 +182,7 @@ pub fn packing_fraction_estimate(domain: Domain, psi: f64) -> f64 {
     }
 }
 
-/// SPEC §5.4: N such that the compressed packing is about twice as high as
+/// docs/spec.md §5.4: N such that the compressed packing is about twice as high as
 /// the domain is wide, from a packing-fraction estimate. With size factors
 /// uniform in `[1 − p, 1 + p]`, areas scale by `E[s²] = 1 + p²/3` and
 /// volumes by `E[s³] = 1 + p²`.
@@ -200,7 +200,7 @@ pub fn auto_particle_count(spec: &RunSpec, t: &ShapeTemplate, g: &DomainGeometry
         .max(1.0) as u64
 }
 
-/// Draws of SPEC §5.1 for one particle: size factor, orientation, velocity.
+/// Draws of docs/spec.md §5.1 for one particle: size factor, orientation, velocity.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InitialDraw {
     pub scale: f64,

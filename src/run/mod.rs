@@ -1,5 +1,5 @@
 //! One DEM run of the study, from a [`spec::RunSpec`] to a compressed
-//! packing on disk (SPEC §4–5).
+//! packing on disk (docs/spec.md §4–5).
 
 pub mod domain;
 pub mod execute;

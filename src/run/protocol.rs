@@ -1,4 +1,4 @@
-//! The protocol of SPEC §5 on top of the simulator: fill (a single
+//! The protocol of docs/spec.md §5 on top of the simulator: fill (a single
 //! lattice, or poured in batches), settle under gravity, compress with the
 //! top wall to the target force, then measure: at that first instant, after
 //! a hold, or once a force-controlled top wall has let the packing come to
@@ -168,7 +168,7 @@ pub struct PackingRun {
     pub lattice_height: Option<f64>,
     /// The time step [s], `auto` resolved.
     pub dt: f64,
-    /// The draws of SPEC §5.1 (size, orientation, velocity), in particle
+    /// The draws of docs/spec.md §5.1 (size, orientation, velocity), in particle
     /// order, and the pour's placements: two streams of the seed.
     draws: ChaCha8Rng,
     placement: ChaCha8Rng,
@@ -660,7 +660,7 @@ impl PackingRun {
         kinetic < REST_KINETIC_ENERGY * scale && ratio.is_some_and(|r| r < REST_UNBALANCED_FORCE)
     }
 
-    /// Early stop (SPEC §5.2): the mean displacement per step over the last
+    /// Early stop (docs/spec.md §5.2): the mean displacement per step over the last
     /// check interval is below the tolerance.
     fn settled_by_tolerance(&mut self, step: u64) -> bool {
         let now: Vec<Vector3<f64>> = self.sim.bodies.iter().map(|b| b.position).collect();

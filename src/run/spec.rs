@@ -1,4 +1,4 @@
-//! `RunSpec`: everything that defines one DEM run of the study (SPEC §4–5),
+//! `RunSpec`: everything that defines one DEM run of the study (docs/spec.md §4–5),
 //! with the paper's defaults, validation before anything runs, and a
 //! canonical hash that identifies the run.
 
@@ -8,7 +8,7 @@ use crate::dem::material::Material;
 use crate::dem::shape::ShapeTemplate;
 use crate::geometry::ShapeKind;
 
-/// The four domains of SPEC §4.
+/// The four domains of docs/spec.md §4.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Domain {
     /// Box `x ∈ [0, W]`, planar particles (crosses).
@@ -53,7 +53,7 @@ impl Domain {
     }
 
     /// Default width over nominal length: 30 L for boxes, a cylinder of
-    /// diameter 10 L (SPEC §4).
+    /// diameter 10 L (docs/spec.md §4).
     pub fn default_width_over_length(self) -> f64 {
         match self {
             Domain::ThreeD => 10.0,
@@ -85,7 +85,7 @@ impl std::str::FromStr for Domain {
     }
 }
 
-/// Number of particles: a count, or `auto` (SPEC §5.4).
+/// Number of particles: a count, or `auto` (docs/spec.md §5.4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ParticleCount {
     Auto,
@@ -134,7 +134,7 @@ impl std::str::FromStr for ParticleCount {
     }
 }
 
-/// How the settling phase ends (SPEC §5.2).
+/// How the settling phase ends (docs/spec.md §5.2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SettleRule {
@@ -309,7 +309,7 @@ pub struct RunSpec {
     #[serde(default = "auto_dt")]
     pub dt: TimeStep,
     /// Half-width p of the uniform size-factor distribution `[1 − p, 1 + p]`;
-    /// `None` means SPEC §2's table.
+    /// `None` means docs/spec.md §2's table.
     #[serde(default)]
     pub polydispersity: Option<f64>,
     #[serde(default = "rest_settle")]
@@ -436,7 +436,7 @@ impl RunSpec {
         self.shape.unwrap_or(self.domain.default_shape())
     }
 
-    /// The size-factor half-width p, defaults applied (SPEC §2 table).
+    /// The size-factor half-width p, defaults applied (docs/spec.md §2 table).
     pub fn polydispersity(&self) -> f64 {
         self.polydispersity
             .unwrap_or_else(|| default_polydispersity(self.domain, self.shape(), self.psi))
@@ -568,7 +568,7 @@ fn positive(out: &mut Vec<String>, name: &str, value: f64, unit: &str) {
     }
 }
 
-/// SPEC §2's polydispersity table.
+/// docs/spec.md §2's polydispersity table.
 pub fn default_polydispersity(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
     match (shape, domain) {
         (ShapeKind::Sphere, _) => 0.20,

@@ -1,6 +1,7 @@
 //! The campaign layer: campaign files, the job queue and its store, workers,
 //! Slurm job arrays of workers.
 
+pub mod guard;
 pub mod queue;
 pub mod report;
 pub mod slurm;

@@ -83,6 +83,59 @@ pub fn warning_lead_s(time_limit_s: u64) -> u64 {
     (time_limit_s / 5).clamp(1, 300)
 }
 
+impl JobArray {
+    /// Why this job array cannot be written safely: a campaign name that
+    /// is not one ([`super::guard::check_name`]), a partition or account
+    /// with characters a `#SBATCH` line cannot carry (sbatch does not parse
+    /// shell quoting there), or paths and the database location with
+    /// control characters (a newline would start a line of its own in the
+    /// script). Empty when the script is safe.
+    pub fn problems(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if let Err(e) = super::guard::check_name(&self.campaign) {
+            out.push(e);
+        }
+        let directive_safe = |v: &str| {
+            !v.is_empty()
+                && v.len() <= 128
+                && v.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_.,+@".contains(c))
+        };
+        for (flag, value) in [
+            ("--partition", &self.partition),
+            ("--account", &self.account),
+        ] {
+            if let Some(v) = value
+                && !directive_safe(v)
+            {
+                out.push(format!(
+                    "{flag} {} is not allowed: use ASCII letters, digits and - _ . , + @ only",
+                    super::guard::quoted(v, 80)
+                ));
+            }
+        }
+        let paths = [
+            (
+                "--checkpoint-dir",
+                self.checkpoint_dir.display().to_string(),
+            ),
+            ("the campaign binary", self.binary.display().to_string()),
+            ("--db", self.db.clone()),
+        ];
+        for (what, value) in paths {
+            // `%` would be expanded by Slurm in --output; control
+            // characters would break the script's lines.
+            if value.chars().any(|c| c.is_control()) || (what != "--db" && value.contains('%')) {
+                out.push(format!(
+                    "{what} {} contains a control character or '%', which a job script cannot carry: use another path",
+                    super::guard::quoted(&value, 120)
+                ));
+            }
+        }
+        out
+    }
+}
+
 /// Quote for a POSIX shell.
 fn sh(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use toml::de::{DeTable, DeValue};
 
+use super::guard;
 use crate::dem::checkpoint::{hex, spec_hash};
 use crate::run::spec::RunSpec;
 
@@ -38,6 +39,10 @@ struct CampaignFile {
     seeds: Seeds,
     #[serde(default = "three")]
     max_attempts: u32,
+    /// Attempts ended by the death of their worker (lease expired) before
+    /// the run is failed: they do not count against max_attempts.
+    #[serde(default = "ten")]
+    max_worker_deaths: u32,
     #[serde(default = "two")]
     threads_per_run: usize,
     #[serde(default)]
@@ -48,6 +53,9 @@ struct CampaignFile {
 
 fn three() -> u32 {
     3
+}
+fn ten() -> u32 {
+    10
 }
 fn two() -> usize {
     2
@@ -72,6 +80,8 @@ pub struct Campaign {
     pub name: String,
     pub description: Option<String>,
     pub max_attempts: u32,
+    /// Worker deaths (expired leases) a run may cause before it is failed.
+    pub max_worker_deaths: u32,
     pub threads_per_run: usize,
     /// The file as submitted.
     pub source: String,
@@ -117,7 +127,11 @@ pub fn parse_campaign(text: &str, path: &Path) -> Result<Campaign, CampaignError
     let locate = Locator::new(text, path);
     let mut problems = Vec::new();
     check_header(&file, &locate, &mut problems);
-    let seeds = seed_list(&file.seeds, &locate, &mut problems);
+    let mut seeds = seed_list(&file.seeds, &locate, &mut problems);
+    let psis: usize = file.domains.iter().map(|d| d.psi.len()).sum();
+    if (seeds.len() as u64).saturating_mul(psis as u64) > guard::MAX_RUNS_PER_CAMPAIGN {
+        seeds.clear(); // check_header says why; expand nothing
+    }
     let mut runs = Vec::new();
     let mut seen = BTreeSet::new();
     for (b, block) in file.domains.iter().enumerate() {
@@ -134,17 +148,24 @@ pub fn parse_campaign(text: &str, path: &Path) -> Result<Campaign, CampaignError
                         ));
                     }
                     Ok(spec) => {
-                        for p in spec.problems() {
+                        let size = if spec.problems().is_empty() {
+                            guard::run_size_problems(&spec)
+                        } else {
+                            Vec::new()
+                        };
+                        for p in spec.problems().into_iter().chain(size) {
                             problems.push(format!(
-                                "{}: domain[{b}].psi[{k}] = {psi} (seed {seed}): {p}",
-                                locate.at(&["domain".into(), b.into(), "psi".into(), k.into()])
+                                "{}: domain[{b}].psi[{k}] = {} (seed {seed}): {p}",
+                                locate.at(&["domain".into(), b.into(), "psi".into(), k.into()]),
+                                guard::num(*psi)
                             ));
                         }
                         let key = run_key(&spec);
                         if !seen.insert(key.clone()) {
                             problems.push(format!(
-                                "{}: domain[{b}].psi[{k}] = {psi} (seed {seed}) repeats a run already in the campaign: remove the duplicate",
-                                locate.at(&["domain".into(), b.into(), "psi".into(), k.into()])
+                                "{}: domain[{b}].psi[{k}] = {} (seed {seed}) repeats a run already in the campaign: remove the duplicate",
+                                locate.at(&["domain".into(), b.into(), "psi".into(), k.into()]),
+                                guard::num(*psi)
                             ));
                         }
                         runs.push(PlannedRun { key, spec });
@@ -161,6 +182,7 @@ pub fn parse_campaign(text: &str, path: &Path) -> Result<Campaign, CampaignError
         name: file.name,
         description: file.description,
         max_attempts: file.max_attempts,
+        max_worker_deaths: file.max_worker_deaths,
         threads_per_run: file.threads_per_run,
         source: text.to_string(),
         source_hash: hex(&spec_hash(text.as_bytes())),
@@ -186,22 +208,37 @@ fn one_line(s: &str) -> String {
 }
 
 fn check_header(file: &CampaignFile, locate: &Locator, problems: &mut Vec<String>) {
-    let valid_name = !file.name.is_empty()
-        && file
-            .name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-    if !valid_name {
+    if let Err(e) = guard::check_name(&file.name) {
+        problems.push(format!("{}: name: {e}", locate.at(&["name".into()])));
+    }
+    if let Err(e) = guard::check_threads("threads_per_run", file.threads_per_run)
+        && file.threads_per_run != 0
+    {
+        problems.push(format!("{}: {e}", locate.at(&["threads_per_run".into()])));
+    }
+    let seeds = match &file.seeds {
+        Seeds::Count(n) => *n,
+        Seeds::List(v) => v.len() as u64,
+    };
+    let psis: u64 = file.domains.iter().map(|d| d.psi.len() as u64).sum();
+    let runs = seeds.saturating_mul(psis);
+    if runs > guard::MAX_RUNS_PER_CAMPAIGN {
         problems.push(format!(
-            "{}: name = {:?}: use letters, digits, '-' and '_' only",
-            locate.at(&["name".into()]),
-            file.name
+            "{}: seeds = {seeds} × {psis} Ψ values = {runs} runs, more than {} for one campaign: use fewer seeds or split the campaign",
+            locate.at(&["seeds".into()]),
+            guard::MAX_RUNS_PER_CAMPAIGN
         ));
     }
     if file.max_attempts == 0 {
         problems.push(format!(
             "{}: max_attempts = 0: a run needs at least 1 attempt",
             locate.at(&["max_attempts".into()])
+        ));
+    }
+    if file.max_worker_deaths == 0 {
+        problems.push(format!(
+            "{}: max_worker_deaths = 0: allow at least 1 (a run is resumed after its worker dies)",
+            locate.at(&["max_worker_deaths".into()])
         ));
     }
     if file.threads_per_run == 0 {
@@ -237,6 +274,8 @@ fn check_header(file: &CampaignFile, locate: &Locator, problems: &mut Vec<String
 
 fn seed_list(seeds: &Seeds, locate: &Locator, problems: &mut Vec<String>) -> Vec<u64> {
     let list: Vec<u64> = match seeds {
+        // Too many runs is reported by check_header; expand nothing then.
+        Seeds::Count(n) if *n > guard::MAX_RUNS_PER_CAMPAIGN => return Vec::new(),
         Seeds::Count(n) => (1..=*n).collect(),
         Seeds::List(v) => v.clone(),
     };

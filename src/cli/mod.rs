@@ -198,7 +198,7 @@ pub fn main() -> ExitCode {
     match dispatch(cli) {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            let _ = writeln!(std::io::stderr(), "error: {}", error_message(&err));
             if err.chain().any(|cause| cause.is::<UsageError>()) {
                 ExitCode::from(2)
             } else {
@@ -206,6 +206,25 @@ pub fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// The error and its causes on one line (several for lists of problems),
+/// each cause once (a cause whose text the message already holds is not
+/// repeated: thiserror's `{source}` in a message is also its `source()`),
+/// every line cut to 1000 characters with an ellipsis.
+fn error_message(err: &anyhow::Error) -> String {
+    let mut msg = err.to_string();
+    for cause in err.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg.lines()
+        .map(|l| crate::campaign::guard::cut(&crate::campaign::guard::tidy_numbers(l), 1000))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 /// Exit status of a run stopped by SIGINT/SIGTERM after writing its
@@ -313,13 +332,15 @@ fn print_shape_table(template: &ShapeTemplate, report: &serde_json::Value) {
 }
 
 fn simulate(args: SimulateArgs) -> Result<()> {
-    if args.threads == 0 {
-        return Err(usage("--threads must be at least 1"));
-    }
+    crate::campaign::guard::check_threads("--threads", args.threads).map_err(usage)?;
     let text = std::fs::read_to_string(&args.scene)
         .map_err(|e| usage(format!("cannot read scene {}: {e}", args.scene.display())))?;
     let scene =
         SceneSpec::from_json(&text).map_err(|e| usage(format!("{}: {e}", args.scene.display())))?;
+    // Bounded before the output file is created (issue 17 (3)).
+    if let Some(p) = crate::campaign::guard::scene_step_problems(scene.dt, scene.duration) {
+        return Err(usage(format!("{}: {p}", args.scene.display())));
+    }
     let mut out: Box<dyn Write> = match &args.out {
         Some(path) => Box::new(BufWriter::new(
             std::fs::File::create(path)
@@ -379,15 +400,20 @@ fn run_spec(args: &RunArgs) -> Result<RunSpec> {
 }
 
 fn run(args: RunArgs) -> Result<ExitCode> {
-    if args.threads == 0 {
-        return Err(usage("--threads must be at least 1"));
-    }
+    crate::campaign::guard::check_threads("--threads", args.threads).map_err(usage)?;
     if !(args.checkpoint_every.is_finite() && args.checkpoint_every > 0.0) {
         return Err(usage(
             "--checkpoint-every must be a positive number of seconds",
         ));
     }
     let spec = run_spec(&args)?;
+    // Too large to allocate: refused with the numbers (issue 17 (3)).
+    if spec.problems().is_empty() {
+        let size = crate::campaign::guard::run_size_problems(&spec);
+        if !size.is_empty() {
+            return Err(usage(format!("run refused: {}", size.join("; "))));
+        }
+    }
     let options = RunOptions {
         threads: args.threads,
         checkpoint: args.checkpoint.clone(),
@@ -401,7 +427,10 @@ fn run(args: RunArgs) -> Result<ExitCode> {
     let interrupt = interrupt_flag().context("cannot install the SIGINT/SIGTERM handler")?;
     match execute(&spec, &options, &interrupt) {
         Ok(RunOutcome::Completed(result)) => {
-            eprintln!(
+            // A log that cannot be written (full disk) must not turn a
+            // written result into a failure: no eprintln!, which panics.
+            let _ = writeln!(
+                std::io::stderr(),
                 "done: {} particles, {} steps, top wall {:.1} N, results in {}",
                 result["n_particles"],
                 result["steps"],
@@ -411,7 +440,8 @@ fn run(args: RunArgs) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Ok(RunOutcome::Interrupted { checkpoint }) => {
-            eprintln!(
+            let _ = writeln!(
+                std::io::stderr(),
                 "interrupted: state saved to {}; run the same command again to resume",
                 checkpoint.display()
             );

@@ -43,14 +43,31 @@ pub struct SlurmArgs {
 }
 
 pub fn slurm(args: SlurmArgs) -> Result<ExitCode> {
+    crate::campaign::guard::check_name(&args.name).map_err(usage)?;
     if args.workers == 0 {
         return Err(usage("--workers must be at least 1"));
     }
-    if args.threads_per_run == Some(0) {
-        return Err(usage("--threads-per-run must be at least 1"));
+    if let Some(t) = args.threads_per_run {
+        crate::campaign::guard::check_threads("--threads-per-run", t).map_err(usage)?;
     }
     let time_limit_s = parse_time_limit(&args.time).map_err(usage)?;
     let db = &args.db.db;
+    // Checked before the database is opened (which may migrate it).
+    let early = JobArray {
+        campaign: args.name.clone(),
+        workers: args.workers,
+        time_limit_s,
+        partition: args.partition.clone(),
+        account: args.account.clone(),
+        threads_per_run: 1,
+        checkpoint_dir: args.checkpoint_dir.clone().unwrap_or_default(),
+        db: db.for_jobs(),
+        binary: std::env::current_exe().context("cannot find the campaign binary")?,
+    }
+    .problems();
+    if !early.is_empty() {
+        return Err(usage(early.join("; ")));
+    }
     warn_about(db);
     let rt = runtime()?;
     rt.block_on(async {
@@ -95,6 +112,11 @@ pub fn slurm(args: SlurmArgs) -> Result<ExitCode> {
             db: db.for_jobs(),
             binary: std::env::current_exe().context("cannot find the campaign binary")?,
         };
+        // Nothing hostile reaches the job script (issue 17 (2)).
+        let problems = job.problems();
+        if !problems.is_empty() {
+            return Err(usage(problems.join("; ")));
+        }
         let script = sbatch_script(&job);
         let path = script_path(&job, (now_ms() / 1000) as u64);
         let folder = path.parent().expect("the script lies in a folder");

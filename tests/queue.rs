@@ -184,12 +184,14 @@ fn killed_worker_is_replaced_and_the_run_resumes_bit_identically(db: &TestDb, di
     );
     assert_eq!(status(db, dir)["campaigns"][0]["done"], 1);
     assert_eq!(final_hash(dir), expected);
-    // The dead worker's attempt is closed as expired; the run took 2 attempts.
+    // The dead worker's attempt is closed as expired and counted as a
+    // worker death, not as one of the run's attempts.
     assert_eq!(
         db.count("SELECT COUNT(*) FROM attempts WHERE outcome = 'lease-expired'"),
         1
     );
-    assert_eq!(db.count("SELECT attempts FROM runs"), 2);
+    assert_eq!(db.count("SELECT attempts FROM runs"), 1);
+    assert_eq!(db.count("SELECT worker_deaths FROM runs"), 1);
 }
 
 /// Send `signal` to a worker running a long run (300 stars, paper

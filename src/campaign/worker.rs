@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 use tokio::process::{Child, Command};
 use tokio::signal::unix::{SignalKind, signal};
 
+use super::guard;
 use super::queue::Outcome;
 use super::store::{ClaimedRun, RunProgress, Store, StoreError, WorkerIdentity};
 
@@ -45,6 +46,9 @@ pub struct WorkerConfig {
     /// allocation, less the warning time): no run is claimed once the
     /// median finished run would not end before it.
     pub deadline_ms: Option<i64>,
+    /// How long the database may fail (connection lost, server down, disk
+    /// full) before the worker gives up; children keep running meanwhile.
+    pub db_outage: Duration,
 }
 
 impl WorkerConfig {
@@ -66,6 +70,7 @@ impl WorkerConfig {
             binary,
             verbose: true,
             deadline_ms: None,
+            db_outage: Duration::from_secs(300),
         }
     }
 }
@@ -84,67 +89,279 @@ struct Active {
     child: Child,
     dir: PathBuf,
     lease_lost: bool,
+    /// When the child was started.
+    started: std::time::SystemTime,
 }
 
-/// The run directory of a claimed run.
+/// The run directory of a claimed run. A campaign name or run key that
+/// could leave `runs_dir` (a database written by an older build, or by
+/// hand) is replaced by a hash of it, so the path stays inside; workers
+/// refuse such runs ([`checked_run_dir`]).
 pub fn run_dir(runs_dir: &Path, campaign: &str, run_key: &str) -> PathBuf {
-    runs_dir
-        .join(campaign)
-        .join(&run_key[..run_key.len().min(16)])
+    let safe = |s: &str, ok: bool| {
+        if ok {
+            s.to_string()
+        } else {
+            let h = crate::dem::checkpoint::spec_hash(s.as_bytes());
+            format!("invalid-{}", &crate::dem::checkpoint::hex(&h)[..16])
+        }
+    };
+    let campaign = safe(campaign, guard::check_name(campaign).is_ok());
+    let key = safe(run_key, guard::check_run_key(run_key).is_ok());
+    runs_dir.join(campaign).join(&key[..key.len().min(16)])
+}
+
+/// The run directory, or why the run's campaign name or key cannot name
+/// one.
+pub fn checked_run_dir(runs_dir: &Path, campaign: &str, run_key: &str) -> Result<PathBuf, String> {
+    let campaign_dir = guard::child_of(runs_dir, campaign)?;
+    guard::check_run_key(run_key)?;
+    Ok(campaign_dir.join(&run_key[..run_key.len().min(16)]))
 }
 
 /// Work until stopped (signal) or, with `exit_when_empty`, until nothing is
-/// left to do.
+/// left to do. Database errors that may pass (connection lost, server
+/// restarting, disk full, busy) do not stop it: it retries with capped,
+/// jittered exponential backoff while its children keep running, and gives
+/// up only after `db_outage` without one successful round
+/// ([`StoreError::Outage`]).
 pub async fn run_worker(store: &Store, config: &WorkerConfig) -> Result<WorkerSummary, StoreError> {
     let identity = identity();
-    store.worker_heartbeat(&identity, config.jobs).await?;
-    let mut sigterm = signal(SignalKind::terminate()).ok();
-    let mut sigint = signal(SignalKind::interrupt()).ok();
-    let mut sigusr1 = signal(SignalKind::user_defined1()).ok();
-    let mut active: Vec<Active> = Vec::new();
-    let mut summary = WorkerSummary::default();
-    let mut stopping = false;
-    let mut out_of_time = false;
-    let heartbeat_every = Duration::from_millis((config.lease_ms / 4).max(100) as u64);
-    let mut last_heartbeat = Instant::now();
+    let mut w = Loop {
+        sigterm: signal(SignalKind::terminate()).ok(),
+        sigint: signal(SignalKind::interrupt()).ok(),
+        sigusr1: signal(SignalKind::user_defined1()).ok(),
+        active: Vec::new(),
+        summary: WorkerSummary::default(),
+        stopping: false,
+        out_of_time: false,
+        registered: false,
+        last_heartbeat: Instant::now(),
+    };
+    let mut outage = Outage::new(config.db_outage);
     loop {
+        match w.round(store, config, &identity).await {
+            Ok(done) => {
+                outage.over();
+                if done {
+                    break;
+                }
+            }
+            Err(e) if is_transient(&e) => {
+                let delay = outage.next_delay(store, &e, w.active.len())?;
+                tokio::select! {
+                    _ = tokio::time::sleep(delay) => {}
+                    _ = recv(&mut w.sigterm) => w.stopping = true,
+                    _ = recv(&mut w.sigint) => w.stopping = true,
+                    _ = recv(&mut w.sigusr1) => w.stopping = true,
+                }
+                if w.stopping {
+                    for a in &w.active {
+                        terminate(&a.child);
+                    }
+                }
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    // Best effort: a worker row left open only looks like a silent worker.
+    let _ = store.worker_stopped(&identity).await;
+    Ok(w.summary)
+}
+
+/// The worker's state between rounds.
+struct Loop {
+    sigterm: Option<tokio::signal::unix::Signal>,
+    sigint: Option<tokio::signal::unix::Signal>,
+    sigusr1: Option<tokio::signal::unix::Signal>,
+    active: Vec<Active>,
+    summary: WorkerSummary,
+    stopping: bool,
+    out_of_time: bool,
+    registered: bool,
+    last_heartbeat: Instant,
+}
+
+impl Loop {
+    /// One round: claim, wait 200 ms (or a signal), reap, heartbeat.
+    /// `Ok(true)`: nothing more to do. A database error leaves the state
+    /// consistent (a finished child stays active until its outcome is
+    /// stored), so the round can simply be tried again.
+    async fn round(
+        &mut self,
+        store: &Store,
+        config: &WorkerConfig,
+        identity: &WorkerIdentity,
+    ) -> Result<bool, StoreError> {
+        if !self.registered {
+            store.worker_heartbeat(identity, config.jobs).await?;
+            self.registered = true;
+        }
         // The deadline is judged only when a slot is free to claim into.
-        if !stopping && !out_of_time && active.len() < config.jobs {
-            out_of_time = !time_for_another_run(store, config).await?;
-            if !out_of_time {
-                fill(store, config, &identity, &mut active).await?;
+        if !self.stopping && !self.out_of_time && self.active.len() < config.jobs {
+            self.out_of_time = !time_for_another_run(store, config).await?;
+            if !self.out_of_time {
+                fill(store, config, identity, &mut self.active).await?;
             }
         }
-        if active.is_empty() {
-            if stopping || out_of_time {
-                break;
+        if self.active.is_empty() {
+            if self.stopping || self.out_of_time {
+                return Ok(true);
             }
             if config.exit_when_empty && !store.has_pending(config.campaign.as_deref()).await? {
-                break;
+                return Ok(true);
             }
         }
         tokio::select! {
             _ = tokio::time::sleep(Duration::from_millis(200)) => {}
-            _ = recv(&mut sigterm) => stopping = true,
-            _ = recv(&mut sigint) => stopping = true,
-            _ = recv(&mut sigusr1) => {
+            _ = recv(&mut self.sigterm) => self.stopping = true,
+            _ = recv(&mut self.sigint) => self.stopping = true,
+            _ = recv(&mut self.sigusr1) => {
                 eprintln!("time-limit warning (SIGUSR1): checkpointing the runs and handing them back");
-                stopping = true;
+                self.stopping = true;
             }
         }
-        if stopping {
-            for a in &active {
+        if self.stopping {
+            for a in &self.active {
                 terminate(&a.child);
             }
         }
-        reap(store, config, &mut active, &mut summary).await?;
-        if last_heartbeat.elapsed() >= heartbeat_every {
-            heartbeat(store, config, &identity, &mut active).await?;
-            last_heartbeat = Instant::now();
+        reap(store, config, &mut self.active, &mut self.summary).await?;
+        let heartbeat_every = Duration::from_millis((config.lease_ms / 4).max(100) as u64);
+        if self.last_heartbeat.elapsed() >= heartbeat_every {
+            heartbeat(store, config, identity, &mut self.active).await?;
+            self.last_heartbeat = Instant::now();
+        }
+        Ok(false)
+    }
+}
+
+/// Whether a store error may pass by itself: the connection was lost or
+/// refused, the server is shutting down or starting, the disk is full, the
+/// database is busy. Errors of the data or the schema are not.
+pub fn is_transient(e: &StoreError) -> bool {
+    match e {
+        StoreError::Sql { source, .. } | StoreError::Unreachable { source, .. } => {
+            transient_sqlx(source)
+        }
+        _ => false,
+    }
+}
+
+fn transient_sqlx(e: &sqlx::Error) -> bool {
+    match e {
+        sqlx::Error::Io(_)
+        | sqlx::Error::Tls(_)
+        | sqlx::Error::Protocol(_)
+        | sqlx::Error::PoolTimedOut
+        | sqlx::Error::WorkerCrashed => true,
+        sqlx::Error::Database(d) => d.code().is_some_and(|c| transient_code(&c)),
+        _ => false,
+    }
+}
+
+/// PostgreSQL SQLSTATEs and SQLite result codes of passing trouble.
+fn transient_code(code: &str) -> bool {
+    // A SQLSTATE has five characters (often all digits); SQLite's codes
+    // have at most four digits.
+    if code.len() != 5
+        && let Ok(n) = code.parse::<i64>()
+    {
+        // SQLite: BUSY, LOCKED, IOERR, FULL, CANTOPEN, PROTOCOL (extended
+        // codes carry the primary one in their low byte).
+        return matches!(n & 0xff, 5 | 6 | 10 | 13 | 14 | 15);
+    }
+    // PostgreSQL: connection exceptions, insufficient resources (disk full,
+    // too many connections), system errors, operator intervention (admin
+    // shutdown, crash shutdown, cannot connect now), serialization failures
+    // and deadlocks, a database not accepting connections, lock timeouts.
+    ["08", "53", "58", "57P", "40001", "40P01", "55000", "55P03"]
+        .iter()
+        .any(|p| code.starts_with(p))
+}
+
+/// How long the database has been failing, and the next retry delay.
+struct Outage {
+    limit: Duration,
+    since: Option<Instant>,
+    delay: Duration,
+    tries: u32,
+}
+
+impl Outage {
+    const FIRST: Duration = Duration::from_millis(250);
+    const CAP: Duration = Duration::from_secs(10);
+
+    fn new(limit: Duration) -> Self {
+        Outage {
+            limit,
+            since: None,
+            delay: Self::FIRST,
+            tries: 0,
         }
     }
-    store.worker_stopped(&identity).await?;
-    Ok(summary)
+
+    /// A round succeeded.
+    fn over(&mut self) {
+        if let Some(since) = self.since.take() {
+            eprintln!(
+                "the database answers again after {:.1} s ({} retries); carrying on",
+                since.elapsed().as_secs_f64(),
+                self.tries
+            );
+        }
+        self.delay = Self::FIRST;
+        self.tries = 0;
+    }
+
+    /// A round failed with a transient error: how long to wait before the
+    /// next, or the error that ends the worker once the outage has lasted
+    /// longer than the limit.
+    fn next_delay(
+        &mut self,
+        store: &Store,
+        e: &StoreError,
+        running: usize,
+    ) -> Result<Duration, StoreError> {
+        let since = *self.since.get_or_insert_with(Instant::now);
+        let error = guard::cut(&error_chain(e), 300);
+        if since.elapsed() > self.limit {
+            return Err(StoreError::Outage {
+                db: store.location().clone(),
+                seconds: since.elapsed().as_secs_f64(),
+                running,
+                last: error,
+            });
+        }
+        // Full jitter in [delay/2, delay], doubling up to the cap.
+        let jittered = self.delay.mul_f64(0.5 + 0.5 * rand::random::<f64>());
+        if self.tries == 0 || self.tries.is_power_of_two() {
+            eprintln!(
+                "database error ({error}): retrying in {:.1} s, {running} runs keep going (outage {:.0} s of at most {:.0} s, --db-outage-seconds)",
+                jittered.as_secs_f64(),
+                since.elapsed().as_secs_f64(),
+                self.limit.as_secs_f64()
+            );
+        }
+        self.tries += 1;
+        self.delay = (self.delay * 2).min(Self::CAP);
+        Ok(jittered)
+    }
+}
+
+/// An error with its causes, each once.
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut msg = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let t = c.to_string();
+        if !msg.contains(&t) {
+            msg.push_str(": ");
+            msg.push_str(&t);
+        }
+        cause = c.source();
+    }
+    msg
 }
 
 async fn recv(s: &mut Option<tokio::signal::unix::Signal>) {
@@ -223,13 +440,31 @@ async fn fill(
         else {
             break;
         };
+        if claim.worker_deaths > claim.max_worker_deaths {
+            // Its workers keep dying while they run it (out of memory, a
+            // node it crashes): stop handing it out.
+            let error = format!(
+                "{} workers died (lease expired) while running it, more than max_worker_deaths = {}: look at its run.log and the nodes' logs, then campaign retry",
+                claim.worker_deaths, claim.max_worker_deaths
+            );
+            eprintln!("{}: {error}", claim.run_key);
+            store.give_up(claim.id, &claim.lease_token, &error).await?;
+            continue;
+        }
         if claim.attempt > claim.max_attempts {
-            // Its last attempt died with its worker: do not start another.
-            let error = "the worker running the last attempt disappeared (lease expired)";
+            let error = "no attempt left (max_attempts)";
             fail_claim(store, config, &claim, error.to_string()).await?;
             continue;
         }
-        let dir = run_dir(&config.runs_dir, &claim.campaign, &claim.run_key);
+        let dir = match checked_run_dir(&config.runs_dir, &claim.campaign, &claim.run_key) {
+            Ok(dir) => dir,
+            Err(e) => {
+                fail_claim(store, config, &claim, format!("not started: {e}")).await?;
+                continue;
+            }
+        };
+        prepare_checkpoint(&claim, &dir);
+        let started = std::time::SystemTime::now();
         match spawn_run(config, &claim, &dir) {
             Ok(child) => {
                 if config.verbose {
@@ -243,12 +478,17 @@ async fn fill(
                         claim.max_attempts
                     );
                 }
+                let (id, token, fresh) = (claim.id, claim.lease_token.clone(), claim.fresh);
                 active.push(Active {
                     claim,
                     child,
                     dir,
                     lease_lost: false,
+                    started,
                 });
+                if fresh {
+                    store.fresh_started(id, &token).await?;
+                }
             }
             Err(e) => {
                 let error = format!("cannot start the run in {}: {e}", dir.display());
@@ -257,6 +497,55 @@ async fn fill(
         }
     }
     Ok(())
+}
+
+/// Before a run starts: a checkpoint that fails verification (not a
+/// checkpoint, another format version, corrupt, another spec) or one a
+/// `retry --fresh` asked to drop is moved aside, kept for inspection and
+/// named in the run's log, so the run starts fresh instead of failing
+/// every attempt. One that cannot be read at all is left to the run, which
+/// reports why.
+fn prepare_checkpoint(claim: &ClaimedRun, dir: &Path) {
+    use crate::dem::checkpoint::{CheckpointError, read_checkpoint, spec_hash};
+    let path = dir.join("checkpoint.bin");
+    if !path.exists() {
+        return;
+    }
+    let why = if claim.fresh {
+        "campaign retry --fresh asked to start over".to_string()
+    } else {
+        let hash = spec_hash(&claim.spec.canonical_json());
+        match read_checkpoint::<crate::run::protocol::RunCheckpoint>(&path, &hash) {
+            Ok(_) | Err(CheckpointError::Io { .. }) => return,
+            Err(e) => format!("it failed verification: {e}"),
+        }
+    };
+    let aside = dir.join(format!(
+        "checkpoint.bin.rejected-{}",
+        super::store::now_ms()
+    ));
+    let line = match std::fs::rename(&path, &aside) {
+        Ok(()) => format!(
+            "worker: checkpoint {} moved to {} ({}); the run starts fresh",
+            path.display(),
+            aside.display(),
+            guard::cut(&why, 400)
+        ),
+        Err(e) => format!(
+            "worker: checkpoint {} should be moved aside ({}) but cannot be: {e}",
+            path.display(),
+            guard::cut(&why, 400)
+        ),
+    };
+    eprintln!("{line}");
+    if let Ok(mut log) = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(dir.join("run.log"))
+    {
+        use std::io::Write;
+        let _ = writeln!(log, "{line}");
+    }
 }
 
 /// End a claimed attempt that never started a child as failed.
@@ -338,10 +627,15 @@ async fn reap(
                 continue;
             }
         };
-        let a = active.swap_remove(k);
+        let a = &active[k];
         let outcome = outcome_of(status, &a.dir);
         let result = match &outcome {
             Outcome::Done => read_result(&a.dir),
+            // A complete result written by this attempt counts whatever the
+            // exit: a child that cannot write its log (full disk) panics
+            // after writing its result.
+            Outcome::Failed(_) if wrote_result_since(&a.dir, a.started) => read_result(&a.dir)
+                .filter(|r| r.get("final_state_hash").and_then(|h| h.as_str()).is_some()),
             _ => None,
         };
         let outcome = match (&outcome, &result) {
@@ -349,8 +643,18 @@ async fn reap(
                 "the run exited 0 but {} is unreadable",
                 a.dir.join("result.json").display()
             )),
+            (Outcome::Failed(why), Some(_)) => {
+                eprintln!(
+                    "{}: the run wrote a complete result.json but then ended badly ({}): its result is kept",
+                    a.dir.display(),
+                    guard::cut(why, 200)
+                );
+                Outcome::Done
+            }
             _ => outcome,
         };
+        // Stored before the child is forgotten: if the database fails
+        // here, the next round stores it.
         let kept = store
             .finish(
                 a.claim.id,
@@ -360,6 +664,7 @@ async fn reap(
                 config.backoff_base_ms,
             )
             .await?;
+        let a = active.swap_remove(k);
         match (&outcome, kept && !a.lease_lost) {
             (_, false) => summary.lost += 1,
             (Outcome::Done, true) => summary.done += 1,
@@ -387,6 +692,7 @@ fn outcome_of(status: std::process::ExitStatus, dir: &Path) -> Outcome {
         code => {
             let tail = log_tail(&dir.join("run.log"));
             let how = match code {
+                Some(101) => "the run panicked (exit status 101)".to_string(),
                 Some(c) => format!("exit status {c}"),
                 None => "killed by a signal".to_string(),
             };
@@ -399,17 +705,44 @@ fn outcome_of(status: std::process::ExitStatus, dir: &Path) -> Outcome {
     }
 }
 
-/// Last error line of a run's log.
+/// Why a run's log says it failed: the message of a panic, else the last
+/// line that is not Rust's backtrace hint, cut to 500 characters.
 fn log_tail(path: &Path) -> String {
-    std::fs::read_to_string(path)
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .rev()
-                .find(|l| !l.trim().is_empty())
-                .map(str::to_string)
-        })
-        .unwrap_or_default()
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return String::new();
+    };
+    // Only the end of a long log matters.
+    let mut start = text.len().saturating_sub(64 * 1024);
+    while !text.is_char_boundary(start) {
+        start += 1;
+    }
+    let tail = &text[start..];
+    let lines: Vec<&str> = tail
+        .lines()
+        .map(str::trim_end)
+        .filter(|l| !l.trim().is_empty())
+        .collect();
+    let panic = lines.iter().rposition(|l| l.contains("panicked at"));
+    let line = match panic {
+        Some(i) => match lines.get(i + 1) {
+            Some(message) if !message.starts_with("note: ") => format!("panic: {message}"),
+            _ => lines[i].to_string(),
+        },
+        None => lines
+            .iter()
+            .rev()
+            .find(|l| !l.starts_with("note: run with `RUST_BACKTRACE"))
+            .map(|l| l.to_string())
+            .unwrap_or_default(),
+    };
+    guard::cut(&line, 500)
+}
+
+/// Whether result.json was written since `since` (by this attempt).
+fn wrote_result_since(dir: &Path, since: std::time::SystemTime) -> bool {
+    std::fs::metadata(dir.join("result.json"))
+        .and_then(|m| m.modified())
+        .is_ok_and(|t| t >= since)
 }
 
 fn read_result(dir: &Path) -> Option<serde_json::Value> {
@@ -449,5 +782,33 @@ fn read_progress(dir: &Path) -> RunProgress {
             sim_time_s: v.get("sim_time_s").and_then(|f| f.as_f64()),
         },
         None => RunProgress::default(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::transient_code;
+
+    #[test]
+    fn passing_database_trouble_is_told_from_lasting() {
+        // PostgreSQL: refused, admin shutdown, not accepting connections,
+        // disk full, too many connections, deadlock.
+        for c in [
+            "08006", "57P01", "57P03", "55000", "53100", "53300", "40P01",
+        ] {
+            assert!(transient_code(c), "{c}");
+        }
+        // PostgreSQL: unique violation, syntax error, undefined table.
+        for c in ["23505", "42601", "42P01"] {
+            assert!(!transient_code(c), "{c}");
+        }
+        // SQLite: BUSY, BUSY_SNAPSHOT (517), IOERR_WRITE (778), FULL.
+        for c in ["5", "517", "778", "13"] {
+            assert!(transient_code(c), "{c}");
+        }
+        // SQLite: CORRUPT, NOTADB, CONSTRAINT_UNIQUE (2067).
+        for c in ["11", "26", "2067"] {
+            assert!(!transient_code(c), "{c}");
+        }
     }
 }

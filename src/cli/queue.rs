@@ -9,6 +9,7 @@ use clap::Args;
 use serde_json::json;
 
 use super::usage;
+use crate::campaign::guard::{check_name, child_of, cut, quoted};
 use crate::campaign::report::{ReportError, report_campaign_with_runs, terminal_summary};
 use crate::campaign::spec::load_campaign;
 use crate::campaign::store::{CampaignStatus, DbLocation, Store, StoreError};
@@ -45,6 +46,12 @@ pub struct PoolArgs {
     /// Wall time between checkpoints of a run [s].
     #[arg(long, default_value_t = 120.0)]
     pub checkpoint_every: f64,
+    // --- database outages (issue 17 (1)) ---
+    /// How long the database may fail (server restarting, connection lost,
+    /// disk full) before the worker gives up [s]; its runs keep going and
+    /// it retries with backoff meanwhile.
+    #[arg(long, default_value_t = 300.0)]
+    pub db_outage_seconds: f64,
 }
 
 #[derive(Debug, Args)]
@@ -129,6 +136,10 @@ pub struct RetryArgs {
     /// Only failed runs (default: failed and cancelled).
     #[arg(long)]
     pub failed: bool,
+    /// Start the runs over: their workers move each checkpoint aside
+    /// (kept as checkpoint.bin.rejected-TIME) instead of resuming it.
+    #[arg(long)]
+    pub fresh: bool,
 }
 
 pub(super) fn runtime() -> Result<tokio::runtime::Runtime> {
@@ -142,7 +153,7 @@ pub(super) fn runtime() -> Result<tokio::runtime::Runtime> {
 /// Store errors a user can act on exit with 2.
 pub(super) fn store_error(e: StoreError) -> anyhow::Error {
     match e {
-        StoreError::Sql { .. } | StoreError::Migrate { .. } => e.into(),
+        StoreError::Sql { .. } | StoreError::Migrate { .. } | StoreError::Outage { .. } => e.into(),
         other => usage(other),
     }
 }
@@ -157,6 +168,7 @@ fn worker_config(pool: &PoolArgs, db: &DbLocation) -> Result<WorkerConfig> {
         ("--lease-seconds", pool.lease_seconds),
         ("--retry-backoff", pool.retry_backoff),
         ("--checkpoint-every", pool.checkpoint_every),
+        ("--db-outage-seconds", pool.db_outage_seconds),
     ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(usage(format!(
@@ -167,9 +179,7 @@ fn worker_config(pool: &PoolArgs, db: &DbLocation) -> Result<WorkerConfig> {
     let mut config = WorkerConfig::new(runs_dir, binary);
     config.threads_per_run = pool.threads_per_run;
     if let Some(t) = pool.threads_per_run {
-        if t == 0 {
-            return Err(usage("--threads-per-run must be at least 1"));
-        }
+        crate::campaign::guard::check_threads("--threads-per-run", t).map_err(usage)?;
         let cores = std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(2);
@@ -179,20 +189,33 @@ fn worker_config(pool: &PoolArgs, db: &DbLocation) -> Result<WorkerConfig> {
         if j == 0 {
             return Err(usage("--jobs must be at least 1"));
         }
+        if j > crate::campaign::guard::MAX_THREADS {
+            return Err(usage(format!(
+                "--jobs {j} is more than {} runs at once: give fewer",
+                crate::campaign::guard::MAX_THREADS
+            )));
+        }
         config.jobs = j;
     }
     config.lease_ms = (pool.lease_seconds * 1000.0) as i64;
     config.backoff_base_ms = (pool.retry_backoff * 1000.0) as i64;
     config.checkpoint_every_s = pool.checkpoint_every;
+    config.db_outage = std::time::Duration::from_secs_f64(pool.db_outage_seconds.min(1e9));
     Ok(config)
 }
 
 pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
+    if let Some(n) = &args.new_name {
+        check_name(n).map_err(|e| usage(format!("--new-name: {e}")))?;
+    }
     let campaign = load_campaign(&args.file).map_err(usage)?;
     let name = args
         .new_name
         .clone()
         .unwrap_or_else(|| campaign.name.clone());
+    let report_dir = default_report_dir(&name)?;
+    // Flags are checked before anything is written.
+    let mut config = worker_config(&args.pool, &args.db.db)?;
     let rt = runtime()?;
     rt.block_on(async {
         let store = Store::open_for_writing(&args.db.db)
@@ -207,7 +230,6 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
             store.close().await;
             return Ok(ExitCode::SUCCESS);
         }
-        let mut config = worker_config(&args.pool, &args.db.db)?;
         if args.pool.threads_per_run.is_none() && args.pool.jobs.is_none() {
             let cores = std::thread::available_parallelism()
                 .map(|n| n.get())
@@ -219,7 +241,7 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
         let worked = run_worker(&store, &config).await.map_err(store_error)?;
         let status = store.status(Some(&name)).await.map_err(store_error)?;
         print_status(&status);
-        write_report(&store, &name, &default_report_dir(&name), &config.runs_dir).await?;
+        write_report(&store, &name, &report_dir, &config.runs_dir).await?;
         store.close().await;
         let unfinished = status.iter().any(|c| c.queued + c.running > 0);
         if unfinished {
@@ -238,6 +260,7 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
 }
 
 pub fn worker(args: WorkerArgs) -> Result<ExitCode> {
+    named("--campaign", args.campaign.as_deref())?;
     let rt = runtime()?;
     rt.block_on(async {
         let store = Store::open_existing(&args.db.db)
@@ -258,6 +281,7 @@ pub fn worker(args: WorkerArgs) -> Result<ExitCode> {
 }
 
 pub fn status(args: StatusArgs) -> Result<ExitCode> {
+    named("NAME", args.name.as_deref())?;
     let rt = runtime()?;
     rt.block_on(async {
         let store = Store::open_existing(&args.db.db)
@@ -288,6 +312,7 @@ pub fn status(args: StatusArgs) -> Result<ExitCode> {
 }
 
 pub fn cancel(args: NameArgs) -> Result<ExitCode> {
+    named("NAME", Some(&args.name))?;
     let rt = runtime()?;
     rt.block_on(async {
         let store = open_writable_existing(&args.db.db).await?;
@@ -299,11 +324,12 @@ pub fn cancel(args: NameArgs) -> Result<ExitCode> {
 }
 
 pub fn retry(args: RetryArgs) -> Result<ExitCode> {
+    named("NAME", Some(&args.name))?;
     let rt = runtime()?;
     rt.block_on(async {
         let store = open_writable_existing(&args.db.db).await?;
         let n = store
-            .retry(&args.name, args.failed)
+            .retry(&args.name, args.failed, args.fresh)
             .await
             .map_err(store_error)?;
         println!("queued {n} runs of '{}' again", args.name);
@@ -333,6 +359,7 @@ pub fn list(db: DbArgs) -> Result<ExitCode> {
 }
 
 pub fn report(args: ReportArgs) -> Result<ExitCode> {
+    named("NAME", args.name.as_deref())?;
     let rt = runtime()?;
     rt.block_on(async {
         let store = Store::open_existing(&args.db.db)
@@ -353,21 +380,65 @@ pub fn report(args: ReportArgs) -> Result<ExitCode> {
                 "--out needs a campaign NAME when the database has several campaigns",
             ));
         }
-        for name in &names {
-            let out = args.out.clone().unwrap_or_else(|| default_report_dir(name));
-            let runs_dir = args
-                .runs_dir
-                .clone()
-                .unwrap_or_else(|| store.location().default_runs_dir());
+        // --- one report per campaign; without NAME, a campaign whose
+        // report cannot be written does not stop the others (issue 17 (8)).
+        let runs_dir = args
+            .runs_dir
+            .clone()
+            .unwrap_or_else(|| store.location().default_runs_dir());
+        if args.name.is_some() {
+            let name = &names[0];
+            let out = match args.out.clone() {
+                Some(out) => out,
+                None => default_report_dir(name)?,
+            };
             write_report(&store, name, &out, &runs_dir).await?;
+            store.close().await;
+            return Ok(ExitCode::SUCCESS);
+        }
+        let mut failed = Vec::new();
+        for name in &names {
+            let written = match args.out.clone() {
+                Some(out) => Ok(out),
+                None => default_report_dir(name),
+            };
+            let written = match written {
+                Ok(out) => write_report(&store, name, &out, &runs_dir).await,
+                Err(e) => Err(e),
+            };
+            if let Err(e) = written {
+                eprintln!("no report for campaign {}: {e:#}", quoted(name, 80));
+                failed.push((name.clone(), format!("{e:#}")));
+            }
         }
         store.close().await;
-        Ok(ExitCode::SUCCESS)
+        if failed.is_empty() {
+            return Ok(ExitCode::SUCCESS);
+        }
+        eprintln!(
+            "{} of {} campaigns reported; no report for: {}",
+            names.len() - failed.len(),
+            names.len(),
+            failed
+                .iter()
+                .map(|(n, e)| format!("{} ({})", quoted(n, 80), cut(e, 200)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        Ok(ExitCode::from(1))
     })
 }
 
-fn default_report_dir(name: &str) -> PathBuf {
-    Path::new("report").join(name)
+fn default_report_dir(name: &str) -> Result<PathBuf> {
+    child_of(Path::new("report"), name).map_err(usage)
+}
+
+/// A campaign name given on the command line, checked like one in a file.
+fn named(what: &str, name: Option<&str>) -> Result<()> {
+    match name {
+        Some(n) => check_name(n).map_err(|e| usage(format!("{what}: {e}"))),
+        None => Ok(()),
+    }
 }
 
 /// Write a campaign's report and print its summary.

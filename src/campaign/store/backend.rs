@@ -73,6 +73,15 @@ impl Backend {
         }
     }
 
+    /// Statement that marks a database as this program's (SQLite's
+    /// `application_id` in the file header).
+    pub fn mark_as_ours(self) -> Option<&'static str> {
+        match self {
+            Backend::Sqlite => Some("PRAGMA application_id = 1195593040"),
+            Backend::Postgres => None,
+        }
+    }
+
     /// Query with one text column, non-empty when sqlx's migration table
     /// exists.
     pub fn migrations_table_query(self) -> &'static str {
@@ -86,6 +95,107 @@ impl Backend {
             }
         }
     }
+}
+
+/// SQLite `application_id` of a campaign database: "GCMP" (the value
+/// [`Backend::mark_as_ours`] writes; a unit test holds the two together).
+pub const APPLICATION_ID: i32 = 0x4743_4d50;
+
+/// Look at a SQLite file before anything is allowed to change it, within
+/// about two seconds: a file that is not SQLite, is truncated, malformed or
+/// unreadable is refused with the real cause; so is a database that is not
+/// empty and not this program's (another `application_id`, or tables but
+/// no campaign queue). The file is only read (a read-only connection), so
+/// a refused file is left byte-identical. A missing or empty file passes.
+pub async fn inspect_sqlite(path: &Path) -> Result<(), String> {
+    use sqlx::{Connection, Row};
+    let meta = match std::fs::metadata(path) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(format!("cannot read it: {e}")),
+    };
+    if meta.is_dir() {
+        return Err("it is a folder, not a SQLite file".into());
+    }
+    if meta.len() == 0 {
+        return Ok(());
+    }
+    let mut header = [0u8; 100];
+    {
+        use std::io::Read;
+        let mut f = std::fs::File::open(path).map_err(|e| format!("cannot read it: {e}"))?;
+        let mut got = 0;
+        while got < header.len() {
+            match f.read(&mut header[got..]) {
+                Ok(0) => break,
+                Ok(n) => got += n,
+                Err(e) => return Err(format!("cannot read it: {e}")),
+            }
+        }
+        if got < header.len() || &header[..16] != b"SQLite format 3\0" {
+            return Err(format!(
+                "it is not a SQLite database (its first {got} bytes are not SQLite's header): pass the campaign database with --db"
+            ));
+        }
+    }
+    // Page size (1 means 65536) × page count, valid when the header's
+    // "version valid for" equals its change counter.
+    let page_size = match u16::from_be_bytes([header[16], header[17]]) {
+        1 => 65_536,
+        n => n as u64,
+    };
+    let pages = u32::from_be_bytes([header[28], header[29], header[30], header[31]]) as u64;
+    let valid = header[92..96] == header[24..28];
+    if valid && pages > 0 && meta.len() < page_size * pages {
+        return Err(format!(
+            "it is truncated: the file has {} bytes, its header says {} pages of {page_size} bytes ({} bytes); restore it from a copy",
+            meta.len(),
+            pages,
+            page_size * pages
+        ));
+    }
+    let options = SqliteConnectOptions::new()
+        .filename(path)
+        .read_only(true)
+        .busy_timeout(Duration::from_secs(2));
+    let mut conn = tokio::time::timeout(
+        Duration::from_secs(2),
+        sqlx::SqliteConnection::connect_with(&options),
+    )
+    .await
+    .map_err(|_| "it cannot be opened within 2 s".to_string())?
+    .map_err(|e| format!("cannot open it: {e}"))?;
+    let looked = async {
+        let app: i64 = sqlx::query_scalar("PRAGMA application_id")
+            .fetch_one(&mut conn)
+            .await?;
+        let tables: Vec<String> = sqlx::query(
+            "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' ORDER BY name",
+        )
+        .fetch_all(&mut conn)
+        .await?
+        .iter()
+        .map(|r| r.get::<String, _>(0))
+        .collect();
+        Ok::<_, sqlx::Error>((app, tables))
+    };
+    let looked = tokio::time::timeout(Duration::from_secs(2), looked).await;
+    let _ = conn.close().await;
+    let (app, tables) = looked
+        .map_err(|_| "it cannot be read within 2 s (locked by another program?)".to_string())?
+        .map_err(|e| format!("cannot read it: {e}"))?;
+    let ours = app == APPLICATION_ID as i64
+        || (app == 0
+            && (tables.is_empty()
+                || tables.iter().any(|t| t == "_sqlx_migrations")
+                    && tables.iter().any(|t| t == "campaigns")));
+    if !ours {
+        return Err(format!(
+            "it belongs to another program (application_id {app:#x}, tables {}): campaign does not touch it; pass another --db",
+            crate::campaign::guard::cut(&tables.join(", "), 200)
+        ));
+    }
+    Ok(())
 }
 
 /// Where the campaign database is, from `--db` / `CAMPAIGN_DB`: a
@@ -276,6 +386,12 @@ mod tests {
         let err = "mysql://h/db".parse::<DbLocation>().unwrap_err();
         assert!(err.contains("postgres://"), "{err}");
         assert!("".parse::<DbLocation>().is_err());
+    }
+
+    #[test]
+    fn the_mark_is_the_application_id() {
+        let mark = Backend::Sqlite.mark_as_ours().unwrap();
+        assert!(mark.ends_with(&APPLICATION_ID.to_string()), "{mark}");
     }
 
     #[test]

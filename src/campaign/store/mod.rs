@@ -64,6 +64,19 @@ pub enum StoreError {
         "cannot connect to the database {db}: {source}: check that the server runs and that the URL's host, port, user and database are right (passwords go in ~/.pgpass)"
     )]
     Unreachable { db: DbLocation, source: sqlx::Error },
+    #[error("{0}")]
+    InvalidName(String),
+    #[error("refusing the database {db}: {why}")]
+    Refused { db: DbLocation, why: String },
+    #[error(
+        "giving up: the database {db} failed for {seconds:.0} s (--db-outage-seconds), last error: {last}; {running} runs were still going: they checkpoint and stop, and other workers resume them once their leases expire"
+    )]
+    Outage {
+        db: DbLocation,
+        seconds: f64,
+        running: usize,
+        last: String,
+    },
     #[error("cannot use the database {db}: {source}")]
     Sql { db: DbLocation, source: sqlx::Error },
     #[error("cannot migrate the database {db}: {source}")]
@@ -97,9 +110,15 @@ pub struct ClaimedRun {
     pub run_key: String,
     pub spec: RunSpec,
     pub lease_token: String,
-    /// Attempt number, from 1.
+    /// Attempts that ended on their own (failed or this one), from 1.
     pub attempt: u32,
     pub max_attempts: u32,
+    /// Attempts ended by their worker's death (lease expired), counted
+    /// apart from `attempt`.
+    pub worker_deaths: u32,
+    pub max_worker_deaths: u32,
+    /// Start over: move the checkpoint aside first (`retry --fresh`).
+    pub fresh: bool,
     pub threads_per_run: usize,
 }
 
@@ -195,6 +214,14 @@ type Tx = Transaction<'static, Any>;
 
 impl Store {
     async fn connect(db: &DbLocation, create: bool) -> Result<Self, StoreError> {
+        if let DbLocation::Sqlite(path) = db {
+            backend::inspect_sqlite(path)
+                .await
+                .map_err(|why| StoreError::Refused {
+                    db: db.clone(),
+                    why,
+                })?;
+        }
         let pool = db.connect(create).await.map_err(|source| match db {
             DbLocation::Postgres(_) => StoreError::Unreachable {
                 db: db.clone(),
@@ -221,6 +248,12 @@ impl Store {
         let store = Self::connect(db, true).await?;
         store.refuse_newer_schema().await?;
         store.migrate().await?;
+        if let Some(mark) = store.backend().mark_as_ours() {
+            sqlx::query(mark)
+                .execute(&store.pool)
+                .await
+                .map_err(|e| store.sql(e))?;
+        }
         Ok(store)
     }
 
@@ -334,6 +367,7 @@ impl Store {
         campaign: &Campaign,
         name: &str,
     ) -> Result<SubmitSummary, StoreError> {
+        super::guard::check_name(name).map_err(StoreError::InvalidName)?;
         let mut tx = self.begin().await?;
         if let Some(lock) = self.backend().serialize_submissions() {
             sqlx::query(lock)
@@ -394,8 +428,8 @@ impl Store {
         for run in &campaign.runs {
             let spec = run.spec.resolved();
             let done = sqlx::query(
-                "INSERT INTO runs (campaign_id, run_key, spec_json, domain, shape, psi, seed, max_attempts, updated_at)
-                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) ON CONFLICT (campaign_id, run_key) DO NOTHING",
+                "INSERT INTO runs (campaign_id, run_key, spec_json, domain, shape, psi, seed, max_attempts, updated_at, max_worker_deaths)
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10) ON CONFLICT (campaign_id, run_key) DO NOTHING",
             )
             .bind(id)
             .bind(&run.key)
@@ -406,6 +440,7 @@ impl Store {
             .bind(spec.seed as i64)
             .bind(campaign.max_attempts as i64)
             .bind(now)
+            .bind(campaign.max_worker_deaths as i64)
             .execute(&mut *tx)
             .await
             .map_err(|e| self.sql(e))?;
@@ -434,7 +469,9 @@ impl Store {
         let mut tx = self.begin().await?;
         // The claimable condition mirrors queue::is_claimable.
         let claim = format!(
-            "UPDATE runs SET state = 'running', attempts = attempts + 1, lease_owner = $1,
+            "UPDATE runs SET state = 'running', lease_owner = $1,
+                    attempts = CASE WHEN state = 'running' THEN attempts ELSE attempts + 1 END,
+                    worker_deaths = CASE WHEN state = 'running' THEN worker_deaths + 1 ELSE worker_deaths END,
                     lease_token = $2 || '-' || CAST(id AS TEXT), lease_expires_at = $3 + $4, started_at = $3,
                     phase = NULL, fraction = NULL, updated_at = $3
              WHERE id IN (
@@ -443,7 +480,8 @@ impl Store {
                     OR (r.state = 'running' AND r.lease_expires_at < $3))
                   AND ($5 IS NULL OR c.name = $5)
                 ORDER BY r.id LIMIT $6{})
-             RETURNING id, campaign_id, run_key, spec_json, lease_token, attempts, max_attempts",
+             RETURNING id, campaign_id, run_key, spec_json, lease_token, attempts, max_attempts,
+                       worker_deaths, max_worker_deaths, fresh_start",
             self.backend().skip_locked_runs()
         );
         let rows = sqlx::query(&claim)
@@ -485,12 +523,13 @@ impl Store {
         .await
         .map_err(|e| self.sql(e))?;
         let attempt: i64 = row.get("attempts");
+        let deaths: i64 = row.get("worker_deaths");
         sqlx::query(
             "INSERT INTO attempts (run_id, number, worker_id, host, pid, lease_token, started_at)
              VALUES ($1, $2, $3, $4, $5, $6, $7)",
         )
         .bind(id)
-        .bind(attempt)
+        .bind(attempt + deaths)
         .bind(&worker.id)
         .bind(&worker.host)
         .bind(worker.pid as i64)
@@ -516,6 +555,9 @@ impl Store {
             lease_token,
             attempt: attempt as u32,
             max_attempts: row.get::<i64, _>("max_attempts") as u32,
+            worker_deaths: deaths as u32,
+            max_worker_deaths: row.get::<i64, _>("max_worker_deaths") as u32,
+            fresh: row.get::<i64, _>("fresh_start") != 0,
             threads_per_run: threads.max(1) as usize,
         })
     }
@@ -631,6 +673,49 @@ impl Store {
         }
         tx.commit().await.map_err(|e| self.sql(e))?;
         Ok(true)
+    }
+
+    /// Fail a claimed run at once, whatever its attempts (it keeps killing
+    /// its workers). Returns `false` if the lease was lost meanwhile.
+    pub async fn give_up(&self, run_id: i64, token: &str, error: &str) -> Result<bool, StoreError> {
+        let now = now_ms();
+        let mut tx = self.begin().await?;
+        let done = sqlx::query(
+            "UPDATE runs SET state = 'failed', last_error = $1, lease_owner = NULL, lease_token = NULL,
+                    lease_expires_at = NULL, updated_at = $2
+             WHERE id = $3 AND lease_token = $4 AND state = 'running'",
+        )
+        .bind(error)
+        .bind(now)
+        .bind(run_id)
+        .bind(token)
+        .execute(&mut *tx)
+        .await
+        .map_err(|e| self.sql(e))?;
+        sqlx::query(
+            "UPDATE attempts SET ended_at = $1, outcome = 'failed', error = $2 WHERE lease_token = $3 AND ended_at IS NULL",
+        )
+        .bind(now)
+        .bind(error)
+        .bind(token)
+        .execute(&mut *tx)
+        .await
+        .map_err(|e| self.sql(e))?;
+        tx.commit().await.map_err(|e| self.sql(e))?;
+        Ok(done.rows_affected() == 1)
+    }
+
+    /// The fresh start a claim asked for has been made (its checkpoint is
+    /// moved aside): later attempts resume again.
+    pub async fn fresh_started(&self, run_id: i64, token: &str) -> Result<(), StoreError> {
+        let mut tx = self.begin().await?;
+        sqlx::query("UPDATE runs SET fresh_start = 0 WHERE id = $1 AND lease_token = $2")
+            .bind(run_id)
+            .bind(token)
+            .execute(&mut *tx)
+            .await
+            .map_err(|e| self.sql(e))?;
+        tx.commit().await.map_err(|e| self.sql(e))
     }
 
     /// Register a worker (or refresh its heartbeat).
@@ -861,16 +946,25 @@ impl Store {
 
     /// Queue failed runs again (and cancelled ones unless `failed_only`),
     /// with a fresh attempt budget. Returns how many.
-    pub async fn retry(&self, name: &str, failed_only: bool) -> Result<u64, StoreError> {
+    /// With `fresh`, their workers move the checkpoints aside and start
+    /// them over.
+    pub async fn retry(
+        &self,
+        name: &str,
+        failed_only: bool,
+        fresh: bool,
+    ) -> Result<u64, StoreError> {
         let id = self.campaign_id(name).await?;
         let mut tx = self.begin().await?;
         let done = sqlx::query(
-            "UPDATE runs SET state = 'queued', attempts = 0, next_attempt_at = 0, updated_at = $1
+            "UPDATE runs SET state = 'queued', attempts = 0, worker_deaths = 0, next_attempt_at = 0, updated_at = $1,
+                    fresh_start = $4
              WHERE campaign_id = $2 AND (state = 'failed' OR ($3 = 0 AND state = 'cancelled'))",
         )
         .bind(now_ms())
         .bind(id)
         .bind(failed_only as i64)
+        .bind(fresh as i64)
         .execute(&mut *tx)
         .await
         .map_err(|e| self.sql(e))?;
@@ -898,8 +992,16 @@ impl Store {
             .collect())
     }
 
-    /// Close the pool (flushes SQLite's WAL on the last connection).
+    /// Close the pool. On SQLite the WAL is checkpointed into the main
+    /// file first, so the .db file alone is a complete copy of the queue
+    /// once a command has ended (best effort: another process may hold a
+    /// read lock, then its last connection checkpoints).
     pub async fn close(&self) {
+        if self.backend() == Backend::Sqlite {
+            let _ = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+                .execute(&self.pool)
+                .await;
+        }
         self.pool.close().await;
     }
 }

@@ -105,6 +105,75 @@ impl TestDb {
         })
     }
 
+    /// Run one statement on a SQLite file, creating it if needed.
+    pub fn execute_creating(&self, sql: &str) {
+        let TestDb::Sqlite(p) = self else {
+            panic!("execute_creating is for SQLite files")
+        };
+        let url = format!("sqlite://{}?mode=rwc", p.display());
+        block_on(async {
+            sqlx::any::install_default_drivers();
+            let mut conn = sqlx::AnyConnection::connect(&url).await.unwrap();
+            sqlx::query(sql).execute(&mut conn).await.unwrap();
+            conn.close().await.unwrap();
+        })
+    }
+
+    /// Apply the migrations of a folder (an older schema, for upgrade
+    /// tests), creating a SQLite file if needed.
+    pub fn migrate_with(&self, folder: &Path) {
+        let url = match self {
+            TestDb::Sqlite(p) => format!("sqlite://{}?mode=rwc", p.display()),
+            TestDb::Postgres(u) => u.clone(),
+        };
+        let folder = folder.to_path_buf();
+        block_on(async move {
+            sqlx::any::install_default_drivers();
+            let migrator = sqlx::migrate::Migrator::new(folder).await.unwrap();
+            let mut conn = sqlx::AnyConnection::connect(&url).await.unwrap();
+            migrator.run(&mut conn).await.unwrap();
+            conn.close().await.unwrap();
+        })
+    }
+
+    /// PostgreSQL only: the database stops accepting connections and its
+    /// sessions are killed (as in a server restart), until `end_outage`.
+    /// Other tests' databases on the same server are not affected.
+    pub fn begin_outage(&self) -> String {
+        let TestDb::Postgres(u) = self else {
+            panic!("outages are simulated on PostgreSQL")
+        };
+        let name = url::Url::parse(u)
+            .unwrap()
+            .path()
+            .trim_start_matches('/')
+            .to_string();
+        admin(&[
+            format!("ALTER DATABASE {name} ALLOW_CONNECTIONS false"),
+            format!(
+                "SELECT COUNT(pg_terminate_backend(pid)) FROM pg_stat_activity WHERE datname = '{name}'"
+            ),
+        ]);
+        name
+    }
+
+    pub fn end_outage(&self, name: String) {
+        admin(&[format!("ALTER DATABASE {name} ALLOW_CONNECTIONS true")]);
+    }
+
+    /// An outage of `length`, sessions killed every 100 ms meanwhile.
+    pub fn outage(&self, length: std::time::Duration) {
+        let start = std::time::Instant::now();
+        let name = self.begin_outage();
+        while start.elapsed() < length {
+            admin(&[format!(
+                "SELECT COUNT(pg_terminate_backend(pid)) FROM pg_stat_activity WHERE datname = '{name}'"
+            )]);
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        self.end_outage(name);
+    }
+
     /// Record a migration from a later build (version 999).
     pub fn pretend_newer_schema(&self) {
         self.execute(match self {
@@ -139,6 +208,20 @@ impl TestDb {
             .join(","),
         }
     }
+}
+
+/// Statements on the server's admin database (CAMPAIGN_TEST_POSTGRES_URL).
+fn admin(statements: &[String]) {
+    let url = std::env::var("CAMPAIGN_TEST_POSTGRES_URL").unwrap();
+    block_on(async {
+        let mut conn = sqlx::PgConnection::connect(&url).await.unwrap();
+        for sql in statements {
+            sqlx::Executor::execute(&mut conn, sql.as_str())
+                .await
+                .unwrap();
+        }
+        conn.close().await.unwrap();
+    })
 }
 
 fn fnv(bytes: &[u8]) -> u64 {

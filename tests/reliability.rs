@@ -1,0 +1,848 @@
+//! Issue 17, reliability and security, through the binary: each test is
+//! named after what broke. Hostile campaign names, oversized inputs, a child
+//! that cannot write its log, damaged checkpoints, workers killed twice, a
+//! database that goes away under a running worker, SQLite files that are
+//! not (or not only) ours, the schema upgrade that recounts worker deaths.
+
+mod support;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command as Process, Stdio};
+use std::time::{Duration, Instant};
+
+use assert_cmd::Command;
+use serde_json::Value;
+use support::TestDb;
+
+on_both_backends!(
+    hostile_campaign_names_are_refused_everywhere_and_write_nothing,
+    damaged_checkpoint_inside_a_campaign_is_moved_aside_and_the_run_recovers,
+    two_worker_sigkills_do_not_fail_a_run_with_max_attempts_2,
+    child_with_stderr_on_a_full_device_keeps_its_finished_result,
+    upgrade_from_schema_2_counts_expired_leases_as_worker_deaths,
+    report_without_name_reports_every_campaign_it_can,
+    retry_fresh_moves_the_checkpoint_aside,
+);
+
+fn campaign_bin() -> PathBuf {
+    assert_cmd::cargo::cargo_bin("campaign")
+}
+
+fn campaign(db: &TestDb, dir: &Path) -> Command {
+    let mut c = Command::cargo_bin("campaign").unwrap();
+    c.env("CAMPAIGN_DB", db.arg()).current_dir(dir);
+    c
+}
+
+fn stderr_of(out: &assert_cmd::assert::Assert) -> String {
+    String::from_utf8_lossy(&out.get_output().stderr).to_string()
+}
+
+fn write(dir: &Path, file: &str, text: &str) -> PathBuf {
+    let path = dir.join(file);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Three spheres in a 2d box: a few tenths of a second per run.
+fn tiny_campaign(dir: &Path, name: &str, seeds: usize, extra: &str) -> PathBuf {
+    write(
+        dir,
+        &format!("{name}.toml"),
+        &format!(
+            "name = \"{name}\"\nseeds = {seeds}\nmax_attempts = 2\nthreads_per_run = 1\n[defaults]\nn = 3\nwidth_over_length = 3.0\ntarget_force = 1.0\nsettle = \"early-stop\"\nsettle_tolerance = 1e-7\n{extra}\n[[domain]]\ndomain = \"2d\"\nshape = \"sphere\"\npsi = [1.0]\n"
+        ),
+    )
+}
+
+/// A run of a few seconds (paper settling), checkpointed often by the
+/// workers below.
+fn slow_campaign(dir: &Path, name: &str, max_attempts: u32) -> PathBuf {
+    write(
+        dir,
+        &format!("{name}.toml"),
+        &format!(
+            "name = \"{name}\"\nseeds = 1\nmax_attempts = {max_attempts}\nthreads_per_run = 1\n[defaults]\nwidth_over_length = 3.0\ndt = 5e-6\nsettle = \"paper\"\nn = 16\ntarget_force = 10.0\n[[domain]]\ndomain = \"3d\"\npsi = [0.75]\n"
+        ),
+    )
+}
+
+fn submit_detached(db: &TestDb, dir: &Path, file: &Path) {
+    campaign(db, dir)
+        .args(["submit", "--detach"])
+        .arg(file)
+        .assert()
+        .success();
+}
+
+fn worker(db: &TestDb, dir: &Path, extra: &[&str]) -> Child {
+    Process::new(campaign_bin())
+        .args(["worker", "--exit-when-empty", "--jobs", "1"])
+        .args(extra)
+        .env("CAMPAIGN_DB", db.arg())
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn finish(w: Child) -> String {
+    let out = w.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "worker failed: {err}");
+    err
+}
+
+fn status(db: &TestDb, dir: &Path) -> Value {
+    let out = campaign(db, dir)
+        .args(["status", "--json"])
+        .assert()
+        .success();
+    serde_json::from_slice(&out.get_output().stdout).unwrap()
+}
+
+fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !done() {
+        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The only run directory of a campaign.
+fn the_run_dir(dir: &Path, name: &str) -> PathBuf {
+    std::fs::read_dir(dir.join("runs").join(name))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path()
+}
+
+/// Every file under `dir`, relative, sorted.
+fn tree(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            out.push(p.strip_prefix(dir).unwrap().display().to_string());
+            if p.is_dir() {
+                stack.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// `--new-name ../../escape` wrote runs and the report outside their
+/// folders, and a newline in a name put its own line into the Slurm job
+/// script. Every way a name enters is refused with exit 2 now, and nothing
+/// reaches the file system, the database or a script.
+fn hostile_campaign_names_are_refused_everywhere_and_write_nothing(db: &TestDb, dir: &Path) {
+    let work = dir.join("work");
+    std::fs::create_dir_all(&work).unwrap();
+    let good = tiny_campaign(&work, "base", 1, "");
+    submit_detached(db, &work, &good);
+    let before = db.fingerprint();
+    let files_before = tree(dir);
+    let abs = dir.join("abs").display().to_string();
+    let hostile = [
+        "../x",
+        "../../escape",
+        abs.as_str(),
+        "a\ntouch INJECTED",
+        "it's",
+        "a\"b",
+        "..",
+        "",
+    ];
+    for name in hostile {
+        let cases: Vec<Vec<&str>> = vec![
+            vec!["submit", "--new-name", name, good.to_str().unwrap()],
+            vec![
+                "submit",
+                "--detach",
+                "--new-name",
+                name,
+                good.to_str().unwrap(),
+            ],
+            vec!["status", name],
+            vec!["cancel", name],
+            vec!["retry", name],
+            vec!["report", name],
+            vec!["worker", "--exit-when-empty", "--campaign", name],
+            vec![
+                "slurm",
+                name,
+                "--workers",
+                "1",
+                "--time",
+                "00:10:00",
+                "--dry-run",
+            ],
+        ];
+        for args in cases {
+            let out = campaign(db, &work).args(&args).assert().code(2);
+            let err = stderr_of(&out);
+            assert!(
+                err.contains("not allowed") || err.contains("is empty"),
+                "{args:?}: {err}"
+            );
+            assert_eq!(
+                err.lines().count(),
+                1,
+                "{args:?}: the name breaks lines: {err}"
+            );
+        }
+        // The same name in a campaign file.
+        let text = std::fs::read_to_string(&good)
+            .unwrap()
+            .replace("name = \"base\"", &format!("name = {}", toml_string(name)));
+        let file = write(&work, "hostile.toml", &text);
+        let out = campaign(db, &work)
+            .args(["submit", "--detach"])
+            .arg(&file)
+            .assert()
+            .code(2);
+        assert!(stderr_of(&out).contains("name"), "{}", stderr_of(&out));
+        std::fs::remove_file(&file).unwrap();
+    }
+    assert_eq!(
+        db.fingerprint(),
+        before,
+        "a hostile name changed the database"
+    );
+    assert_eq!(
+        tree(dir),
+        files_before,
+        "a hostile name reached the file system"
+    );
+    assert!(!dir.join("x").exists() && !dir.join("abs").exists());
+}
+
+fn toml_string(s: &str) -> String {
+    serde_json::to_string(s).unwrap()
+}
+
+/// Hostile --partition/--account values would become lines of their own
+/// in the job script (sbatch does not parse shell quoting in #SBATCH
+/// lines): refused, no script written.
+#[test]
+fn slurm_script_never_carries_a_hostile_partition_or_account() {
+    let dir = support::scratch("slurm-hostile");
+    let db = TestDb::sqlite(&dir);
+    let file = tiny_campaign(&dir, "arr", 1, "");
+    submit_detached(&db, &dir, &file);
+    for (flag, value) in [
+        ("--partition", "compute\ntouch INJECTED"),
+        ("--account", "x'; touch INJECTED; '"),
+        ("--partition", "a b"),
+    ] {
+        let out = campaign(&db, &dir)
+            .args([
+                "slurm",
+                "arr",
+                "--workers",
+                "1",
+                "--time",
+                "00:10:00",
+                "--dry-run",
+            ])
+            .args([flag, value])
+            .arg("--checkpoint-dir")
+            .arg(dir.join("ckpt"))
+            .assert()
+            .code(2);
+        assert!(
+            stderr_of(&out).contains("not allowed"),
+            "{}",
+            stderr_of(&out)
+        );
+    }
+    let newline_dir = dir.join("ck\ntouch INJECTED");
+    let out = campaign(&db, &dir)
+        .args([
+            "slurm",
+            "arr",
+            "--workers",
+            "1",
+            "--time",
+            "00:10:00",
+            "--dry-run",
+        ])
+        .arg("--checkpoint-dir")
+        .arg(&newline_dir)
+        .assert()
+        .code(2);
+    assert!(
+        stderr_of(&out).contains("control character"),
+        "{}",
+        stderr_of(&out)
+    );
+    assert!(!dir.join("ckpt").exists());
+    assert!(!newline_dir.exists());
+    // A good dry run quotes what it interpolates.
+    let out = campaign(&db, &dir)
+        .args([
+            "slurm",
+            "arr",
+            "--workers",
+            "1",
+            "--time",
+            "00:10:00",
+            "--dry-run",
+        ])
+        .arg("--checkpoint-dir")
+        .arg(dir.join("it's here"))
+        .assert()
+        .success();
+    let script = String::from_utf8_lossy(&out.get_output().stdout).to_string();
+    assert!(script.contains(r"'\''s here"), "{script}");
+}
+
+/// `seeds = 1000000000000` aborted submit allocating 8 TB; `seeds = 100000`
+/// queued 100k runs; huge N, domains and thread counts were accepted and
+/// aborted the child; `simulate` with dt = 1e-300 ran forever. Each is
+/// refused now, at once, with the numbers, and nothing is written.
+#[test]
+fn oversized_inputs_are_refused_with_their_numbers_before_anything_is_written() {
+    let dir = support::scratch("limits");
+    let db = TestDb::sqlite(&dir);
+    let cases: &[(&str, &str)] = &[
+        ("seeds = 1000000000000", "more than 10000 for one campaign"),
+        ("seeds = 100000", "more than 10000 for one campaign"),
+        (
+            "n = 1000000000",
+            "N = 1000000000 is more than 1000000 particles",
+        ),
+        (
+            "width_over_length = 10000.0\nn = \"auto\"",
+            "the automatic N of width_over_length = 10000",
+        ),
+        (
+            "threads_per_run = 100000",
+            "threads_per_run = 100000 is more than 1024",
+        ),
+    ];
+    for (k, (change, expected)) in cases.iter().enumerate() {
+        let mut text = std::fs::read_to_string(tiny_campaign(&dir, "big", 1, ""))
+            .unwrap()
+            .replace("seeds = 1\n", "")
+            .replace("n = 3\n", "")
+            .replace("width_over_length = 3.0\n", "")
+            .replace("threads_per_run = 1\n", "");
+        if !change.starts_with("seeds") {
+            text = format!("seeds = 1\n{text}");
+        }
+        if change.starts_with("seeds") || change.starts_with("threads") {
+            text = format!("{change}\n{text}");
+        } else {
+            text = text.replace("[defaults]\n", &format!("[defaults]\n{change}\n"));
+        }
+        let file = write(&dir, &format!("big{k}.toml"), &text);
+        let start = Instant::now();
+        let out = campaign(&db, &dir)
+            .args(["submit", "--detach"])
+            .arg(&file)
+            .assert()
+            .code(2);
+        let err = stderr_of(&out);
+        assert!(
+            err.contains(expected),
+            "case {k}: expected '{expected}' in {err}"
+        );
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "case {k} took {:?}",
+            start.elapsed()
+        );
+        assert!(!dir.join("c.db").exists(), "case {k} created the database");
+    }
+    // `campaign run` refuses the same before allocating.
+    let out = Command::cargo_bin("campaign")
+        .unwrap()
+        .args([
+            "run",
+            "--domain",
+            "3d",
+            "--psi",
+            "0.7",
+            "--n",
+            "1000000000",
+            "--out",
+        ])
+        .arg(dir.join("run"))
+        .assert()
+        .code(2);
+    assert!(
+        stderr_of(&out).contains("more than 1000000 particles"),
+        "{}",
+        stderr_of(&out)
+    );
+    assert!(!dir.join("run").exists());
+    let out = Command::cargo_bin("campaign")
+        .unwrap()
+        .args([
+            "run",
+            "--domain",
+            "2d",
+            "--psi",
+            "0.7",
+            "--threads",
+            "100000",
+            "--out",
+        ])
+        .arg(dir.join("run"))
+        .assert()
+        .code(2);
+    assert!(
+        stderr_of(&out).contains("more than 1024 threads"),
+        "{}",
+        stderr_of(&out)
+    );
+    // A scene of 1e300 steps.
+    for (dt, duration) in [("1e-300", "1.0"), ("1e-6", "1e300")] {
+        let scene = write(
+            &dir,
+            "scene.json",
+            &format!(
+                "{{\"dt\": {dt}, \"duration\": {duration}, \"particles\": [{{\"shape\": \"sphere\", \"psi\": 1.0, \"position\": [0, 0, 0]}}]}}"
+            ),
+        );
+        let start = Instant::now();
+        let out = Command::cargo_bin("campaign")
+            .unwrap()
+            .arg("simulate")
+            .arg(&scene)
+            .arg("--out")
+            .arg(dir.join("traj.jsonl"))
+            .assert()
+            .code(2);
+        let err = stderr_of(&out);
+        assert!(
+            err.contains("steps, more than 1000000000 for one scene"),
+            "{err}"
+        );
+        assert!(err.len() < 400, "{err}");
+        assert!(start.elapsed() < Duration::from_secs(5));
+        assert!(!dir.join("traj.jsonl").exists());
+    }
+}
+
+/// `psi = 1e-300` printed 300 zeros; a 10 MB value was echoed whole.
+#[test]
+fn messages_cut_long_values_and_print_tiny_numbers_briefly() {
+    let dir = support::scratch("messages");
+    let db = TestDb::sqlite(&dir);
+    let text = std::fs::read_to_string(tiny_campaign(&dir, "m", 1, ""))
+        .unwrap()
+        .replace("psi = [1.0]", "psi = [1e-300]")
+        .replace("shape = \"sphere\"\n", "");
+    let file = write(&dir, "m.toml", &text);
+    let out = campaign(&db, &dir)
+        .args(["submit", "--detach"])
+        .arg(&file)
+        .assert()
+        .code(2);
+    let err = stderr_of(&out);
+    assert!(!err.contains("0000000000"), "{err}");
+    assert!(err.contains("1.00000e-300"), "{err}");
+    let long = "y".repeat(100_000); // about the most one argument may hold
+    let out = campaign(&db, &dir).args(["status", &long]).assert().code(2);
+    let err = stderr_of(&out);
+    assert!(err.len() < 2000, "{} bytes echoed", err.len());
+    assert!(err.contains('…'), "{err}");
+}
+
+/// A checkpoint that fails verification failed every attempt and every
+/// retry. The worker now moves it aside (kept, named in run.log) and the
+/// run starts fresh without spending an attempt (max_attempts = 1 here).
+fn damaged_checkpoint_inside_a_campaign_is_moved_aside_and_the_run_recovers(
+    db: &TestDb,
+    dir: &Path,
+) {
+    let file = slow_campaign(dir, "slow", 1);
+    submit_detached(db, dir, &file);
+    let args = ["--lease-seconds", "1", "--checkpoint-every", "0.3"];
+    let mut first = worker(db, dir, &args);
+    let runs = dir.join("runs").join("slow");
+    wait_for("a checkpoint", Duration::from_secs(60), || {
+        std::fs::read_dir(&runs)
+            .ok()
+            .and_then(|mut d| d.next())
+            .and_then(|e| e.ok())
+            .is_some_and(|e| e.path().join("checkpoint.bin").exists())
+    });
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let run = the_run_dir(dir, "slow");
+    let checkpoint = run.join("checkpoint.bin");
+    // The orphaned child checkpoints once more and stops: wait for quiet.
+    wait_stable(&checkpoint);
+    let mut bytes = std::fs::read(&checkpoint).unwrap();
+    let mid = bytes.len() / 2;
+    for b in &mut bytes[mid..mid + 64] {
+        *b ^= 0xff;
+    }
+    std::fs::write(&checkpoint, &bytes).unwrap();
+    let err = finish(worker(db, dir, &args));
+    assert!(err.contains("failed verification"), "{err}");
+    let s = status(db, dir);
+    assert_eq!(s["campaigns"][0]["done"], 1, "{s}");
+    let rejected: Vec<_> = std::fs::read_dir(&run)
+        .unwrap()
+        .flatten()
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with("checkpoint.bin.rejected-")
+        })
+        .collect();
+    assert_eq!(rejected.len(), 1, "the damaged checkpoint is kept aside");
+    let log = std::fs::read_to_string(run.join("run.log")).unwrap();
+    assert!(
+        log.contains("moved to") && log.contains("rejected-"),
+        "{log}"
+    );
+    assert_eq!(db.count("SELECT attempts FROM runs"), 1);
+    assert_eq!(db.count("SELECT worker_deaths FROM runs"), 1);
+}
+
+/// `campaign retry --fresh`: the next worker moves the checkpoint aside
+/// and starts over.
+fn retry_fresh_moves_the_checkpoint_aside(db: &TestDb, dir: &Path) {
+    let file = tiny_campaign(dir, "fresh", 1, "");
+    submit_detached(db, dir, &file);
+    finish(worker(db, dir, &[]));
+    // Pretend the run failed and left a (valid or not) checkpoint.
+    db.execute("UPDATE runs SET state = 'failed'");
+    let run = the_run_dir(dir, "fresh");
+    std::fs::write(run.join("checkpoint.bin"), b"old state").unwrap();
+    let out = campaign(db, dir)
+        .args(["retry", "fresh", "--fresh"])
+        .assert()
+        .success();
+    assert!(String::from_utf8_lossy(&out.get_output().stdout).contains("queued 1"));
+    let err = finish(worker(db, dir, &[]));
+    assert!(err.contains("retry --fresh"), "{err}");
+    assert!(!run.join("checkpoint.bin").exists());
+    assert_eq!(db.count("SELECT fresh_start FROM runs"), 0);
+    assert_eq!(status(db, dir)["campaigns"][0]["done"], 1);
+}
+
+fn wait_stable(path: &Path) {
+    let mut last = None;
+    let mut same = 0;
+    for _ in 0..100 {
+        let m = std::fs::metadata(path).and_then(|m| m.modified()).ok();
+        if m == last {
+            same += 1;
+            if same >= 10 {
+                return;
+            }
+        } else {
+            same = 0;
+            last = m;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// With max_attempts = 2, two worker SIGKILLs marked a healthy,
+/// checkpointed run failed. Worker deaths are counted apart now; the run
+/// finishes on its first attempt.
+fn two_worker_sigkills_do_not_fail_a_run_with_max_attempts_2(db: &TestDb, dir: &Path) {
+    let file = slow_campaign(dir, "slow", 2);
+    submit_detached(db, dir, &file);
+    let args = ["--lease-seconds", "1", "--checkpoint-every", "0.2"];
+    let runs = dir.join("runs").join("slow");
+    for kill in 0..2 {
+        let mut w = worker(db, dir, &args);
+        // A fresh checkpoint of this worker's child.
+        let since = std::time::SystemTime::now();
+        wait_for("a checkpoint", Duration::from_secs(60), || {
+            std::fs::read_dir(&runs)
+                .ok()
+                .and_then(|mut d| d.next())
+                .and_then(|e| e.ok())
+                .and_then(|e| std::fs::metadata(e.path().join("checkpoint.bin")).ok())
+                .and_then(|m| m.modified().ok())
+                .is_some_and(|t| t > since)
+        });
+        w.kill().unwrap();
+        w.wait().unwrap();
+        eprintln!("killed worker {kill}");
+        wait_stable(&the_run_dir(dir, "slow").join("checkpoint.bin"));
+    }
+    finish(worker(db, dir, &args));
+    let s = status(db, dir);
+    let run = &s["campaigns"][0]["runs"][0];
+    assert_eq!(run["state"], "done", "{s}");
+    assert_eq!(run["attempts"], 1, "{s}");
+    assert_eq!(db.count("SELECT worker_deaths FROM runs"), 2);
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM attempts WHERE outcome = 'lease-expired'"),
+        2
+    );
+}
+
+/// A child that could not write to stderr (full disk) panicked with exit
+/// 101 after writing result.json; the worker threw the result away and
+/// spent an attempt. run.log on /dev/full here: the result is kept.
+fn child_with_stderr_on_a_full_device_keeps_its_finished_result(db: &TestDb, dir: &Path) {
+    if !Path::new("/dev/full").exists() {
+        eprintln!("skipped: no /dev/full");
+        return;
+    }
+    let file = tiny_campaign(dir, "full", 1, "");
+    submit_detached(db, dir, &file);
+    let key = only_run_key(db, dir);
+    let run = dir.join("runs").join("full").join(&key[..16]);
+    std::fs::create_dir_all(&run).unwrap();
+    std::os::unix::fs::symlink("/dev/full", run.join("run.log")).unwrap();
+    let err = finish(worker(db, dir, &[]));
+    assert!(err.contains("done full"), "{err}");
+    assert!(!err.contains("failed full"), "{err}");
+    let s = status(db, dir);
+    assert_eq!(s["campaigns"][0]["done"], 1, "{s}");
+    assert_eq!(db.count("SELECT COUNT(*) FROM results"), 1);
+    assert_eq!(db.count("SELECT attempts FROM runs"), 1);
+}
+
+fn only_run_key(db: &TestDb, dir: &Path) -> String {
+    status(db, dir)["campaigns"][0]["runs"][0]["run_key"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
+/// The schema of version 3 counts worker deaths apart: a database of
+/// version 2 whose run lost a worker is upgraded by the next writing
+/// command, with the expired attempt moved from `attempts` to
+/// `worker_deaths`.
+fn upgrade_from_schema_2_counts_expired_leases_as_worker_deaths(db: &TestDb, dir: &Path) {
+    let engine = match db {
+        TestDb::Sqlite(_) => "sqlite",
+        TestDb::Postgres(_) => "postgres",
+    };
+    let old = dir.join("migrations-v2");
+    std::fs::create_dir_all(&old).unwrap();
+    let source = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("migrations")
+        .join(engine);
+    for f in ["0001_initial.sql", "0002_slurm.sql"] {
+        std::fs::copy(source.join(f), old.join(f)).unwrap();
+    }
+    db.migrate_with(&old);
+    db.execute(
+        "INSERT INTO campaigns (id, name, spec_toml, spec_hash, code_version, threads_per_run, created_at, updated_at)
+         VALUES (1, 'old', '', '', '0', 1, 0, 0)",
+    );
+    db.execute(
+        "INSERT INTO runs (id, campaign_id, run_key, spec_json, domain, shape, psi, seed, state, attempts, max_attempts, next_attempt_at, updated_at)
+         VALUES (1, 1, 'ab', '{}', '2d', 'sphere', 1.0, 1, 'queued', 2, 2, 0, 0)",
+    );
+    db.execute(
+        "INSERT INTO attempts (run_id, number, worker_id, host, pid, lease_token, started_at, ended_at, outcome)
+         VALUES (1, 1, 'w', 'h', 1, 't1', 0, 1, 'lease-expired')",
+    );
+    let out = campaign(db, dir).arg("status").assert().code(2);
+    assert!(
+        stderr_of(&out).contains("older than this build"),
+        "{}",
+        stderr_of(&out)
+    );
+    campaign(db, dir).args(["cancel", "old"]).assert().success();
+    assert_eq!(db.count("SELECT MAX(version) FROM _sqlx_migrations"), 3);
+    assert_eq!(db.count("SELECT worker_deaths FROM runs"), 1);
+    assert_eq!(db.count("SELECT attempts FROM runs"), 1);
+    assert_eq!(db.count("SELECT max_worker_deaths FROM runs"), 10);
+    status(db, dir);
+}
+
+/// `campaign report` without NAME stopped at the first campaign whose
+/// report could not be written. Now it writes every other one and names
+/// the ones it could not, with why (exit 1).
+fn report_without_name_reports_every_campaign_it_can(db: &TestDb, dir: &Path) {
+    for name in ["first", "second"] {
+        let file = tiny_campaign(dir, name, 1, "");
+        campaign(db, dir)
+            .arg("submit")
+            .arg(&file)
+            .assert()
+            .success();
+    }
+    std::fs::remove_dir_all(dir.join("report")).unwrap();
+    std::fs::create_dir_all(dir.join("report")).unwrap();
+    // report/first is a file: that report cannot be written.
+    std::fs::write(dir.join("report").join("first"), "in the way").unwrap();
+    let out = campaign(db, dir).arg("report").assert().code(1);
+    let err = stderr_of(&out);
+    assert!(err.contains("1 of 2 campaigns reported"), "{err}");
+    assert!(err.contains("no report for campaign \"first\""), "{err}");
+    assert!(dir.join("report/second/summary.json").exists(), "{err}");
+}
+
+/// A 4 s PostgreSQL outage made every worker exit 1 ("Connection reset by
+/// peer") and their runs waited for their leases. Here the worker's
+/// database refuses connections and its sessions are killed for 6 s while
+/// runs are going: the worker rides it out, the campaign finishes, every
+/// run is done exactly once.
+#[test]
+fn postgres_outage_under_a_running_worker_is_ridden_out() {
+    let Some(db) = TestDb::postgres("outage") else {
+        return;
+    };
+    let dir = support::scratch("pg-outage");
+    let file = slow_campaign(&dir, "slow", 1);
+    let text = std::fs::read_to_string(&file)
+        .unwrap()
+        .replace("seeds = 1", "seeds = 3");
+    std::fs::write(&file, text).unwrap();
+    submit_detached(&db, &dir, &file);
+    let w = worker(
+        &db,
+        &dir,
+        &["--lease-seconds", "20", "--checkpoint-every", "0.5"],
+    );
+    wait_for("a run to finish", Duration::from_secs(120), || {
+        db.count("SELECT COUNT(*) FROM runs WHERE state = 'done'") >= 1
+    });
+    let started = Instant::now();
+    db.outage(Duration::from_secs(6));
+    let err = finish(w);
+    eprintln!(
+        "outage drill: {:?} from outage start to worker exit",
+        started.elapsed()
+    );
+    assert!(err.contains("database error"), "{err}");
+    assert!(err.contains("the database answers again"), "{err}");
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM runs WHERE state = 'done'"),
+        3
+    );
+    assert_eq!(db.count("SELECT COUNT(*) FROM results"), 3);
+    // Nothing finished was computed again.
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM attempts WHERE outcome = 'done'"),
+        3
+    );
+    assert_eq!(db.count("SELECT MAX(attempts) FROM runs"), 1);
+}
+
+/// A worker gives up after --db-outage-seconds, with a clear message.
+#[test]
+fn worker_gives_up_after_the_outage_limit_with_a_clear_message() {
+    let Some(db) = TestDb::postgres("giveup") else {
+        return;
+    };
+    let dir = support::scratch("pg-giveup");
+    let file = slow_campaign(&dir, "slow", 1);
+    submit_detached(&db, &dir, &file);
+    let w = worker(
+        &db,
+        &dir,
+        &["--db-outage-seconds", "2", "--checkpoint-every", "0.5"],
+    );
+    wait_for("the run to start", Duration::from_secs(60), || {
+        db.count("SELECT COUNT(*) FROM runs WHERE state = 'running'") == 1
+    });
+    let blocker = db.begin_outage();
+    let out = w.wait_with_output().unwrap();
+    db.end_outage(blocker);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("giving up: the database"), "{err}");
+    assert!(err.contains("--db-outage-seconds"), "{err}");
+}
+
+/// After `submit --detach` the campaign often sat only in campaign.db-wal:
+/// a plain copy of campaign.db held no tables.
+#[test]
+fn copy_of_the_database_right_after_submit_detach_holds_the_queue() {
+    let dir = support::scratch("wal-copy");
+    for k in 0..5 {
+        let db = TestDb::Sqlite(dir.join(format!("c{k}.db")));
+        let file = tiny_campaign(&dir, "copy", 4, "");
+        submit_detached(&db, &dir, &file);
+        let copy = dir.join(format!("copy{k}.db"));
+        std::fs::copy(dir.join(format!("c{k}.db")), &copy).unwrap();
+        let wal = dir.join(format!("c{k}.db-wal"));
+        assert!(
+            std::fs::metadata(&wal).map(|m| m.len()).unwrap_or(0) == 0,
+            "the WAL still holds pages"
+        );
+        assert_eq!(TestDb::Sqlite(copy).count("SELECT COUNT(*) FROM runs"), 4);
+    }
+}
+
+/// A random, truncated or foreign file hung 30 s and said "pool timed
+/// out", and a read-only command switched another program's database to
+/// WAL; submit added 7 tables to it. Each is refused within 2 s with the
+/// real cause, and left byte-identical.
+#[test]
+fn garbage_truncated_and_foreign_databases_are_refused_fast_and_untouched() {
+    let dir = support::scratch("foreign");
+    // A real campaign database to truncate.
+    let good = TestDb::Sqlite(dir.join("good.db"));
+    let file = tiny_campaign(&dir, "g", 30, "");
+    submit_detached(&good, &dir, &file);
+    let bytes = std::fs::read(dir.join("good.db")).unwrap();
+    std::fs::write(dir.join("truncated.db"), &bytes[..bytes.len() / 2]).unwrap();
+    let garbage: Vec<u8> = (0..100_000u32)
+        .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+        .collect();
+    std::fs::write(dir.join("garbage.db"), &garbage).unwrap();
+    // Another program's database: a table of its own, rollback journal.
+    let foreign = TestDb::Sqlite(dir.join("foreign.db"));
+    foreign.execute_creating("CREATE TABLE notes (id INTEGER PRIMARY KEY, body TEXT)");
+    foreign.execute("INSERT INTO notes (body) VALUES ('mine')");
+    let marked = TestDb::Sqlite(dir.join("marked.db"));
+    marked.execute_creating("PRAGMA application_id = 42");
+    marked.execute("CREATE TABLE campaigns (id INTEGER)");
+    let cases = [
+        ("garbage.db", "not a SQLite database"),
+        ("truncated.db", "truncated"),
+        ("foreign.db", "belongs to another program"),
+        ("marked.db", "belongs to another program"),
+    ];
+    for (name, expected) in cases {
+        let path = dir.join(name);
+        let before = std::fs::read(&path).unwrap();
+        for args in [
+            vec!["status"],
+            vec!["list"],
+            vec!["worker", "--exit-when-empty"],
+            vec!["submit", "--detach", file.to_str().unwrap()],
+            vec!["cancel", "g"],
+        ] {
+            let start = Instant::now();
+            let out = Command::cargo_bin("campaign")
+                .unwrap()
+                .args(&args)
+                .arg("--db")
+                .arg(&path)
+                .current_dir(&dir)
+                .assert()
+                .code(2);
+            let err = stderr_of(&out);
+            let took = start.elapsed();
+            assert!(err.contains(expected), "{name} {args:?}: {err}");
+            assert!(
+                took < Duration::from_secs(2),
+                "{name} {args:?} took {took:?}"
+            );
+            assert_eq!(
+                std::fs::read(&path).unwrap(),
+                before,
+                "{name} {args:?} changed it"
+            );
+            assert!(!dir.join(format!("{name}-wal")).exists(), "{name} {args:?}");
+        }
+    }
+    // Ours is marked.
+    assert_eq!(good.count("PRAGMA application_id"), 0x4743_4d50);
+}

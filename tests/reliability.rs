@@ -846,3 +846,71 @@ fn garbage_truncated_and_foreign_databases_are_refused_fast_and_untouched() {
     // Ours is marked.
     assert_eq!(good.count("PRAGMA application_id"), 0x4743_4d50);
 }
+
+/// A small tmpfs mounted for a test (root only), unmounted when dropped.
+struct Tmpfs(PathBuf);
+
+impl Tmpfs {
+    fn mount(at: &Path, size: &str) -> Option<Tmpfs> {
+        std::fs::create_dir_all(at).unwrap();
+        let ok = Process::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(at)
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+            return None;
+        }
+        Some(Tmpfs(at.to_path_buf()))
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Process::new("umount").arg(&self.0).status();
+    }
+}
+
+/// SQLite hitting a full disk made the worker exit 1. Here the database's
+/// file system is full for 5 s under a worker: it retries, reconnects
+/// (a connection whose rollback failed stays inside a transaction) and
+/// finishes every run exactly once when space is back.
+#[test]
+fn sqlite_disk_full_under_a_worker_is_ridden_out() {
+    let dir = support::scratch("disk-full");
+    let Some(fs) = Tmpfs::mount(&dir.join("fs"), "3M") else {
+        return;
+    };
+    let db = TestDb::Sqlite(fs.0.join("c.db"));
+    let file = tiny_campaign(&dir, "full", 10, "");
+    submit_detached(&db, &dir, &file);
+    let filler = fs.0.join("filler");
+    let free = {
+        let out = Process::new("df")
+            .args(["-k", "--output=avail"])
+            .arg(&fs.0)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        text.lines().last().unwrap().trim().parse::<u64>().unwrap()
+    };
+    std::fs::write(&filler, vec![0u8; ((free - 40) * 1024) as usize]).unwrap_or(());
+    let runs = dir.join("runs-elsewhere");
+    let w = worker(&db, &dir, &["--runs-dir", runs.to_str().unwrap()]);
+    std::thread::sleep(Duration::from_secs(5));
+    std::fs::remove_file(&filler).unwrap();
+    let err = finish(w);
+    assert!(err.contains("database or disk is full"), "{err}");
+    assert!(err.contains("the database answers again"), "{err}");
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM runs WHERE state = 'done'"),
+        10
+    );
+    assert_eq!(db.count("SELECT COUNT(*) FROM results"), 10);
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM attempts WHERE outcome = 'done'"),
+        10
+    );
+}

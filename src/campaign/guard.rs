@@ -19,9 +19,11 @@ pub const MAX_PARTICLES: u64 = 1_000_000;
 pub const MAX_THREADS: usize = 1024;
 /// Most time steps of one `campaign simulate` scene.
 pub const MAX_SCENE_STEPS: f64 = 1e9;
-/// Memory one particle of a run needs at most [bytes], measured peak RSS
-/// over N (see docs/operations.md, "Limits"), with margin.
-pub const BYTES_PER_PARTICLE: u64 = 64 * 1024;
+/// Memory one particle of a run needs at most [bytes]: peak RSS grew by
+/// 1.3 KiB per particle from N = 1000 to 8000 in the first 12 s of a run
+/// (3d stars and 2d crosses, measured); twelvefold for contacts, the
+/// checkpoint's copy of the state and the analysis.
+pub const BYTES_PER_PARTICLE: u64 = 16 * 1024;
 /// Memory of a run besides its particles [bytes].
 pub const BYTES_PER_RUN: u64 = 64 * 1024 * 1024;
 

@@ -149,6 +149,12 @@ pub async fn run_worker(store: &Store, config: &WorkerConfig) -> Result<WorkerSu
             }
             Err(e) if is_transient(&e) => {
                 let delay = outage.next_delay(store, &e, w.active.len())?;
+                // A SQLite connection can be left inside a transaction whose
+                // rollback failed (full disk): start from fresh connections.
+                // (PostgreSQL's pool tests its connections itself.)
+                if store.location().backend() == super::store::Backend::Sqlite || poisoned(&e) {
+                    let _ = store.reconnect().await;
+                }
                 tokio::select! {
                     _ = tokio::time::sleep(delay) => {}
                     _ = recv(&mut w.sigterm) => w.stopping = true,
@@ -248,8 +254,20 @@ pub fn is_transient(e: &StoreError) -> bool {
     }
 }
 
+/// A connection left in a state where it cannot start a transaction.
+fn poisoned(e: &StoreError) -> bool {
+    matches!(
+        e,
+        StoreError::Sql {
+            source: sqlx::Error::InvalidSavePointStatement | sqlx::Error::BeginFailed,
+            ..
+        }
+    )
+}
+
 fn transient_sqlx(e: &sqlx::Error) -> bool {
     match e {
+        sqlx::Error::InvalidSavePointStatement | sqlx::Error::BeginFailed => true,
         sqlx::Error::Io(_)
         | sqlx::Error::Tls(_)
         | sqlx::Error::Protocol(_)

@@ -164,7 +164,7 @@ pub async fn inspect_sqlite(path: &Path) -> Result<(), String> {
     )
     .await
     .map_err(|_| "it cannot be opened within 2 s".to_string())?
-    .map_err(|e| format!("cannot open it: {e}"))?;
+    .map_err(|e| format!("cannot open it: {e}{}", read_only_hint(path)))?;
     let looked = async {
         let app: i64 = sqlx::query_scalar("PRAGMA application_id")
             .fetch_one(&mut conn)
@@ -183,7 +183,7 @@ pub async fn inspect_sqlite(path: &Path) -> Result<(), String> {
     let _ = conn.close().await;
     let (app, tables) = looked
         .map_err(|_| "it cannot be read within 2 s (locked by another program?)".to_string())?
-        .map_err(|e| format!("cannot read it: {e}"))?;
+        .map_err(|e| format!("cannot read it: {e}{}", read_only_hint(path)))?;
     let ours = app == APPLICATION_ID as i64
         || (app == 0
             && (tables.is_empty()
@@ -196,6 +196,29 @@ pub async fn inspect_sqlite(path: &Path) -> Result<(), String> {
         ));
     }
     Ok(())
+}
+
+/// Why SQLite may be unable to open a file: it (or its folder, where the
+/// WAL's -wal and -shm files go) cannot be written.
+fn read_only_hint(path: &Path) -> String {
+    if let Err(e) = std::fs::OpenOptions::new().append(true).open(path) {
+        return format!(" (the file cannot be written: {e})");
+    }
+    let folder = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let probe = folder.join(format!(".campaign-write-test-{}", std::process::id()));
+    match std::fs::File::create(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            String::new()
+        }
+        Err(e) => format!(
+            " (its folder {} cannot be written, and SQLite's WAL needs to: {e})",
+            folder.display()
+        ),
+    }
 }
 
 /// Where the campaign database is, from `--db` / `CAMPAIGN_DB`: a
@@ -330,23 +353,30 @@ impl DbLocation {
         sqlx::any::install_default_drivers();
         match self {
             DbLocation::Sqlite(path) => {
+                const PRAGMAS: &str = "PRAGMA busy_timeout = 30000; PRAGMA journal_mode = WAL;
+                                 PRAGMA synchronous = NORMAL; PRAGMA foreign_keys = ON;";
                 let url = SqliteConnectOptions::new()
                     .filename(path)
                     .create_if_missing(create)
                     .to_url_lossy();
+                let options = AnyConnectOptions::from_url(&url)?;
+                // One connection first: a file that cannot take the pragmas
+                // (read-only file or folder) is reported at once with its
+                // cause; the pool would retry it until its timeout and then
+                // say only "pool timed out".
+                let mut probe =
+                    <sqlx::AnyConnection as sqlx::Connection>::connect_with(&options).await?;
+                probe.execute(PRAGMAS).await?;
+                sqlx::Connection::close(probe).await?;
                 AnyPoolOptions::new()
                     .max_connections(4)
                     .after_connect(|conn, _| {
                         Box::pin(async move {
-                            conn.execute(
-                                "PRAGMA busy_timeout = 30000; PRAGMA journal_mode = WAL;
-                                 PRAGMA synchronous = NORMAL; PRAGMA foreign_keys = ON;",
-                            )
-                            .await?;
+                            conn.execute(PRAGMAS).await?;
                             Ok(())
                         })
                     })
-                    .connect_with(AnyConnectOptions::from_url(&url)?)
+                    .connect_with(options)
                     .await
             }
             DbLocation::Postgres(url) => {

@@ -206,7 +206,8 @@ pub struct CampaignStatus {
 /// The campaign database.
 #[derive(Debug, Clone)]
 pub struct Store {
-    pool: AnyPool,
+    /// Replaced by [`Store::reconnect`] after trouble.
+    pool: std::sync::Arc<std::sync::RwLock<AnyPool>>,
     db: DbLocation,
 }
 
@@ -233,13 +234,36 @@ impl Store {
             },
         })?;
         Ok(Store {
-            pool,
+            pool: std::sync::Arc::new(std::sync::RwLock::new(pool)),
             db: db.clone(),
         })
     }
 
     fn backend(&self) -> Backend {
         self.db.backend()
+    }
+
+    fn pool(&self) -> AnyPool {
+        self.pool
+            .read()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .clone()
+    }
+
+    /// Replace the connection pool with a new one (after database trouble:
+    /// a SQLite connection whose rollback failed on a full disk stays
+    /// marked as inside a transaction). The old pool is closed.
+    pub async fn reconnect(&self) -> Result<(), StoreError> {
+        let fresh = self.db.connect(false).await.map_err(|e| self.sql(e))?;
+        let old = {
+            let mut guard = self
+                .pool
+                .write()
+                .unwrap_or_else(|poisoned| poisoned.into_inner());
+            std::mem::replace(&mut *guard, fresh)
+        };
+        let _ = tokio::time::timeout(std::time::Duration::from_secs(2), old.close()).await;
+        Ok(())
     }
 
     /// Open (creating a SQLite file if needed) and bring the schema up to
@@ -250,7 +274,7 @@ impl Store {
         store.migrate().await?;
         if let Some(mark) = store.backend().mark_as_ours() {
             sqlx::query(mark)
-                .execute(&store.pool)
+                .execute(&store.pool())
                 .await
                 .map_err(|e| store.sql(e))?;
         }
@@ -268,10 +292,10 @@ impl Store {
             source,
         };
         match self.backend() {
-            Backend::Postgres => migrator.run(&self.pool).await.map_err(failed),
+            Backend::Postgres => migrator.run(&self.pool()).await.map_err(failed),
             Backend::Sqlite => {
                 let mut tx = self
-                    .pool
+                    .pool()
                     .begin_with("BEGIN EXCLUSIVE")
                     .await
                     .map_err(|e| self.sql(e))?;
@@ -325,7 +349,7 @@ impl Store {
     /// Highest applied migration (0 for a new database).
     async fn schema_version(&self) -> Result<i64, StoreError> {
         let exists: Option<String> = sqlx::query_scalar(self.backend().migrations_table_query())
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.pool())
             .await
             .map_err(|e| self.sql(e))?;
         if exists.is_none() {
@@ -333,7 +357,7 @@ impl Store {
         }
         let v: Option<i64> =
             sqlx::query_scalar("SELECT MAX(version) FROM _sqlx_migrations WHERE success")
-                .fetch_one(&self.pool)
+                .fetch_one(&self.pool())
                 .await
                 .map_err(|e| self.sql(e))?;
         Ok(v.unwrap_or(0))
@@ -352,7 +376,7 @@ impl Store {
     }
 
     async fn begin(&self) -> Result<Tx, StoreError> {
-        self.pool
+        self.pool()
             .begin_with(self.backend().begin_write())
             .await
             .map_err(|e| self.sql(e))
@@ -762,7 +786,7 @@ impl Store {
              WHERE r.state IN ('queued', 'running') AND ($1 IS NULL OR c.name = $1)",
         )
         .bind(campaign)
-        .fetch_one(&self.pool)
+        .fetch_one(&self.pool())
         .await
         .map_err(|e| self.sql(e))?;
         Ok(n > 0)
@@ -781,7 +805,7 @@ impl Store {
              WHERE s.wall_time_s IS NOT NULL AND ($1 IS NULL OR c.name = $1)",
         )
         .bind(campaign)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.pool())
         .await
         .map_err(|e| self.sql(e))?;
         if times.is_empty() {
@@ -799,7 +823,7 @@ impl Store {
     /// Names of all campaigns.
     pub async fn campaign_names(&self) -> Result<Vec<String>, StoreError> {
         sqlx::query_scalar("SELECT name FROM campaigns ORDER BY id")
-            .fetch_all(&self.pool)
+            .fetch_all(&self.pool())
             .await
             .map_err(|e| self.sql(e))
     }
@@ -807,7 +831,7 @@ impl Store {
     async fn campaign_id(&self, name: &str) -> Result<i64, StoreError> {
         let id: Option<i64> = sqlx::query_scalar("SELECT id FROM campaigns WHERE name = $1")
             .bind(name)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.pool())
             .await
             .map_err(|e| self.sql(e))?;
         match id {
@@ -825,7 +849,7 @@ impl Store {
         let id = self.campaign_id(name).await?;
         let t: i64 = sqlx::query_scalar("SELECT threads_per_run FROM campaigns WHERE id = $1")
             .bind(id)
-            .fetch_one(&self.pool)
+            .fetch_one(&self.pool())
             .await
             .map_err(|e| self.sql(e))?;
         Ok(t.max(1) as usize)
@@ -854,7 +878,7 @@ impl Store {
                  WHERE c.name = $1 ORDER BY r.id",
             )
             .bind(&name)
-            .fetch_all(&self.pool)
+            .fetch_all(&self.pool())
             .await
             .map_err(|e| self.sql(e))?;
             let runs: Vec<RunStatus> = rows.iter().map(|r| run_status(r, now)).collect();
@@ -909,7 +933,7 @@ impl Store {
              FROM slurm_jobs j JOIN campaigns c ON c.id = j.campaign_id WHERE c.name = $1 ORDER BY j.id",
         )
         .bind(campaign)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.pool())
         .await
         .map_err(|e| self.sql(e))?;
         Ok(rows
@@ -983,7 +1007,7 @@ impl Store {
              WHERE r.campaign_id = $1 ORDER BY r.id",
         )
         .bind(id)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.pool())
         .await
         .map_err(|e| self.sql(e))?;
         Ok(rows
@@ -999,10 +1023,10 @@ impl Store {
     pub async fn close(&self) {
         if self.backend() == Backend::Sqlite {
             let _ = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
-                .execute(&self.pool)
+                .execute(&self.pool())
                 .await;
         }
-        self.pool.close().await;
+        self.pool().close().await;
     }
 }
 

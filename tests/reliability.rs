@@ -19,6 +19,7 @@ on_both_backends!(
     damaged_checkpoint_inside_a_campaign_is_moved_aside_and_the_run_recovers,
     two_worker_sigkills_do_not_fail_a_run_with_max_attempts_2,
     child_with_stderr_on_a_full_device_keeps_its_finished_result,
+    child_that_exits_101_after_its_result_keeps_it_and_a_panic_names_itself,
     upgrade_from_schema_2_counts_expired_leases_as_worker_deaths,
     report_without_name_reports_every_campaign_it_can,
     retry_fresh_moves_the_checkpoint_aside,
@@ -913,4 +914,119 @@ fn sqlite_disk_full_under_a_worker_is_ridden_out() {
         db.count("SELECT COUNT(*) FROM attempts WHERE outcome = 'done'"),
         10
     );
+}
+
+/// A stand-in for the children: runs the real `campaign run`, then prints
+/// `tail` to stderr and exits with `code`.
+fn odd_child(dir: &Path, body: &str) -> PathBuf {
+    let path = dir.join("odd-child.sh");
+    std::fs::write(
+        &path,
+        format!(
+            "#!/bin/sh\n{body}\n",
+            body = body.replace("CAMPAIGN", &campaign_bin().display().to_string())
+        ),
+    )
+    .unwrap();
+    assert!(
+        Process::new("chmod")
+            .arg("+x")
+            .arg(&path)
+            .status()
+            .unwrap()
+            .success()
+    );
+    path
+}
+
+/// The worker threw away a result.json the child had written when the
+/// child's exit was odd (101 after a failed log write) and said only "exit
+/// status 101". A complete result of the attempt is kept now; and a child
+/// that panics before finishing is failed with the panic's message.
+fn child_that_exits_101_after_its_result_keeps_it_and_a_panic_names_itself(
+    db: &TestDb,
+    dir: &Path,
+) {
+    let file = tiny_campaign(dir, "odd", 1, "");
+    submit_detached(db, dir, &file);
+    let after = odd_child(dir, "CAMPAIGN \"$@\"; exit 101");
+    let out = Process::new(campaign_bin())
+        .args(["worker", "--exit-when-empty", "--jobs", "1"])
+        .env("CAMPAIGN_DB", db.arg())
+        .env("CAMPAIGN_RUN_BINARY", &after)
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("its result is kept"), "{err}");
+    assert_eq!(db.count("SELECT COUNT(*) FROM results"), 1);
+    assert_eq!(db.count("SELECT attempts FROM runs"), 1);
+
+    let file = tiny_campaign(dir, "panics", 1, "");
+    submit_detached(db, dir, &file);
+    let panics = odd_child(
+        dir,
+        "echo \"thread 'main' panicked at src/run/execute.rs:1:1:\" >&2\necho 'index out of bounds: the len is 3 but the index is 7' >&2\necho 'note: run with `RUST_BACKTRACE=1` environment variable to display a backtrace' >&2\nexit 101",
+    );
+    let out = Process::new(campaign_bin())
+        .args([
+            "worker",
+            "--exit-when-empty",
+            "--jobs",
+            "1",
+            "--campaign",
+            "panics",
+            "--retry-backoff",
+            "0.1",
+        ])
+        .env("CAMPAIGN_DB", db.arg())
+        .env("CAMPAIGN_RUN_BINARY", &panics)
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = status(db, dir);
+    let run = s["campaigns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "panics")
+        .unwrap()["runs"][0]
+        .clone();
+    assert_eq!(run["state"], "failed", "{s}");
+    assert_eq!(
+        run["last_error"],
+        "the run panicked (exit status 101): panic: index out of bounds: the len is 3 but the index is 7",
+        "{s}"
+    );
+}
+
+/// OS errors appeared twice in messages (thiserror's `{source}` in the
+/// message is also its `source()`, which `{:#}` prints again).
+#[test]
+fn os_errors_are_printed_once() {
+    let dir = support::scratch("os-once");
+    let out = Command::cargo_bin("campaign")
+        .unwrap()
+        .args([
+            "run",
+            "--domain",
+            "2d",
+            "--shape",
+            "sphere",
+            "--n",
+            "3",
+            "--out",
+            "/dev/null/x",
+        ])
+        .current_dir(&dir)
+        .assert()
+        .failure();
+    let err = stderr_of(&out);
+    assert_eq!(err.matches("os error 20").count(), 1, "{err}");
 }

@@ -159,7 +159,12 @@ pub(super) fn store_error(e: StoreError) -> anyhow::Error {
 }
 
 fn worker_config(pool: &PoolArgs, db: &DbLocation) -> Result<WorkerConfig> {
-    let binary = std::env::current_exe().context("cannot find the campaign binary")?;
+    // CAMPAIGN_RUN_BINARY (undocumented, for tests) runs the children
+    // with a stand-in, to give them odd exits.
+    let binary = match std::env::var_os("CAMPAIGN_RUN_BINARY") {
+        Some(b) => PathBuf::from(b),
+        None => std::env::current_exe().context("cannot find the campaign binary")?,
+    };
     let runs_dir = pool
         .runs_dir
         .clone()

@@ -404,6 +404,22 @@ fn oversized_inputs_are_refused_with_their_numbers_before_anything_is_written() 
         "{}",
         stderr_of(&out)
     );
+    // A run larger than the machine it is to run on (100 MB here).
+    let out = Command::cargo_bin("campaign")
+        .unwrap()
+        .env("CAMPAIGN_MACHINE_MEMORY", "100000000")
+        .args([
+            "run", "--domain", "2d", "--psi", "0.7", "--n", "5000", "--out",
+        ])
+        .arg(dir.join("run"))
+        .assert()
+        .code(2);
+    assert!(
+        stderr_of(&out).contains("N = 5000 needs about 142 MiB of memory, this machine has 95 MiB"),
+        "{}",
+        stderr_of(&out)
+    );
+    assert!(!dir.join("run").exists());
     // A scene of 1e300 steps.
     for (dt, duration) in [("1e-300", "1.0"), ("1e-6", "1e300")] {
         let scene = write(

@@ -178,17 +178,27 @@ pub fn run_memory_bytes(n: u64) -> u64 {
     BYTES_PER_RUN.saturating_add(n.saturating_mul(BYTES_PER_PARTICLE))
 }
 
-/// This machine's memory [bytes] (`MemTotal` of /proc/meminfo), if known.
+/// This machine's memory [bytes] (`MemTotal` of /proc/meminfo; tests set
+/// `CAMPAIGN_MACHINE_MEMORY`), if known.
 pub fn machine_memory_bytes() -> Option<u64> {
+    if let Some(v) = std::env::var("CAMPAIGN_MACHINE_MEMORY")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        return Some(v);
+    }
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;
     let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib * 1024)
 }
 
-/// Why a run is too large: more than [`MAX_PARTICLES`] particles, or an
-/// estimated memory above this machine's. Empty when it fits.
-pub fn run_size_problems(spec: &RunSpec) -> Vec<String> {
+/// Why a run is too large: more than [`MAX_PARTICLES`] particles, or
+/// (with `memory`, where the run is to execute) an estimated memory above
+/// this machine's. Empty when it fits. Campaign files are checked without
+/// `memory`: they are often submitted on a login node smaller or larger
+/// than the nodes the runs go to; `campaign run` checks it.
+pub fn run_size_problems(spec: &RunSpec, memory: bool) -> Vec<String> {
     let mut out = Vec::new();
     let Some(n) = particle_count(spec) else {
         return out;
@@ -210,19 +220,27 @@ pub fn run_size_problems(spec: &RunSpec) -> Vec<String> {
         return out;
     }
     let need = run_memory_bytes(n);
-    if let Some(have) = machine_memory_bytes()
+    if let Some(have) = machine_memory_bytes().filter(|_| memory)
         && need > have
     {
         out.push(format!(
-            "N = {n}{how} needs about {:.1} GiB of memory, this machine has {:.1} GiB: give a smaller n or run it on a larger machine",
-            need as f64 / GIB,
-            have as f64 / GIB
+            "N = {n}{how} needs about {} of memory, this machine has {}: give a smaller n or run it on a larger machine",
+            bytes(need),
+            bytes(have)
         ));
     }
     out
 }
 
 const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
+
+fn bytes(b: u64) -> String {
+    if b as f64 >= GIB {
+        format!("{:.1} GiB", b as f64 / GIB)
+    } else {
+        format!("{:.0} MiB", b as f64 / (1024.0 * 1024.0))
+    }
+}
 
 /// Why a scene of `duration` s in steps of `dt` s has too many steps.
 pub fn scene_step_problems(dt: f64, duration: f64) -> Option<String> {

@@ -149,7 +149,7 @@ pub fn parse_campaign(text: &str, path: &Path) -> Result<Campaign, CampaignError
                     }
                     Ok(spec) => {
                         let size = if spec.problems().is_empty() {
-                            guard::run_size_problems(&spec)
+                            guard::run_size_problems(&spec, false)
                         } else {
                             Vec::new()
                         };

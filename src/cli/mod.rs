@@ -409,7 +409,7 @@ fn run(args: RunArgs) -> Result<ExitCode> {
     let spec = run_spec(&args)?;
     // Too large to allocate: refused with the numbers (issue 17 (3)).
     if spec.problems().is_empty() {
-        let size = crate::campaign::guard::run_size_problems(&spec);
+        let size = crate::campaign::guard::run_size_problems(&spec, true);
         if !size.is_empty() {
             return Err(usage(format!("run refused: {}", size.join("; "))));
         }

@@ -1021,9 +1021,16 @@ impl Store {
     /// once a command has ended (best effort: another process may hold a
     /// read lock, then its last connection checkpoints).
     pub async fn close(&self) {
-        if self.backend() == Backend::Sqlite {
+        if self.backend() == Backend::Sqlite
+            && let Ok(mut conn) = self.pool().acquire().await
+        {
+            // Waiting at most half a second for other processes' readers
+            // and writers: a status next to busy workers must not hang.
+            let _ = sqlx::query("PRAGMA busy_timeout = 500")
+                .execute(&mut *conn)
+                .await;
             let _ = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
-                .execute(&self.pool())
+                .execute(&mut *conn)
                 .await;
         }
         self.pool().close().await;

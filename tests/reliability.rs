@@ -222,6 +222,21 @@ fn hostile_campaign_names_are_refused_everywhere_and_write_nothing(db: &TestDb, 
         "a hostile name reached the file system"
     );
     assert!(!dir.join("x").exists() && !dir.join("abs").exists());
+    // A hostile name already in a database (written by an older build or
+    // by hand): the worker refuses to start its runs, nothing escapes.
+    db.execute("UPDATE campaigns SET name = '../../evil'");
+    let err = finish(worker(db, &work, &["--retry-backoff", "0.1"]));
+    assert!(err.contains("failed"), "{err}");
+    assert!(!dir.join("evil").exists() && !dir.parent().unwrap().join("evil").exists());
+    let s = status(db, &work);
+    let error = s["campaigns"][0]["runs"][0]["last_error"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert!(
+        error.contains("not started") && error.contains("not allowed"),
+        "{s}"
+    );
 }
 
 fn toml_string(s: &str) -> String {

@@ -140,6 +140,7 @@ pub async fn run_worker(store: &Store, config: &WorkerConfig) -> Result<WorkerSu
     };
     let mut outage = Outage::new(config.db_outage);
     loop {
+        let round_started = Instant::now();
         match w.round(store, config, &identity).await {
             Ok(done) => {
                 outage.over();
@@ -148,7 +149,7 @@ pub async fn run_worker(store: &Store, config: &WorkerConfig) -> Result<WorkerSu
                 }
             }
             Err(e) if is_transient(&e) => {
-                let delay = outage.next_delay(store, &e, w.active.len())?;
+                let delay = outage.next_delay(store, &e, w.active.len(), round_started)?;
                 // A SQLite connection can be left inside a transaction whose
                 // rollback failed (full disk): start from fresh connections.
                 // (PostgreSQL's pool tests its connections itself.)
@@ -340,8 +341,11 @@ impl Outage {
         store: &Store,
         e: &StoreError,
         running: usize,
+        round_started: Instant,
     ) -> Result<Duration, StoreError> {
-        let since = *self.since.get_or_insert_with(Instant::now);
+        // The outage began when the failing round did (a PostgreSQL pool
+        // waits up to 10 s for a connection before it says so).
+        let since = *self.since.get_or_insert(round_started);
         let error = guard::cut(&error_chain(e), 300);
         if since.elapsed() > self.limit {
             return Err(StoreError::Outage {

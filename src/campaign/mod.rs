@@ -2,6 +2,7 @@
 //! Slurm job arrays of workers.
 
 pub mod guard;
+pub mod plan;
 pub mod queue;
 pub mod report;
 pub mod slurm;

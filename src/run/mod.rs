@@ -3,5 +3,8 @@
 
 pub mod domain;
 pub mod execute;
+pub mod plan;
+pub mod pour;
 pub mod protocol;
+pub mod result;
 pub mod spec;

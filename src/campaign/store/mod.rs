@@ -64,6 +64,19 @@ pub enum StoreError {
         "cannot connect to the database {db}: {source}: check that the server runs and that the URL's host, port, user and database are right (passwords go in ~/.pgpass)"
     )]
     Unreachable { db: DbLocation, source: sqlx::Error },
+    #[error("{0}")]
+    InvalidName(String),
+    #[error("refusing the database {db}: {why}")]
+    Refused { db: DbLocation, why: String },
+    #[error(
+        "giving up: the database {db} failed for {seconds:.0} s (--db-outage-seconds), last error: {last}; {running} runs were still going: they checkpoint and stop, and other workers resume them once their leases expire"
+    )]
+    Outage {
+        db: DbLocation,
+        seconds: f64,
+        running: usize,
+        last: String,
+    },
     #[error("cannot use the database {db}: {source}")]
     Sql { db: DbLocation, source: sqlx::Error },
     #[error("cannot migrate the database {db}: {source}")]
@@ -97,9 +110,15 @@ pub struct ClaimedRun {
     pub run_key: String,
     pub spec: RunSpec,
     pub lease_token: String,
-    /// Attempt number, from 1.
+    /// Attempts that ended on their own (failed or this one), from 1.
     pub attempt: u32,
     pub max_attempts: u32,
+    /// Attempts ended by their worker's death (lease expired), counted
+    /// apart from `attempt`.
+    pub worker_deaths: u32,
+    pub max_worker_deaths: u32,
+    /// Start over: move the checkpoint aside first (`retry --fresh`).
+    pub fresh: bool,
     pub threads_per_run: usize,
 }
 
@@ -187,7 +206,8 @@ pub struct CampaignStatus {
 /// The campaign database.
 #[derive(Debug, Clone)]
 pub struct Store {
-    pool: AnyPool,
+    /// Replaced by [`Store::reconnect`] after trouble.
+    pool: std::sync::Arc<std::sync::RwLock<AnyPool>>,
     db: DbLocation,
 }
 
@@ -195,6 +215,14 @@ type Tx = Transaction<'static, Any>;
 
 impl Store {
     async fn connect(db: &DbLocation, create: bool) -> Result<Self, StoreError> {
+        if let DbLocation::Sqlite(path) = db {
+            backend::inspect_sqlite(path)
+                .await
+                .map_err(|why| StoreError::Refused {
+                    db: db.clone(),
+                    why,
+                })?;
+        }
         let pool = db.connect(create).await.map_err(|source| match db {
             DbLocation::Postgres(_) => StoreError::Unreachable {
                 db: db.clone(),
@@ -206,7 +234,7 @@ impl Store {
             },
         })?;
         Ok(Store {
-            pool,
+            pool: std::sync::Arc::new(std::sync::RwLock::new(pool)),
             db: db.clone(),
         })
     }
@@ -215,12 +243,41 @@ impl Store {
         self.db.backend()
     }
 
+    fn pool(&self) -> AnyPool {
+        self.pool
+            .read()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .clone()
+    }
+
+    /// Replace the connection pool with a new one (after database trouble:
+    /// a SQLite connection whose rollback failed on a full disk stays
+    /// marked as inside a transaction). The old pool is closed.
+    pub async fn reconnect(&self) -> Result<(), StoreError> {
+        let fresh = self.db.connect(false).await.map_err(|e| self.sql(e))?;
+        let old = {
+            let mut guard = self
+                .pool
+                .write()
+                .unwrap_or_else(|poisoned| poisoned.into_inner());
+            std::mem::replace(&mut *guard, fresh)
+        };
+        let _ = tokio::time::timeout(std::time::Duration::from_secs(2), old.close()).await;
+        Ok(())
+    }
+
     /// Open (creating a SQLite file if needed) and bring the schema up to
     /// date. For the commands that write: submit, cancel, retry, slurm.
     pub async fn open_for_writing(db: &DbLocation) -> Result<Self, StoreError> {
         let store = Self::connect(db, true).await?;
         store.refuse_newer_schema().await?;
         store.migrate().await?;
+        if let Some(mark) = store.backend().mark_as_ours() {
+            sqlx::query(mark)
+                .execute(&store.pool())
+                .await
+                .map_err(|e| store.sql(e))?;
+        }
         Ok(store)
     }
 
@@ -235,10 +292,10 @@ impl Store {
             source,
         };
         match self.backend() {
-            Backend::Postgres => migrator.run(&self.pool).await.map_err(failed),
+            Backend::Postgres => migrator.run(&self.pool()).await.map_err(failed),
             Backend::Sqlite => {
                 let mut tx = self
-                    .pool
+                    .pool()
                     .begin_with("BEGIN EXCLUSIVE")
                     .await
                     .map_err(|e| self.sql(e))?;
@@ -292,7 +349,7 @@ impl Store {
     /// Highest applied migration (0 for a new database).
     async fn schema_version(&self) -> Result<i64, StoreError> {
         let exists: Option<String> = sqlx::query_scalar(self.backend().migrations_table_query())
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.pool())
             .await
             .map_err(|e| self.sql(e))?;
         if exists.is_none() {
@@ -300,7 +357,7 @@ impl Store {
         }
         let v: Option<i64> =
             sqlx::query_scalar("SELECT MAX(version) FROM _sqlx_migrations WHERE success")
-                .fetch_one(&self.pool)
+                .fetch_one(&self.pool())
                 .await
                 .map_err(|e| self.sql(e))?;
         Ok(v.unwrap_or(0))
@@ -319,7 +376,7 @@ impl Store {
     }
 
     async fn begin(&self) -> Result<Tx, StoreError> {
-        self.pool
+        self.pool()
             .begin_with(self.backend().begin_write())
             .await
             .map_err(|e| self.sql(e))
@@ -334,6 +391,7 @@ impl Store {
         campaign: &Campaign,
         name: &str,
     ) -> Result<SubmitSummary, StoreError> {
+        super::guard::check_name(name).map_err(StoreError::InvalidName)?;
         let mut tx = self.begin().await?;
         if let Some(lock) = self.backend().serialize_submissions() {
             sqlx::query(lock)
@@ -394,8 +452,8 @@ impl Store {
         for run in &campaign.runs {
             let spec = run.spec.resolved();
             let done = sqlx::query(
-                "INSERT INTO runs (campaign_id, run_key, spec_json, domain, shape, psi, seed, max_attempts, updated_at)
-                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) ON CONFLICT (campaign_id, run_key) DO NOTHING",
+                "INSERT INTO runs (campaign_id, run_key, spec_json, domain, shape, psi, seed, max_attempts, updated_at, max_worker_deaths)
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10) ON CONFLICT (campaign_id, run_key) DO NOTHING",
             )
             .bind(id)
             .bind(&run.key)
@@ -406,6 +464,7 @@ impl Store {
             .bind(spec.seed as i64)
             .bind(campaign.max_attempts as i64)
             .bind(now)
+            .bind(campaign.max_worker_deaths as i64)
             .execute(&mut *tx)
             .await
             .map_err(|e| self.sql(e))?;
@@ -434,7 +493,9 @@ impl Store {
         let mut tx = self.begin().await?;
         // The claimable condition mirrors queue::is_claimable.
         let claim = format!(
-            "UPDATE runs SET state = 'running', attempts = attempts + 1, lease_owner = $1,
+            "UPDATE runs SET state = 'running', lease_owner = $1,
+                    attempts = CASE WHEN state = 'running' THEN attempts ELSE attempts + 1 END,
+                    worker_deaths = CASE WHEN state = 'running' THEN worker_deaths + 1 ELSE worker_deaths END,
                     lease_token = $2 || '-' || CAST(id AS TEXT), lease_expires_at = $3 + $4, started_at = $3,
                     phase = NULL, fraction = NULL, updated_at = $3
              WHERE id IN (
@@ -443,7 +504,8 @@ impl Store {
                     OR (r.state = 'running' AND r.lease_expires_at < $3))
                   AND ($5 IS NULL OR c.name = $5)
                 ORDER BY r.id LIMIT $6{})
-             RETURNING id, campaign_id, run_key, spec_json, lease_token, attempts, max_attempts",
+             RETURNING id, campaign_id, run_key, spec_json, lease_token, attempts, max_attempts,
+                       worker_deaths, max_worker_deaths, fresh_start",
             self.backend().skip_locked_runs()
         );
         let rows = sqlx::query(&claim)
@@ -485,12 +547,13 @@ impl Store {
         .await
         .map_err(|e| self.sql(e))?;
         let attempt: i64 = row.get("attempts");
+        let deaths: i64 = row.get("worker_deaths");
         sqlx::query(
             "INSERT INTO attempts (run_id, number, worker_id, host, pid, lease_token, started_at)
              VALUES ($1, $2, $3, $4, $5, $6, $7)",
         )
         .bind(id)
-        .bind(attempt)
+        .bind(attempt + deaths)
         .bind(&worker.id)
         .bind(&worker.host)
         .bind(worker.pid as i64)
@@ -516,6 +579,9 @@ impl Store {
             lease_token,
             attempt: attempt as u32,
             max_attempts: row.get::<i64, _>("max_attempts") as u32,
+            worker_deaths: deaths as u32,
+            max_worker_deaths: row.get::<i64, _>("max_worker_deaths") as u32,
+            fresh: row.get::<i64, _>("fresh_start") != 0,
             threads_per_run: threads.max(1) as usize,
         })
     }
@@ -633,6 +699,49 @@ impl Store {
         Ok(true)
     }
 
+    /// Fail a claimed run at once, whatever its attempts (it keeps killing
+    /// its workers). Returns `false` if the lease was lost meanwhile.
+    pub async fn give_up(&self, run_id: i64, token: &str, error: &str) -> Result<bool, StoreError> {
+        let now = now_ms();
+        let mut tx = self.begin().await?;
+        let done = sqlx::query(
+            "UPDATE runs SET state = 'failed', last_error = $1, lease_owner = NULL, lease_token = NULL,
+                    lease_expires_at = NULL, updated_at = $2
+             WHERE id = $3 AND lease_token = $4 AND state = 'running'",
+        )
+        .bind(error)
+        .bind(now)
+        .bind(run_id)
+        .bind(token)
+        .execute(&mut *tx)
+        .await
+        .map_err(|e| self.sql(e))?;
+        sqlx::query(
+            "UPDATE attempts SET ended_at = $1, outcome = 'failed', error = $2 WHERE lease_token = $3 AND ended_at IS NULL",
+        )
+        .bind(now)
+        .bind(error)
+        .bind(token)
+        .execute(&mut *tx)
+        .await
+        .map_err(|e| self.sql(e))?;
+        tx.commit().await.map_err(|e| self.sql(e))?;
+        Ok(done.rows_affected() == 1)
+    }
+
+    /// The fresh start a claim asked for has been made (its checkpoint is
+    /// moved aside): later attempts resume again.
+    pub async fn fresh_started(&self, run_id: i64, token: &str) -> Result<(), StoreError> {
+        let mut tx = self.begin().await?;
+        sqlx::query("UPDATE runs SET fresh_start = 0 WHERE id = $1 AND lease_token = $2")
+            .bind(run_id)
+            .bind(token)
+            .execute(&mut *tx)
+            .await
+            .map_err(|e| self.sql(e))?;
+        tx.commit().await.map_err(|e| self.sql(e))
+    }
+
     /// Register a worker (or refresh its heartbeat).
     pub async fn worker_heartbeat(
         &self,
@@ -677,7 +786,7 @@ impl Store {
              WHERE r.state IN ('queued', 'running') AND ($1 IS NULL OR c.name = $1)",
         )
         .bind(campaign)
-        .fetch_one(&self.pool)
+        .fetch_one(&self.pool())
         .await
         .map_err(|e| self.sql(e))?;
         Ok(n > 0)
@@ -696,7 +805,7 @@ impl Store {
              WHERE s.wall_time_s IS NOT NULL AND ($1 IS NULL OR c.name = $1)",
         )
         .bind(campaign)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.pool())
         .await
         .map_err(|e| self.sql(e))?;
         if times.is_empty() {
@@ -714,7 +823,7 @@ impl Store {
     /// Names of all campaigns.
     pub async fn campaign_names(&self) -> Result<Vec<String>, StoreError> {
         sqlx::query_scalar("SELECT name FROM campaigns ORDER BY id")
-            .fetch_all(&self.pool)
+            .fetch_all(&self.pool())
             .await
             .map_err(|e| self.sql(e))
     }
@@ -722,7 +831,7 @@ impl Store {
     async fn campaign_id(&self, name: &str) -> Result<i64, StoreError> {
         let id: Option<i64> = sqlx::query_scalar("SELECT id FROM campaigns WHERE name = $1")
             .bind(name)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&self.pool())
             .await
             .map_err(|e| self.sql(e))?;
         match id {
@@ -740,7 +849,7 @@ impl Store {
         let id = self.campaign_id(name).await?;
         let t: i64 = sqlx::query_scalar("SELECT threads_per_run FROM campaigns WHERE id = $1")
             .bind(id)
-            .fetch_one(&self.pool)
+            .fetch_one(&self.pool())
             .await
             .map_err(|e| self.sql(e))?;
         Ok(t.max(1) as usize)
@@ -769,7 +878,7 @@ impl Store {
                  WHERE c.name = $1 ORDER BY r.id",
             )
             .bind(&name)
-            .fetch_all(&self.pool)
+            .fetch_all(&self.pool())
             .await
             .map_err(|e| self.sql(e))?;
             let runs: Vec<RunStatus> = rows.iter().map(|r| run_status(r, now)).collect();
@@ -824,7 +933,7 @@ impl Store {
              FROM slurm_jobs j JOIN campaigns c ON c.id = j.campaign_id WHERE c.name = $1 ORDER BY j.id",
         )
         .bind(campaign)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.pool())
         .await
         .map_err(|e| self.sql(e))?;
         Ok(rows
@@ -861,16 +970,25 @@ impl Store {
 
     /// Queue failed runs again (and cancelled ones unless `failed_only`),
     /// with a fresh attempt budget. Returns how many.
-    pub async fn retry(&self, name: &str, failed_only: bool) -> Result<u64, StoreError> {
+    /// With `fresh`, their workers move the checkpoints aside and start
+    /// them over.
+    pub async fn retry(
+        &self,
+        name: &str,
+        failed_only: bool,
+        fresh: bool,
+    ) -> Result<u64, StoreError> {
         let id = self.campaign_id(name).await?;
         let mut tx = self.begin().await?;
         let done = sqlx::query(
-            "UPDATE runs SET state = 'queued', attempts = 0, next_attempt_at = 0, updated_at = $1
+            "UPDATE runs SET state = 'queued', attempts = 0, worker_deaths = 0, next_attempt_at = 0, updated_at = $1,
+                    fresh_start = $4
              WHERE campaign_id = $2 AND (state = 'failed' OR ($3 = 0 AND state = 'cancelled'))",
         )
         .bind(now_ms())
         .bind(id)
         .bind(failed_only as i64)
+        .bind(fresh as i64)
         .execute(&mut *tx)
         .await
         .map_err(|e| self.sql(e))?;
@@ -889,7 +1007,7 @@ impl Store {
              WHERE r.campaign_id = $1 ORDER BY r.id",
         )
         .bind(id)
-        .fetch_all(&self.pool)
+        .fetch_all(&self.pool())
         .await
         .map_err(|e| self.sql(e))?;
         Ok(rows
@@ -898,9 +1016,24 @@ impl Store {
             .collect())
     }
 
-    /// Close the pool (flushes SQLite's WAL on the last connection).
+    /// Close the pool. On SQLite the WAL is checkpointed into the main
+    /// file first, so the .db file alone is a complete copy of the queue
+    /// once a command has ended (best effort: another process may hold a
+    /// read lock, then its last connection checkpoints).
     pub async fn close(&self) {
-        self.pool.close().await;
+        if self.backend() == Backend::Sqlite
+            && let Ok(mut conn) = self.pool().acquire().await
+        {
+            // Waiting at most half a second for other processes' readers
+            // and writers: a status next to busy workers must not hang.
+            let _ = sqlx::query("PRAGMA busy_timeout = 500")
+                .execute(&mut *conn)
+                .await;
+            let _ = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+                .execute(&mut *conn)
+                .await;
+        }
+        self.pool().close().await;
     }
 }
 

@@ -272,10 +272,12 @@ fn slurm_script_never_carries_a_hostile_partition_or_account() {
             .arg(dir.join("ckpt"))
             .assert()
             .code(2);
+        // Refused by the flag's own check (which names the flag) or by the
+        // job script's (which says what is not allowed).
+        let err = stderr_of(&out);
         assert!(
-            stderr_of(&out).contains("not allowed"),
-            "{}",
-            stderr_of(&out)
+            err.contains("not allowed") || err.contains(&format!("{flag} ")),
+            "{err}"
         );
     }
     let newline_dir = dir.join("ck\ntouch INJECTED");

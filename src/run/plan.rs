@@ -28,8 +28,9 @@ pub fn rate_two_threads(shape: ShapeKind) -> f64 {
 /// (what the height rule and the pour's stop see), measured on pours
 /// (docs/performance.md, "Predicting a run"): 3D stars 0.169 at Ψ = 0.419
 /// (D = 10 L) and 0.266 at Ψ = 0.53 (D = 6 L), a power law `Ψ^1.93`
-/// through both, at most 0.6; pseudo-2D boxes ×0.9 (their walls); 2D
-/// crosses 0.349 at Ψ = 0.473 (W = 30 L), linear up to 0.80 for discs.
+/// through both, at most 0.6; pseudo-2D boxes ×0.78 (measured 0.132 at
+/// Ψ = 0.419, T = 2L, W = 30 L); 2D crosses 0.349 at Ψ = 0.473
+/// (W = 30 L), linear up to 0.80 for discs.
 /// Spheres: 0.60 (3D), 0.80 (2D), assumed.
 pub fn bed_packing_fraction(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
     match (domain, shape) {
@@ -37,20 +38,21 @@ pub fn bed_packing_fraction(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
         (Domain::TwoD, _) => (0.349 + 0.856 * (psi - 0.473)).clamp(0.2, 0.80),
         (_, ShapeKind::Sphere) => 0.60,
         (Domain::ThreeD, _) => (0.266 * (psi / 0.53).powf(1.93)).min(0.6),
-        (_, _) => 0.9 * (0.266 * (psi / 0.53).powf(1.93)).min(0.6),
+        (_, _) => 0.78 * (0.266 * (psi / 0.53).powf(1.93)).min(0.6),
     }
 }
 
 /// Solid fraction the placer reaches in a slab before a particle fails its
 /// tries (random sequential addition saturates), measured: 3D stars 0.042
 /// at Ψ = 0.419 and 0.077 at Ψ = 0.53, i.e. `0.38 Ψ^2.5` (0.38 the jamming
-/// limit of random sequential addition of spheres); 2D crosses 0.173 at
-/// Ψ = 0.473, `0.55 Ψ^1.55` (0.55 for discs).
+/// limit of random sequential addition of spheres), ×0.72 in the thin
+/// pseudo-2D boxes (measured 0.031 at Ψ = 0.419, T = 2L); 2D crosses 0.173
+/// at Ψ = 0.473, `0.55 Ψ^1.55` (0.55 for discs).
 fn slab_fill_reached(domain: Domain, psi: f64) -> f64 {
-    if domain.is_planar() {
-        0.55 * psi.powf(1.55)
-    } else {
-        0.38 * psi.powf(2.5)
+    match domain {
+        Domain::TwoD => 0.55 * psi.powf(1.55),
+        Domain::ThreeD => 0.38 * psi.powf(2.5),
+        Domain::Pseudo2dT1 | Domain::Pseudo2dT2 => 0.72 * 0.38 * psi.powf(2.5),
     }
 }
 

@@ -3,6 +3,7 @@
 
 pub mod domain;
 pub mod execute;
+mod fill;
 pub mod plan;
 pub mod pour;
 pub mod protocol;

@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::domain::{BOTTOM, DomainGeometry, InitialDraw, TOP, auto_particle_count, draw_particle};
-use super::pour::{Obstacle, PourState, Slab, pour_batch};
+use super::pour::{PourState, Slab, pour_batch};
 use super::spec::{
     Fill, GRAVITY, Measure, ParticleCount, REST_KINETIC_ENERGY, REST_UNBALANCED_FORCE, RunSpec,
     SettleRule,
@@ -23,16 +23,6 @@ use crate::dem::walls::Wall;
 
 /// Steps between two checks of the settling rules.
 const SETTLE_CHECK_INTERVAL: u64 = 1000;
-
-/// Steps between two looks at whether the latest poured batch has landed.
-const FILL_CHECK_INTERVAL: u64 = 50;
-
-/// A poured batch has landed when each of its particles has touched
-/// something and none moves faster than this [m/s].
-const LANDED_SPEED: f64 = 1.0;
-
-/// The next batch comes at the latest this long after the previous one [s].
-const BATCH_TIMEOUT: f64 = 1.0;
 
 /// `n = "auto"` with the pour fill: pour until the bed's highest point is
 /// this much above twice the width, relative to twice the width: the
@@ -170,8 +160,8 @@ pub struct PackingRun {
     pub dt: f64,
     /// The draws of docs/spec.md §5.1 (size, orientation, velocity), in particle
     /// order, and the pour's placements: two streams of the seed.
-    draws: ChaCha8Rng,
-    placement: ChaCha8Rng,
+    pub(super) draws: ChaCha8Rng,
+    pub(super) placement: ChaCha8Rng,
 }
 
 impl PackingRun {
@@ -438,11 +428,7 @@ impl PackingRun {
             self.track_impacts();
         }
         match self.state.phase {
-            Phase::Fill => {
-                if step % FILL_CHECK_INTERVAL == 0 && self.batch_landed(step) {
-                    self.next_batch_or_settle(step)?;
-                }
-            }
+            Phase::Fill => self.fill_step(step)?,
             Phase::Settle => {
                 if step >= self.state.settle_steps || self.settled_by_rule(step) {
                     self.start_compression();
@@ -486,144 +472,6 @@ impl PackingRun {
 
     fn hold_steps(&self) -> u64 {
         (self.spec.hold_time / self.dt).round() as u64
-    }
-
-    /// Record the speed of every particle at its first contact.
-    fn track_impacts(&mut self) {
-        let sim = &self.sim;
-        let impact = &mut self.state.impact;
-        impact.untouched.retain(|&p| {
-            let p = p as usize;
-            if sim.in_contact(p) {
-                impact.max_speed = impact.max_speed.max(sim.bodies[p].velocity.norm());
-                false
-            } else {
-                true
-            }
-        });
-    }
-
-    /// Whether the latest batch has landed (or waited long enough).
-    fn batch_landed(&self, step: u64) -> bool {
-        let Some(pour) = &self.state.pour else {
-            return false;
-        };
-        let timed_out = (step - pour.batch_step) as f64 * self.dt >= BATCH_TIMEOUT;
-        let start = pour.batch_start as u32;
-        let all_touched = self
-            .state
-            .impact
-            .untouched
-            .last()
-            .is_none_or(|&p| p < start);
-        let slow = self.sim.bodies[pour.batch_start..]
-            .iter()
-            .all(|b| b.velocity.norm() < LANDED_SPEED);
-        timed_out || (all_touched && slow)
-    }
-
-    /// Highest point of any particle [m].
-    fn bed_top(&self) -> f64 {
-        (0..self.sim.len())
-            .flat_map(|p| {
-                self.sim
-                    .particle_elements(p)
-                    .map(|([a, b], r)| a.y.max(b.y) + r)
-                    .collect::<Vec<_>>()
-            })
-            .fold(0.0, f64::max)
-    }
-
-    /// Pour the next batch, or end the fill and start settling.
-    fn next_batch_or_settle(&mut self, step: u64) -> Result<(), SimError> {
-        let bed_top = self.bed_top();
-        let Some(pour) = self.state.pour.as_mut() else {
-            return Ok(());
-        };
-        let done = match (self.spec.n, pour.height_target) {
-            (ParticleCount::Count(n), _) => pour.inserted as u64 >= n,
-            (ParticleCount::Auto, Some(target)) => bed_top >= target,
-            (ParticleCount::Auto, None) => true,
-        };
-        if done {
-            self.state.phase = Phase::Settle;
-            self.state.settle_start = step;
-            self.state.settle_steps = step + paper_settle_steps(pour.slab_top, self.dt);
-            self.state.last_check = None;
-            return Ok(());
-        }
-        let slab = Slab::above(
-            bed_top,
-            largest_length(&self.spec, &self.template),
-            self.template.diameter,
-            GRAVITY,
-        );
-        // The top wall moves above the slab, and the bounds with it.
-        if let Wall::Plane { point, .. } = &mut self.sim.settings.walls[TOP] {
-            point.y = point.y.max(slab.top);
-        }
-        pour.slab_top = pour.slab_top.max(slab.top);
-        self.state.fill_height = pour.slab_top;
-        self.sim.settings.bounds = Some(bounds(&self.geometry, pour.slab_top));
-        let obstacles: Vec<Obstacle> = (0..self.sim.len())
-            .map(|p| Obstacle {
-                centre: self.sim.bodies[p].position,
-                reach: self.sim.properties[p].bounding_radius,
-                segments: self.sim.particle_elements(p).collect(),
-            })
-            .collect();
-        let batch = pour_batch(
-            &self.spec,
-            &self.template,
-            &self.geometry,
-            &self.sim.settings.walls,
-            slab,
-            &obstacles,
-            pour,
-            &mut self.draws,
-            &mut self.placement,
-        );
-        let particles: Vec<ParticleInit> = batch
-            .into_iter()
-            .map(|(position, draw)| ParticleInit {
-                template: self.template.clone(),
-                scale: draw.scale,
-                position,
-                orientation: draw.orientation,
-                velocity: draw.velocity,
-                angular_velocity: Vector3::zeros(),
-                fixed: false,
-            })
-            .collect();
-        if particles.is_empty() {
-            return Err(SimError::Setup(format!(
-                "the pour cannot place particle {} anywhere in the slab {:.4}–{:.4} m (a domain too narrow for its largest particles?)",
-                self.sim.len(),
-                slab.bottom,
-                slab.top
-            )));
-        }
-        tracing::debug!(
-            "pour batch {}: {} particles at t = {:.4} s into {:.4}–{:.4} m (bed top {bed_top:.4} m)",
-            pour.batches + 1,
-            particles.len(),
-            self.sim.time,
-            slab.bottom,
-            slab.top
-        );
-        let first = self.sim.len();
-        self.sim
-            .add_particles(&particles)
-            .map_err(|e| SimError::Setup(e.to_string()))?;
-        pour.batch_start = first;
-        pour.batch_step = step;
-        pour.batches += 1;
-        pour.inserted = self.sim.len();
-        self.state
-            .impact
-            .untouched
-            .extend(first as u32..self.sim.len() as u32);
-        Ok(())
     }
 
     /// The settling rules besides the paper's time.
@@ -782,33 +630,21 @@ impl PackingRun {
         };
         fraction.clamp(0.0, 1.0)
     }
-
-    /// The bed top as the highest slab bottom so far (cheap, for progress).
-    fn bed_top_estimate(&self) -> f64 {
-        self.state.pour.as_ref().map_or(0.0, |p| {
-            p.slab_top
-                - super::pour::slab_height(
-                    largest_length(&self.spec, &self.template),
-                    self.template.diameter,
-                    GRAVITY,
-                )
-        })
-    }
 }
 
 /// `3 sqrt(2h/g)` in steps of `dt` (the paper's settling time, Sec. II B).
-fn paper_settle_steps(h: f64, dt: f64) -> u64 {
+pub(super) fn paper_settle_steps(h: f64, dt: f64) -> u64 {
     (3.0 * (2.0 * h / GRAVITY).sqrt() / dt).ceil() as u64
 }
 
 /// Tip-to-tip length of the largest particle, `(1 + p) L` [m].
-fn largest_length(spec: &RunSpec, t: &ShapeTemplate) -> f64 {
+pub(super) fn largest_length(spec: &RunSpec, t: &ShapeTemplate) -> f64 {
     (1.0 + spec.polydispersity()) * t.length()
 }
 
 /// Region particle centres must stay in: the domain, with a margin of one
 /// particle length above the initial lattice.
-fn bounds(g: &DomainGeometry, h: f64) -> Bounds {
+pub(super) fn bounds(g: &DomainGeometry, h: f64) -> Bounds {
     let top = h + g.length;
     if g.domain == super::spec::Domain::ThreeD {
         let half = 0.5 * g.width;

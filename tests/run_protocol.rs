@@ -113,18 +113,25 @@ fn resumed_runs_end_bit_identical() {
     reference.run_to_end().unwrap();
     let expected = final_state_hash(&reference);
     let compress_start = reference.state.compress_start.unwrap();
+    // Interrupt at the very start, mid-settle, right at and after the start
+    // of compression.
+    let stops = [1, compress_start / 2, compress_start, compress_start + 300];
+    assert_resumes_to(&spec, &stops, &expected);
+}
+
+/// Interrupted after each of `stops` steps on 2 threads, checkpointed and
+/// resumed on 1, the run ends with the final state hash `expected`.
+fn assert_resumes_to(spec: &RunSpec, stops: &[u64], expected: &str) {
     let dir = tempdir();
     let path = dir.join("ckpt.bin");
     let hash = spec_hash(&spec.canonical_json());
-    // Interrupt at the very start, mid-settle, right at and after the start
-    // of compression.
-    for stop in [1, compress_start / 2, compress_start, compress_start + 300] {
-        let mut run = PackingRun::new(&spec, 2).unwrap();
+    for &stop in stops {
+        let mut run = PackingRun::new(spec, 2).unwrap();
         run.advance(stop).unwrap();
         write_checkpoint(&path, &hash, &run.checkpoint(0.0)).unwrap();
         drop(run);
         let checkpoint: RunCheckpoint = read_checkpoint(&path, &hash).unwrap();
-        let mut resumed = PackingRun::resume(&spec, checkpoint, 1).unwrap();
+        let mut resumed = PackingRun::resume(spec, checkpoint, 1).unwrap();
         resumed.run_to_end().unwrap();
         assert_eq!(
             final_state_hash(&resumed),
@@ -349,23 +356,7 @@ fn poured_runs_resume_bit_identically_in_every_phase() {
     }
     let expected = final_state_hash(&reference);
     assert!(stops.len() >= 4, "phases and batches seen: {stops:?}");
-    let dir = tempdir();
-    let path = dir.join("ckpt.bin");
-    let hash = spec_hash(&spec.canonical_json());
-    for stop in stops {
-        let mut run = PackingRun::new(&spec, 2).unwrap();
-        run.advance(stop).unwrap();
-        write_checkpoint(&path, &hash, &run.checkpoint(0.0)).unwrap();
-        drop(run);
-        let checkpoint: RunCheckpoint = read_checkpoint(&path, &hash).unwrap();
-        let mut resumed = PackingRun::resume(&spec, checkpoint, 1).unwrap();
-        resumed.run_to_end().unwrap();
-        assert_eq!(
-            final_state_hash(&resumed),
-            expected,
-            "interrupted at step {stop}"
-        );
-    }
+    assert_resumes_to(&spec, &stops, &expected);
 }
 
 #[test]

@@ -10,6 +10,7 @@ use serde_json::json;
 
 use super::{quiet, usage};
 use crate::campaign::guard::{check_name, child_of, cut, quoted};
+use crate::campaign::queue::RunState;
 use crate::campaign::report::{Report, ReportError, report_campaign_with_runs, terminal_summary};
 use crate::campaign::spec::load_campaign;
 use crate::campaign::store::{CampaignStatus, DbLocation, Store, StoreError};
@@ -100,7 +101,7 @@ pub struct StatusArgs {
     pub psi: Option<f64>,
     /// Only runs in this state: queued, running, done, failed or cancelled
     /// (default: every state).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_state)]
     pub state: Option<RunState>,
     /// Where the run directories are, for each run's `dir` in --json
     /// (default: runs/ beside a SQLite database, ./runs for PostgreSQL).
@@ -108,26 +109,12 @@ pub struct StatusArgs {
     pub runs_dir: Option<PathBuf>,
 }
 
-/// A run's state in the queue.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum RunState {
-    Queued,
-    Running,
-    Done,
-    Failed,
-    Cancelled,
-}
-
-impl RunState {
-    fn name(self) -> &'static str {
-        match self {
-            RunState::Queued => "queued",
-            RunState::Running => "running",
-            RunState::Done => "done",
-            RunState::Failed => "failed",
-            RunState::Cancelled => "cancelled",
-        }
-    }
+/// `--state`: a run state by its name in the queue.
+fn parse_state(s: &str) -> Result<RunState, String> {
+    RunState::parse(s).ok_or_else(|| {
+        let names: Vec<_> = RunState::ALL.iter().map(|r| r.name()).collect();
+        format!("unknown state '{s}': choose one of {}", names.join(", "))
+    })
 }
 
 #[derive(Debug, Args)]

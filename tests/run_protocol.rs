@@ -8,7 +8,8 @@ use granular_campaign::dem::checkpoint::{read_checkpoint, spec_hash, write_check
 use granular_campaign::run::execute::{RunOptions, RunOutcome, execute, final_state_hash};
 use granular_campaign::run::protocol::{MeasureState, PackingRun, Phase, RunCheckpoint};
 use granular_campaign::run::spec::{
-    Domain, Fill, Measure, ParticleCount, RunSpec, SettleRule, TimeStep,
+    Compression, Domain, Fill, Measure, ParticleCount, RunSpec, SettleRule, TimeStep,
+    WALL_OVERLAP_SLOW, WALL_OVERLAP_STOP,
 };
 
 /// A tiny run of the paper's literal protocol (lattice, first reach): 16
@@ -359,6 +360,86 @@ fn poured_runs_resume_bit_identically_in_every_phase() {
     assert_resumes_to(&spec, &stops, &expected);
 }
 
+/// `compression = "limited"`: in the compression the top wall moves at the
+/// compression speed times `clamp((0.4 − δ)/(0.4 − 0.1), 0, 1)`, `δ` its
+/// largest contact overlap over d; a load of 150 N on 40 crosses makes it
+/// slow down. With `"constant"` (the literal protocol) it keeps the
+/// compression speed.
+#[test]
+fn the_top_wall_slows_while_one_of_its_contacts_overlaps_much() {
+    for compression in [Compression::Limited, Compression::Constant] {
+        let mut spec = tiny_poured(Domain::TwoD, 3);
+        spec.target_force = 150.0;
+        spec.compression = compression;
+        let mut run = PackingRun::new(&spec, 2).unwrap();
+        let mut slowed = 0;
+        while run.state.phase != Phase::Done {
+            run.advance(1).unwrap();
+            if run.state.phase != Phase::Compress || run.state.compress_start == Some(run.sim.step)
+            {
+                continue;
+            }
+            let overlap = run.sim.largest_wall_overlap(1);
+            let factor = match compression {
+                Compression::Limited => ((WALL_OVERLAP_STOP - overlap)
+                    / (WALL_OVERLAP_STOP - WALL_OVERLAP_SLOW))
+                    .clamp(0.0, 1.0),
+                Compression::Constant => 1.0,
+            };
+            assert_eq!(run.top_wall_speed(), 0.25 * factor, "overlap {overlap}");
+            slowed += usize::from(factor < 1.0);
+        }
+        match compression {
+            Compression::Limited => {
+                // The equilibrium servo is slowed too.
+                assert!(slowed > 0);
+                assert!(run.state.wall_slowed_steps as usize >= slowed);
+            }
+            Compression::Constant => assert_eq!(run.state.wall_slowed_steps, 0),
+        }
+    }
+}
+
+/// Freezing the deep bed during the pour: with a freeze depth of half a
+/// particle length, particles deep in the bed are held fixed (they keep
+/// their pose exactly) while later batches land, all are free again when
+/// settling starts, and checkpoints taken while some are held resume
+/// bit-identically on another thread count.
+#[test]
+fn the_deep_bed_is_held_during_the_pour_and_released_for_settling() {
+    let mut spec = tiny_poured(Domain::TwoD, 6);
+    spec.n = ParticleCount::Count(120);
+    spec.freeze_depth = 0.5;
+    let mut run = PackingRun::new(&spec, 2).unwrap();
+    let mut held_poses = std::collections::BTreeMap::new();
+    let mut stops = Vec::new();
+    while run.state.phase == Phase::Fill {
+        run.advance(1).unwrap();
+        let Some(pour) = &run.state.pour else { break };
+        for &p in &pour.frozen {
+            let b = &run.sim.bodies[p as usize];
+            let pose = (b.position, b.orientation);
+            let first = *held_poses.entry(p).or_insert(pose);
+            assert_eq!(first, pose, "held particle {p} moved");
+            assert!(run.sim.properties[p as usize].fixed);
+        }
+        if pour.frozen.len() > stops.len() * 10 && stops.len() < 3 {
+            stops.push(run.sim.step + 3);
+        }
+    }
+    assert!(
+        held_poses.len() >= 10,
+        "{} particles held",
+        held_poses.len()
+    );
+    assert!(run.state.pour.as_ref().unwrap().frozen.is_empty());
+    assert!(run.sim.properties.iter().all(|p| !p.fixed));
+    run.run_to_end().unwrap();
+    assert_eq!(run.state.measure_state, Some(MeasureState::Equilibrium));
+    assert!(stops.len() >= 2, "checkpoints while held: {stops:?}");
+    assert_resumes_to(&spec, &stops, &final_state_hash(&run));
+}
+
 #[test]
 fn spec_defaults_are_the_new_protocol_and_literal_is_the_papers() {
     let spec = RunSpec::paper(Domain::ThreeD, 0.53, 1);
@@ -371,6 +452,10 @@ fn spec_defaults_are_the_new_protocol_and_literal_is_the_papers() {
             SettleRule::Rest
         )
     );
+    assert_eq!(
+        (spec.compression, spec.freeze_depth),
+        (Compression::Limited, 3.0)
+    );
     let literal = RunSpec::paper_literal(Domain::ThreeD, 0.53, 1);
     assert_eq!(
         (literal.fill, literal.measure, literal.dt, literal.settle),
@@ -381,6 +466,7 @@ fn spec_defaults_are_the_new_protocol_and_literal_is_the_papers() {
             SettleRule::Paper
         )
     );
+    assert_eq!(literal.compression, Compression::Constant);
     let mut held = spec.clone();
     held.hold_time = 0.1;
     assert!(refusal(&held).contains("first-reach"), "{}", refusal(&held));

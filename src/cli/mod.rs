@@ -21,7 +21,9 @@ use crate::geometry::ShapeKind;
 use crate::run::execute::{
     ReanalysisError, RunError, RunOptions, RunOutcome, execute, interrupt_flag, reanalyze,
 };
-use crate::run::spec::{Domain, Fill, Measure, ParticleCount, RunSpec, SettleRule, TimeStep};
+use crate::run::spec::{
+    Compression, Domain, Fill, Measure, ParticleCount, RunSpec, SettleRule, TimeStep,
+};
 
 /// DEM packings of spherocylinder clusters and campaigns of them.
 #[derive(Debug, Parser)]
@@ -127,6 +129,17 @@ struct RunArgs {
     /// Top-wall speed [m/s] (default: 0.25).
     #[arg(long, allow_negative_numbers = true)]
     compression_speed: Option<f64>,
+    /// Pour fill: hold particles deeper than this many largest particle
+    /// lengths below the bed top fixed while later batches land (0: keep
+    /// every particle free) (default: 3).
+    #[arg(long, allow_negative_numbers = true)]
+    freeze_depth: Option<f64>,
+    /// How the top wall moves: limited (at the compression speed, slowed
+    /// while one of its contacts overlaps by more than 0.1 d and stopped at
+    /// 0.4 d until the packing rearranges) or constant (the paper's literal
+    /// constant speed) (default: limited).
+    #[arg(long)]
+    compression: Option<Compression>,
     /// Time to hold the wall after reaching the target [s], with --measure
     /// first-reach only (default: 0).
     #[arg(long, allow_negative_numbers = true)]
@@ -497,6 +510,7 @@ fn run_spec(args: &RunArgs) -> Result<RunSpec> {
     }
     set!(domain => spec.domain, psi => spec.psi, seed => spec.seed, n => spec.n,
          target_force => spec.target_force, compression_speed => spec.compression_speed,
+         compression => spec.compression, freeze_depth => spec.freeze_depth,
          hold_time => spec.hold_time, settle => spec.settle, dt => spec.dt, fill => spec.fill,
          measure => spec.measure, equilibrium_cap => spec.equilibrium_cap, density => spec.material.density, kn => spec.material.kn, kt => spec.material.kt,
          eta_n => spec.material.eta_n, eta_t => spec.material.eta_t, mu => spec.material.mu,

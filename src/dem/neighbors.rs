@@ -138,6 +138,12 @@ impl NeighborList {
         self.stale(moved, walls)
     }
 
+    /// Mark the list out of date: the next step rebuilds it (which
+    /// particles are fixed has changed).
+    pub fn invalidate(&mut self) {
+        self.reference_positions.clear();
+    }
+
     /// Whether the list was built for `n` particles.
     pub fn covers(&self, n: usize) -> bool {
         self.reference_positions.len() == n

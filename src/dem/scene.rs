@@ -71,9 +71,10 @@ pub enum SimError {
         step: u64,
         position: [f64; 3],
     },
-    /// The protocol could not add particles (the pour fill).
+    /// The protocol cannot go on (the pour cannot place a particle, the
+    /// top wall cannot advance).
     #[error("{0}")]
-    Setup(String),
+    Protocol(String),
 }
 
 /// Why a simulation cannot be set up.
@@ -421,6 +422,42 @@ impl Simulation {
             self.segments[e] = world_segment(&bodies[owner[e] as usize], &elements[e]);
         }
         Ok(())
+    }
+
+    /// Hold particles in place (`fixed = true`) or release them. A held
+    /// particle stops where it is; a released one starts at rest with its
+    /// weight as its force (its contact forces come at the next force
+    /// evaluation). Pairs of two held particles leave the neighbour list
+    /// (their tangential history is dropped), so the list is rebuilt at the
+    /// next step.
+    pub fn set_fixed(&mut self, particles: &[u32], fixed: bool) {
+        let gravity = self.settings.gravity;
+        let planar = self.settings.planar;
+        for &p in particles {
+            let (b, props) = (
+                &mut self.bodies[p as usize],
+                &mut self.properties[p as usize],
+            );
+            if props.fixed == fixed {
+                continue;
+            }
+            props.fixed = fixed;
+            props.inverse_mass = if fixed { 0.0 } else { 1.0 / props.mass };
+            b.velocity = Vector3::zeros();
+            b.angular_momentum = Vector3::zeros();
+            b.angular_velocity = Vector3::zeros();
+            b.torque = Vector3::zeros();
+            b.force = if fixed {
+                Vector3::zeros()
+            } else {
+                let mut weight = gravity * props.mass;
+                if planar {
+                    weight.z = 0.0;
+                }
+                weight
+            };
+        }
+        self.neighbors.invalidate();
     }
 }
 
@@ -1049,6 +1086,18 @@ impl Simulation {
     }
 
     /// Force the particles exert on each wall [N], in wall order.
+    /// Largest overlap of any element with wall `wall`, over that
+    /// element's diameter [-] (0 without contacts).
+    pub fn largest_wall_overlap(&self, wall: usize) -> f64 {
+        self.neighbors
+            .wall_candidates
+            .iter()
+            .zip(&self.wall_contacts)
+            .filter(|(cand, c)| c.active && cand.wall as usize == wall)
+            .map(|(cand, c)| c.overlap / (2.0 * self.element_radii[cand.element as usize]))
+            .fold(0.0, f64::max)
+    }
+
     pub fn wall_forces(&self) -> Vec<Vector3<f64>> {
         let mut out = vec![Vector3::zeros(); self.settings.walls.len()];
         for (cand, c) in self

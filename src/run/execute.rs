@@ -109,7 +109,7 @@ pub fn execute(
     let (mut run, mut previous_wall) = start_or_resume(spec, options, &checkpoint_path, &hash)?;
     tracing::info!("{}", run.describe());
     let started = Instant::now();
-    let start_step = run.sim.step;
+    let start_particle_steps = run.state.particle_steps;
     let mut last_checkpoint = Instant::now();
     let mut progress = Progress::new(options.progress_bar);
     loop {
@@ -140,8 +140,7 @@ pub fn execute(
     }
     let attempt_wall = started.elapsed().as_secs_f64();
     previous_wall += attempt_wall;
-    let steps_here = run.sim.step - start_step;
-    let rate = (run.sim.len() as f64 * steps_here as f64) / attempt_wall.max(1e-9);
+    let rate = (run.state.particle_steps - start_particle_steps) as f64 / attempt_wall.max(1e-9);
     let packing = Packing::of(&run.sim);
     let analysis = analyze(&packing, &analysis_input(&run.spec, run.template.length()));
     let result = run_result(&run, &packing, &hash, previous_wall, rate, analysis);
@@ -296,6 +295,7 @@ fn run_result(
         settle_time_s: (compress_start - state.settle_start) as f64 * dt,
         settled_early: state.settled_early,
         compress_time_s: (reached - compress_start) as f64 * dt,
+        wall_slowed_time_s: state.wall_slowed_steps as f64 * dt,
         hold_time_s: (run.sim.step - reached) as f64 * dt,
         measure_state: state.measure_state.unwrap_or(MeasureState::FirstReach),
         unbalanced_force_ratio: state.unbalanced_force_ratio,

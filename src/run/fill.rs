@@ -22,6 +22,11 @@ const LANDED_SPEED: f64 = 1.0;
 /// The next batch comes at the latest this long after the previous one [s].
 const BATCH_TIMEOUT: f64 = 1.0;
 
+/// A particle below the freeze depth is held fixed only if it moves slower
+/// than this [m/s] (a tenth of the landing speed: deep in a bed that new
+/// batches land on, particles creep at millimetres per second).
+const FREEZE_SPEED: f64 = 0.1;
+
 impl PackingRun {
     /// One step of the fill: every `FILL_CHECK_INTERVAL` steps, the next
     /// batch (or the end of the fill) once the latest batch has landed.
@@ -90,6 +95,8 @@ impl PackingRun {
             (ParticleCount::Auto, None) => true,
         };
         if done {
+            let frozen = std::mem::take(&mut pour.frozen);
+            self.sim.set_fixed(&frozen, false);
             self.state.phase = Phase::Settle;
             self.state.settle_start = step;
             self.state.settle_steps = step + paper_settle_steps(pour.slab_top, self.dt);
@@ -140,7 +147,7 @@ impl PackingRun {
             })
             .collect();
         if particles.is_empty() {
-            return Err(SimError::Setup(format!(
+            return Err(SimError::Protocol(format!(
                 "the pour cannot place particle {} anywhere in the slab {:.4}–{:.4} m (a domain too narrow for its largest particles?)",
                 self.sim.len(),
                 slab.bottom,
@@ -156,9 +163,15 @@ impl PackingRun {
             slab.top
         );
         let first = self.sim.len();
+        let freeze = self.deep_and_at_rest(bed_top);
+        self.sim.set_fixed(&freeze, true);
+        let Some(pour) = self.state.pour.as_mut() else {
+            return Ok(());
+        };
+        pour.frozen.extend(freeze);
         self.sim
             .add_particles(&particles)
-            .map_err(|e| SimError::Setup(e.to_string()))?;
+            .map_err(|e| SimError::Protocol(e.to_string()))?;
         pour.batch_start = first;
         pour.batch_step = step;
         pour.batches += 1;
@@ -168,6 +181,27 @@ impl PackingRun {
             .untouched
             .extend(first as u32..self.sim.len() as u32);
         Ok(())
+    }
+
+    /// Free particles whose highest point lies more than
+    /// `freeze_depth · (1 + p) L` below the bed top and that move slower
+    /// than `FREEZE_SPEED`, ascending: they are held fixed while the next
+    /// batch lands (docs/physics.md, "Freezing the deep bed").
+    fn deep_and_at_rest(&self, bed_top: f64) -> Vec<u32> {
+        let depth = self.spec.freeze_depth * largest_length(&self.spec, &self.template);
+        if depth <= 0.0 {
+            return Vec::new();
+        }
+        let line = bed_top - depth;
+        (0..self.sim.len())
+            .filter(|&p| {
+                let (b, props) = (&self.sim.bodies[p], &self.sim.properties[p]);
+                !props.fixed
+                    && b.position.y + props.bounding_radius < line
+                    && b.velocity.norm() < FREEZE_SPEED
+            })
+            .map(|p| p as u32)
+            .collect()
     }
 
     /// The bed top as the highest slab bottom so far (cheap, for progress).

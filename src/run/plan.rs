@@ -71,6 +71,27 @@ const REST_SETTLE_TIME: f64 = 0.3;
 /// measured as 3.6 % of the bed height (3D stars, Ψ = 0.53, 180 N).
 const COMPACTION: f64 = 0.036;
 
+/// Particles stepped during the fill over the mean of the free fraction's
+/// model: without freezing, `(B + 1)/(2B)` ≈ 0.5 of the final N against a
+/// measured 0.57 (a batch also waits on the bed's settling; 2D crosses,
+/// Ψ = 0.473, W = 30 L).
+const PRESENT_OVER_MEAN: f64 = 1.14;
+
+/// Mean over the `batches` of the fraction of the final N that moves while
+/// a batch lands: batch `k` lands on `k − 1` batches, of which those within
+/// `free_depth` [m] of the top of a bed `bed` [m] high (in the end) are
+/// free, as is the batch itself.
+fn free_fraction(batches: f64, bed: f64, free_depth: f64) -> f64 {
+    let b = batches.max(1.0) as u64;
+    let rise = bed / batches.max(1.0);
+    let free_batches = if free_depth > 0.0 {
+        1.0 + free_depth / rise
+    } else {
+        f64::INFINITY
+    };
+    (1..=b).map(|k| (k as f64).min(free_batches)).sum::<f64>() / (b * b) as f64
+}
+
 /// The equilibrium servo until the packing is static [s] (measured 0.36 s
 /// for 1,831 stars; the cap bounds it).
 const EQUILIBRIUM_TIME: f64 = 0.35;
@@ -142,9 +163,12 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
             let batches = (bed * phi / (slab * slab_phi)).ceil().max(1.0);
             let fall = largest_fall(largest, d, GRAVITY);
             let fill_steps = steps(batches * batch_period(slab));
-            // The bed grows batch by batch: on average a little over half
-            // the particles (measured 0.57).
-            let fill_ps = 0.57 * n as f64 * fill_steps as f64;
+            // The bed grows batch by batch; with the deep bed held fixed,
+            // only the batches within the freeze depth of the top move.
+            let fill_ps = PRESENT_OVER_MEAN
+                * free_fraction(batches, bed, spec.freeze_depth * largest)
+                * n as f64
+                * fill_steps as f64;
             let top = bed + slab;
             (
                 n,

@@ -343,6 +343,9 @@ pub struct PourState {
     pub slab_top: f64,
     /// Bed top at which an automatic N stops pouring [m].
     pub height_target: Option<f64>,
+    /// Particles held fixed deep in the bed (`RunSpec::freeze_depth`).
+    #[serde(default)]
+    pub frozen: Vec<u32>,
 }
 
 /// One batch of the pour: draws (the pending one first) placed in `slab`

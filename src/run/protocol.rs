@@ -14,8 +14,8 @@ use serde::{Deserialize, Serialize};
 use super::domain::{BOTTOM, DomainGeometry, InitialDraw, TOP, auto_particle_count, draw_particle};
 use super::pour::{PourState, Slab, pour_batch};
 use super::spec::{
-    Fill, GRAVITY, Measure, ParticleCount, REST_KINETIC_ENERGY, REST_UNBALANCED_FORCE, RunSpec,
-    SettleRule,
+    Compression, Fill, GRAVITY, Measure, ParticleCount, REST_KINETIC_ENERGY, REST_UNBALANCED_FORCE,
+    RunSpec, SettleRule, WALL_OVERLAP_SLOW, WALL_OVERLAP_STOP,
 };
 use crate::dem::scene::{Bounds, DynamicState, ParticleInit, Settings, SimError, Simulation};
 use crate::dem::shape::ShapeTemplate;
@@ -49,8 +49,20 @@ const SERVO_LIMIT: f64 = 0.1;
 /// Equilibrium: the unbalanced-force ratio must fall below this value
 /// (Yade's static criterion) …
 pub const EQUILIBRIUM_UNBALANCED_FORCE: f64 = 0.01;
-/// … and the top force lie within this fraction of the target.
+/// … the top force lie within this fraction of the target …
 pub const EQUILIBRIUM_FORCE_TOLERANCE: f64 = 0.01;
+/// … and the packing's vertical forces balance, `|F_bottom − F_top − Σ m g|`
+/// within this fraction of `F_bottom`: the unbalanced-force ratio bounds
+/// the mean net force per particle, not their sum, and a 40-cross packing
+/// passed it at 0.004 with its walls 2.5 % out of balance.
+pub const EQUILIBRIUM_BALANCE_TOLERANCE: f64 = 0.01;
+
+/// `compression = "limited"`: a top wall that has moved at less than
+/// `WALL_CREEP` times the compression speed for `WALL_STALL_TIME` [s] has
+/// stalled (its speed tends to 0 as the overlap tends to the stop), and the
+/// run ends with an error that says why.
+const WALL_CREEP: f64 = 0.01;
+const WALL_STALL_TIME: f64 = 0.5;
 
 /// Gap between the highest particle and the top wall when compression
 /// starts, in element diameters.
@@ -113,6 +125,14 @@ pub struct ProtocolState {
     pub settle_start: u64,
     /// Step at which settling ended (compression started).
     pub compress_start: Option<u64>,
+    /// `compression = "limited"`: steps at which the top wall went slower
+    /// than the compression speed (one of its contacts overlapping by more
+    /// than `WALL_OVERLAP_SLOW`) …
+    #[serde(default)]
+    pub wall_slowed_steps: u64,
+    /// … and the step since which it has crept (stalled), if it does.
+    #[serde(default)]
+    pub wall_stopped_since: Option<u64>,
     /// Step at which the top wall reached the target force.
     pub target_reached: Option<u64>,
     /// Early stop: positions at the last check, and that check's step.
@@ -129,7 +149,8 @@ pub struct ProtocolState {
     pub measure_state: Option<MeasureState>,
     /// Unbalanced-force ratio at the last check (and at the measurement).
     pub unbalanced_force_ratio: Option<f64>,
-    /// Sum over the steps taken of the particles present.
+    /// Sum over the steps taken of the free particles present (the pour
+    /// adds particles and may hold the deep bed fixed): the work done.
     pub particle_steps: u64,
 }
 
@@ -230,6 +251,7 @@ impl PackingRun {
                         }
                         ParticleCount::Count(_) => None,
                     },
+                    frozen: Vec::new(),
                 };
                 let batch = pour_batch(
                     spec,
@@ -274,6 +296,8 @@ impl PackingRun {
             settle_steps,
             settle_start: 0,
             compress_start: None,
+            wall_slowed_steps: 0,
+            wall_stopped_since: None,
             target_reached: None,
             last_check: None,
             settled_early: false,
@@ -333,8 +357,15 @@ impl PackingRun {
                 )
             }
         };
+        let approach = match self.spec.compression {
+            Compression::Limited => format!(
+                "top wall at {} m/s (slower while a contact overlaps more than {WALL_OVERLAP_SLOW} d)",
+                self.spec.compression_speed
+            ),
+            Compression::Constant => format!("top wall at {} m/s", self.spec.compression_speed),
+        };
         format!(
-            "{} Ψ = {} seed {}: {n}, dt = {:.3e} s, {fill}, width {width:.3} m",
+            "{} Ψ = {} seed {}: {n}, dt = {:.3e} s, {fill}, {approach}, width {width:.3} m",
             self.spec.domain, self.spec.psi, self.spec.seed, self.dt
         )
     }
@@ -375,6 +406,7 @@ impl PackingRun {
                 })
                 .collect();
             run.sim.add_particles(&rest).map_err(|e| SpecRefused(e.0))?;
+            run.sim.set_fixed(&pour.frozen, true);
             run.draws.set_word_pos(pour.draws_word_pos);
             run.placement.set_word_pos(pour.placement_word_pos);
             run.sim.settings.bounds = Some(bounds(&run.geometry, pour.slab_top));
@@ -409,7 +441,7 @@ impl PackingRun {
                     break;
                 }
                 self.sim.step()?;
-                self.state.particle_steps += self.sim.len() as u64;
+                self.state.particle_steps += self.free_particles() as u64;
                 self.after_step()?;
             }
             Ok(self.state.phase)
@@ -435,6 +467,8 @@ impl PackingRun {
                 }
             }
             Phase::Compress => {
+                let speed = self.compression_wall_speed(step)?;
+                self.set_top_wall_velocity(-speed);
                 if self.top_wall_force() >= self.spec.target_force {
                     self.state.target_reached = Some(step);
                     self.set_top_wall_velocity(0.0);
@@ -449,7 +483,7 @@ impl PackingRun {
                     };
                 }
             }
-            Phase::Equilibrate => self.servo(step),
+            Phase::Equilibrate => self.servo(step)?,
             Phase::Hold => {
                 if let Some(reached) = self.state.target_reached
                     && step >= reached + self.hold_steps()
@@ -530,6 +564,45 @@ impl PackingRun {
         settled
     }
 
+    /// `compression = "limited"`: the factor on the wall's downward speed,
+    /// `(STOP − δ)/(STOP − SLOW)` clamped to [0, 1], where `δ` is the top
+    /// wall's largest contact overlap over the element diameter (1 with
+    /// `compression = "constant"`).
+    fn overlap_factor(&mut self) -> f64 {
+        if self.spec.compression == Compression::Constant {
+            return 1.0;
+        }
+        let overlap = self.sim.largest_wall_overlap(TOP);
+        let factor = ((WALL_OVERLAP_STOP - overlap) / (WALL_OVERLAP_STOP - WALL_OVERLAP_SLOW))
+            .clamp(0.0, 1.0);
+        if factor < 1.0 {
+            self.state.wall_slowed_steps += 1;
+        }
+        factor
+    }
+
+    /// The compression's wall speed [m/s]: the compression speed times the
+    /// overlap factor. A wall that has crept for `WALL_STALL_TIME` ends the
+    /// run: the packing carries it on a contact that does not give way.
+    fn compression_wall_speed(&mut self, step: u64) -> Result<f64, SimError> {
+        let factor = self.overlap_factor();
+        if factor >= WALL_CREEP {
+            self.state.wall_stopped_since = None;
+            return Ok(factor * self.spec.compression_speed);
+        }
+        let since = *self.state.wall_stopped_since.get_or_insert(step);
+        if (step - since) as f64 * self.dt >= WALL_STALL_TIME {
+            return Err(SimError::Protocol(format!(
+                "the top wall has stalled for {WALL_STALL_TIME} s at t = {:.4} s: one of its contacts overlaps by {:.2} d (it stops at {WALL_OVERLAP_STOP} d) and the packing under it does not give way, with {:.1} N of the {} N target; raise kn or lower target_force",
+                self.sim.time,
+                self.sim.largest_wall_overlap(TOP),
+                self.top_wall_force(),
+                self.spec.target_force
+            )));
+        }
+        Ok(factor * self.spec.compression_speed)
+    }
+
     /// Put the top wall just above the highest particle and start it moving.
     fn start_compression(&mut self) {
         let y = self.bed_top() + TOP_WALL_GAP * self.spec.material.diameter;
@@ -545,19 +618,26 @@ impl PackingRun {
     /// The equilibrium measurement: the top wall follows the force error;
     /// the run ends when the packing is static under the target load, or at
     /// the cap.
-    fn servo(&mut self, step: u64) {
+    fn servo(&mut self, step: u64) -> Result<(), SimError> {
         let target = self.spec.target_force;
         let error = (target - self.top_wall_force()) / target;
         let speed = (SERVO_GAIN * error).clamp(-SERVO_LIMIT, SERVO_LIMIT);
-        self.set_top_wall_velocity(-speed * self.spec.compression_speed);
+        let mut speed = speed * self.spec.compression_speed;
+        if speed > 0.0 {
+            speed *= self.overlap_factor();
+        }
+        self.set_top_wall_velocity(-speed);
         let reached = self.state.target_reached.unwrap_or(step);
         if (step - reached) % EQUILIBRIUM_CHECK_INTERVAL != 0 {
-            return;
+            return Ok(());
         }
         let ratio = self.sim.unbalanced_force_ratio();
         self.state.unbalanced_force_ratio = ratio;
+        let bottom = self.bottom_wall_force();
+        let balance = (bottom - self.top_wall_force() - self.weight()).abs() / bottom;
         if error.abs() <= EQUILIBRIUM_FORCE_TOLERANCE
             && ratio.is_some_and(|r| r < EQUILIBRIUM_UNBALANCED_FORCE)
+            && balance <= EQUILIBRIUM_BALANCE_TOLERANCE
         {
             self.state.phase = self.finish(MeasureState::Equilibrium);
         } else if self
@@ -567,6 +647,7 @@ impl PackingRun {
         {
             self.state.phase = self.finish(MeasureState::CapReached);
         }
+        Ok(())
     }
 
     fn set_top_wall_velocity(&mut self, vy: f64) {
@@ -589,6 +670,19 @@ impl PackingRun {
     pub fn top_wall_height(&self) -> f64 {
         match &self.sim.settings.walls[TOP] {
             Wall::Plane { point, .. } => point.y,
+            Wall::Cylinder { .. } => f64::NAN,
+        }
+    }
+
+    /// Particles not held fixed.
+    pub fn free_particles(&self) -> usize {
+        self.sim.len() - self.state.pour.as_ref().map_or(0, |p| p.frozen.len())
+    }
+
+    /// Downward speed of the top wall [m/s].
+    pub fn top_wall_speed(&self) -> f64 {
+        match &self.sim.settings.walls[TOP] {
+            Wall::Plane { velocity, .. } => -velocity.y,
             Wall::Cylinder { .. } => f64::NAN,
         }
     }

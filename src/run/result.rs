@@ -39,7 +39,8 @@ pub struct RunResult {
     pub seed: u64,
     pub n_particles: usize,
     pub steps: u64,
-    /// Sum over steps of the particles present (the pour adds them) [-].
+    /// Sum over steps of the free particles present (the pour adds them
+    /// and may hold the deep bed fixed) [-].
     #[serde(default)]
     pub particle_steps: u64,
     #[serde(default)]
@@ -74,6 +75,11 @@ pub struct RunResult {
     /// Whether settling ended by a rest rule before the paper's time.
     pub settled_early: bool,
     pub compress_time_s: f64,
+    /// `compression = "limited"`: time during which the top wall went
+    /// slower than the compression speed because one of its contacts
+    /// overlapped by more than 0.1 d (earlier runs: 0) [s].
+    #[serde(default)]
+    pub wall_slowed_time_s: f64,
     /// From the first step with the target force to the measurement [s].
     pub hold_time_s: f64,
     /// How the measured state was reached (earlier runs: first reach).

@@ -209,6 +209,40 @@ impl std::str::FromStr for Measure {
     }
 }
 
+/// How the top wall moves while it compresses the packing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Compression {
+    /// At the compression speed while every contact of the top wall stays
+    /// below [`WALL_OVERLAP_SLOW`] element diameters; slower above, in
+    /// proportion, and stopped at [`WALL_OVERLAP_STOP`] (short of the
+    /// simulator's guard of 0.5 d) until the packing under it rearranges.
+    Limited,
+    /// At the compression speed throughout (the paper's literal recipe).
+    Constant,
+}
+
+impl std::str::FromStr for Compression {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "limited" => Ok(Compression::Limited),
+            "constant" => Ok(Compression::Constant),
+            _ => Err(format!(
+                "unknown compression '{s}': choose limited or constant"
+            )),
+        }
+    }
+}
+
+/// `compression = "limited"`: the top wall slows down once one of its
+/// contacts overlaps by more than this many element diameters (twice the
+/// paper's bound of 0.05 d under the load, Sec. II A) …
+pub const WALL_OVERLAP_SLOW: f64 = 0.1;
+
+/// … and stops at this overlap, a fifth short of the simulator's guard.
+pub const WALL_OVERLAP_STOP: f64 = 0.4;
+
 /// The time step: a number of seconds, or `auto` (the paper's rule
 /// `dt ≤ t_col/20` for the lightest possible pair, times [`DT_SAFETY`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -305,6 +339,12 @@ pub struct RunSpec {
     /// How the domain is filled.
     #[serde(default = "pour")]
     pub fill: Fill,
+    /// Pour fill: particles deeper than this many largest particle lengths
+    /// `(1 + p) L` below the bed top, and nearly at rest, are held fixed
+    /// while the next batches land, and all are released when the fill
+    /// ends; 0 keeps every particle free (`run::fill`).
+    #[serde(default = "freeze_depth")]
+    pub freeze_depth: f64,
     /// Time step [s], or `auto`.
     #[serde(default = "auto_dt")]
     pub dt: TimeStep,
@@ -321,6 +361,9 @@ pub struct RunSpec {
     /// Speed of the top wall [m/s].
     #[serde(default = "compression_speed")]
     pub compression_speed: f64,
+    /// How the top wall's speed is set while it compresses.
+    #[serde(default = "limited")]
+    pub compression: Compression,
     /// Force on the top wall that ends the compression [N].
     #[serde(default = "target_force")]
     pub target_force: f64,
@@ -347,8 +390,16 @@ fn auto() -> ParticleCount {
 fn pour() -> Fill {
     Fill::Pour
 }
+/// The default freeze depth [largest particle lengths] (docs/physics.md,
+/// "Freezing the deep bed").
+fn freeze_depth() -> f64 {
+    3.0
+}
 fn auto_dt() -> TimeStep {
     TimeStep::Auto
+}
+fn limited() -> Compression {
+    Compression::Limited
 }
 fn rest_settle() -> SettleRule {
     SettleRule::Rest
@@ -381,11 +432,13 @@ impl RunSpec {
             n: ParticleCount::Auto,
             material: Material::paper(),
             fill: Fill::Pour,
+            freeze_depth: freeze_depth(),
             dt: TimeStep::Auto,
             polydispersity: None,
             settle: SettleRule::Rest,
             settle_tolerance: None,
             compression_speed: compression_speed(),
+            compression: Compression::Limited,
             target_force: target_force(),
             hold_time: 0.0,
             measure: Measure::Equilibrium,
@@ -395,10 +448,12 @@ impl RunSpec {
     }
 
     /// The paper's literal protocol: one lattice, dt = 2e-6 s, settling for
-    /// `3 sqrt(2h/g)`, measured at the first step with the target force.
+    /// `3 sqrt(2h/g)`, compressed at a constant speed, measured at the first
+    /// step with the target force.
     pub fn paper_literal(domain: Domain, psi: f64, seed: u64) -> Self {
         RunSpec {
             fill: Fill::Lattice,
+            compression: Compression::Constant,
             dt: TimeStep::Seconds(PAPER_DT),
             settle: SettleRule::Paper,
             measure: Measure::FirstReach,
@@ -527,6 +582,12 @@ impl RunSpec {
             ));
         }
         positive(&mut out, "equilibrium_cap", self.equilibrium_cap, "s");
+        if !(self.freeze_depth.is_finite() && self.freeze_depth >= 0.0) {
+            out.push(format!(
+                "freeze_depth = {} must be ≥ 0 (largest particle lengths below the bed top; 0 keeps every particle free)",
+                self.freeze_depth
+            ));
+        }
         let w = self.width_over_length();
         positive(&mut out, "width_over_length", w, "");
         if let (Some(t), true) = (template, out.is_empty()) {

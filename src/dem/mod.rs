@@ -1,6 +1,7 @@
 //! The simulator: spherocylinder-cluster particles, their contacts with each
 //! other and with walls, and rigid-body dynamics (docs/spec.md §3).
 
+pub mod body;
 pub mod checkpoint;
 pub mod contact;
 pub mod integrate;

@@ -5,7 +5,7 @@
 //! Cost is O(N): particles are counting-sorted into cubic cells of edge
 //! `2 R_max + skin` and only the 27 (9 in a flat packing) surrounding cells
 //! are searched. The list is valid while no material point has moved more
-//! than `skin/2` since the build ([`NeighborList::needs_rebuild`]).
+//! than `skin/2` since the build ([`NeighborList::stale`]).
 //!
 //! Every list is in a canonical order (pairs sorted by `(i, a, j, b)`), so
 //! the simulation's results never depend on the thread count.
@@ -13,7 +13,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
-use super::scene::BodyState;
+use super::body::BodyState;
 use super::walls::Wall;
 
 /// Smallest share of particles one rayon task takes: below it the cost of
@@ -110,34 +110,6 @@ impl NeighborList {
         }
     }
 
-    /// Whether some segment point may have moved far enough to make a pair
-    /// missing from the list: a particle's segment points move at most
-    /// `|Δx| + 2 ρ sin(θ/2)` (θ its rotation angle since the build, ρ the
-    /// largest distance of a segment point from the centre, `segment_reach`),
-    /// which is at most `|Δx| + 2 ρ |q − q₀|` for the unit quaternions `q`,
-    /// `q₀` taken in the same hemisphere (`|q − q₀|² = 2 − 2 cos(θ/2)` and
-    /// `sin(θ/2) ≤ sqrt(2 − 2 cos(θ/2))`). Two particles must together stay
-    /// below the skin, and so must a particle and a wall: the segment
-    /// distances tested at the build then cannot have shrunk by the skin.
-    pub fn needs_rebuild(
-        &self,
-        bodies: &[BodyState],
-        segment_reach: &[f64],
-        walls: &[Wall],
-    ) -> bool {
-        if !self.covers(bodies.len()) {
-            return true;
-        }
-        let moved = bodies
-            .par_iter()
-            .with_min_len(MIN_PARTICLES_PER_TASK)
-            .zip(segment_reach.par_iter())
-            .enumerate()
-            .map(|(p, (b, &reach))| self.displacement_bound(p, b, reach))
-            .reduce(|| 0.0, f64::max);
-        self.stale(moved, walls)
-    }
-
     /// Mark the list out of date: the next step rebuilds it (which
     /// particles are fixed has changed).
     pub fn invalidate(&mut self) {
@@ -150,8 +122,13 @@ impl NeighborList {
     }
 
     /// Bound on how far any segment point of particle `p` (now in state `b`,
-    /// segment reach `reach`) has moved since the build [m]; see
-    /// [`NeighborList::needs_rebuild`].
+    /// segment reach `reach`) has moved since the build [m]: a particle's
+    /// segment points move at most `|Δx| + 2 ρ sin(θ/2)` (θ its rotation
+    /// angle since the build, ρ = `reach`, the largest distance of a segment
+    /// point from the centre), which is at most `|Δx| + 2 ρ |q − q₀|` for the
+    /// unit quaternions `q`, `q₀` taken in the same hemisphere
+    /// (`|q − q₀|² = 2 − 2 cos(θ/2)` and `sin(θ/2) ≤ sqrt(2 − 2 cos(θ/2))`).
+    /// [`NeighborList::stale`] compares the largest bound with the skin.
     #[inline]
     pub fn displacement_bound(&self, p: usize, b: &BodyState, reach: f64) -> f64 {
         let shift = (b.position - self.reference_positions[p]).norm();
@@ -167,7 +144,9 @@ impl NeighborList {
     }
 
     /// Whether particles whose segment points moved at most `moved` [m], and
-    /// the walls as they stand, need a new list.
+    /// the walls as they stand, need a new list: two particles must together
+    /// stay below the skin, and so must a particle and a wall, so that the
+    /// segment distances tested at the build cannot have shrunk by the skin.
     pub fn stale(&self, moved: f64, walls: &[Wall]) -> bool {
         let wall_moved = walls
             .iter()

@@ -1,0 +1,81 @@
+//! Saving and restoring a simulation's dynamic state (the checkpoint's
+//! content): bodies, walls and the open contacts with their history.
+
+use super::*;
+
+impl Simulation {
+    /// The state to save in a checkpoint.
+    pub fn dynamic_state(&self) -> DynamicState {
+        DynamicState {
+            step: self.step,
+            time: self.time,
+            bodies: self.bodies.clone(),
+            walls: self.settings.walls.iter().map(WallRecord::from).collect(),
+            open_pairs: self
+                .neighbors
+                .pairs
+                .iter()
+                .zip(&self.contacts)
+                .filter(|(_, c)| c.active)
+                .map(|(p, c)| (*p, *c))
+                .collect(),
+            open_wall_contacts: self
+                .neighbors
+                .wall_candidates
+                .iter()
+                .zip(&self.wall_contacts)
+                .filter(|(_, c)| c.active)
+                .map(|(w, c)| (*w, *c))
+                .collect(),
+        }
+    }
+
+    /// Continue from a saved state of a simulation built from the same
+    /// settings and particles. Refuses a state of another particle count.
+    pub fn restore(&mut self, state: DynamicState) -> Result<(), ConfigError> {
+        if state.bodies.len() != self.bodies.len() || state.walls.len() != self.settings.walls.len()
+        {
+            return Err(ConfigError(vec![format!(
+                "saved state has {} particles and {} walls, the simulation {} and {}",
+                state.bodies.len(),
+                state.walls.len(),
+                self.bodies.len(),
+                self.settings.walls.len()
+            )]));
+        }
+        self.step = state.step;
+        self.time = state.time;
+        self.bodies = state.bodies;
+        self.settings.walls = state.walls.iter().map(Wall::from).collect();
+        let pool = self.pool.clone();
+        pool.install(|| {
+            self.refresh_segments();
+            self.neighbors = NeighborList::default();
+            self.contacts.clear();
+            self.rebuild_neighbors();
+        });
+        fill_by_key(&self.neighbors.pairs, &mut self.contacts, &state.open_pairs);
+        self.sync_pair_active();
+        fill_by_key(
+            &self.neighbors.wall_candidates,
+            &mut self.wall_contacts,
+            &state.open_wall_contacts,
+        );
+        Ok(())
+    }
+}
+
+/// Copy saved slots into the slots of the same keys (both lists sorted).
+pub(super) fn fill_by_key<K: Ord + Copy, V: Copy>(keys: &[K], slots: &mut [V], saved: &[(K, V)]) {
+    let mut saved = saved.iter().peekable();
+    for (key, slot) in keys.iter().zip(slots.iter_mut()) {
+        while saved.peek().is_some_and(|(k, _)| k < key) {
+            saved.next();
+        }
+        if let Some((k, v)) = saved.peek()
+            && k == key
+        {
+            *slot = *v;
+        }
+    }
+}

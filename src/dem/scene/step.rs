@@ -1,0 +1,367 @@
+//! One time step and its stages, in order: kick and drift, walls, world
+//! segments, the neighbour list when stale, the contact forces (pairs, then
+//! walls), the gather with the second kick, and the guards when something
+//! looks wrong.
+
+use super::*;
+
+impl Simulation {
+    /// Advance one time step `dt` (kick–drift–kick, see [`super::integrate`]).
+    pub fn step(&mut self) -> Result<(), SimError> {
+        let pool = self.pool.clone();
+        pool.install(|| {
+            let moved = self.kick_and_drift();
+            let dt = self.settings.dt;
+            self.settings.walls.iter_mut().for_each(|w| w.advance(dt));
+            self.refresh_segments();
+            if self.neighbors.stale(moved, &self.settings.walls) {
+                self.rebuild_neighbors();
+            }
+            let suspect = self.evaluate_forces(dt);
+            self.step += 1;
+            self.time = self.step as f64 * dt;
+            if suspect { self.check_guards() } else { Ok(()) }
+        })
+    }
+
+    /// Advance `n` steps, stopping at the first error.
+    pub fn run(&mut self, n: u64) -> Result<(), SimError> {
+        self.pool().install(|| (0..n).try_for_each(|_| self.step()))
+    }
+
+    /// The simulation's thread pool. Running a loop of [`Simulation::step`]
+    /// inside `pool().install(..)` saves a hand-over to the pool per step.
+    pub fn pool(&self) -> Arc<rayon::ThreadPool> {
+        self.pool.clone()
+    }
+
+    /// First half kick and drift of every free particle. Returns the bound
+    /// of [`NeighborList::displacement_bound`] over all particles (infinite
+    /// when the list is not built for them), for the rebuild test.
+    fn kick_and_drift(&mut self) -> f64 {
+        let (dt, planar) = (self.settings.dt, self.settings.planar);
+        let nl = &self.neighbors;
+        let covered = nl.covers(self.bodies.len());
+        let moved = self
+            .bodies
+            .par_iter_mut()
+            .with_min_len(MIN_PARTICLES_PER_TASK)
+            .zip(self.properties.par_iter())
+            .zip(self.segment_reach.par_iter())
+            .enumerate()
+            .map(|(k, ((b, p), &reach))| {
+                if p.fixed {
+                    return 0.0;
+                }
+                kick_drift_body(b, p, dt, planar);
+                if covered {
+                    nl.displacement_bound(k, b, reach)
+                } else {
+                    0.0
+                }
+            })
+            .reduce(|| 0.0, f64::max);
+        if covered { moved } else { f64::INFINITY }
+    }
+
+    /// World-frame segments of all elements from the particles' poses.
+    pub(super) fn refresh_segments(&mut self) {
+        let (bodies, owner, elements) = (&self.bodies, &self.element_owner, &self.elements_body);
+        self.segments
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(e, seg)| {
+                *seg = world_segment(&bodies[owner[e] as usize], &elements[e]);
+            });
+    }
+
+    /// Rebuild the neighbour list, carrying each surviving pair's tangential
+    /// history over by key.
+    pub(super) fn rebuild_neighbors(&mut self) {
+        let positions: Vec<_> = self.bodies.iter().map(|b| b.position).collect();
+        let orientations: Vec<_> = self.bodies.iter().map(|b| b.orientation).collect();
+        let radii = &self.bounding_radii;
+        let fixed: Vec<_> = self.properties.iter().map(|p| p.fixed).collect();
+        let input = SearchInput {
+            positions: &positions,
+            bounding_radii: radii,
+            element_offsets: &self.element_offsets,
+            segments: &self.segments,
+            radii: &self.element_radii,
+            fixed: &fixed,
+            walls: &self.settings.walls,
+        };
+        let skin = self.skin();
+        let fresh = NeighborList::build(&input, &orientations, skin, self.neighbors.builds);
+        // Closed slots hold the default, so carrying the open ones is enough.
+        let carried: Vec<(ElementPair, PairContact)> = self
+            .neighbors
+            .pairs
+            .iter()
+            .zip(&self.contacts)
+            .filter(|(_, c)| c.active)
+            .map(|(p, c)| (*p, *c))
+            .collect();
+        self.contacts.clear();
+        self.contacts
+            .resize(fresh.pairs.len(), PairContact::default());
+        fill_by_key(&fresh.pairs, &mut self.contacts, &carried);
+        self.sync_pair_active();
+        let (material, props, owner) = (
+            &self.settings.material,
+            &self.properties,
+            &self.element_owner,
+        );
+        self.pair_damping.clear();
+        self.pair_damping.extend(fresh.pairs.iter().map(|pair| {
+            let i = owner[pair.element_a as usize] as usize;
+            let j = owner[pair.element_b as usize] as usize;
+            let m_ij = 1.0 / (props[i].inverse_mass + props[j].inverse_mass);
+            [
+                normal_damping(material, m_ij),
+                tangential_damping(material, m_ij),
+            ]
+        }));
+        self.pair_force.clear();
+        self.pair_force
+            .resize(fresh.pairs.len(), [Vector3::zeros(); 2]);
+        self.wall_contacts = vec![WallContact::default(); fresh.wall_candidates.len()];
+        self.neighbors = fresh;
+    }
+
+    /// `pair_active` from the slots.
+    pub(super) fn sync_pair_active(&mut self) {
+        self.pair_active.clear();
+        self.pair_active
+            .extend(self.contacts.iter().map(|c| c.active));
+    }
+
+    /// Re-evaluate all contact forces at the current state without advancing
+    /// time or the tangential springs (the contact pass alone, for
+    /// diagnostics and benchmarks).
+    pub fn recompute_contacts(&mut self) {
+        let pool = self.pool.clone();
+        pool.install(|| {
+            self.pair_contacts(0.0);
+            self.element_wall_contacts();
+        });
+    }
+
+    /// Verlet skin [m].
+    pub fn skin(&self) -> f64 {
+        self.settings
+            .skin
+            .unwrap_or(0.1 * self.settings.material.diameter)
+    }
+
+    /// Number of neighbour-list builds so far.
+    pub fn neighbor_builds(&self) -> u64 {
+        self.neighbors.builds
+    }
+
+    /// Contact forces at the current positions (velocities as they stand:
+    /// the half-step ones inside a step), gathered per particle, then the
+    /// second half kick. `history_dt` advances the tangential springs (0 for
+    /// the initial evaluation, where contacts have no history yet).
+    ///
+    /// Returns whether some guard of [`Simulation::check_guards`] may fire:
+    /// the passes flag every state the guards refuse (non-finite, excessive
+    /// overlap, out of bounds), so the full, ordered check runs only then.
+    pub(super) fn evaluate_forces(&mut self, history_dt: f64) -> bool {
+        let pairs = self.pair_contacts(history_dt);
+        let walls = self.element_wall_contacts();
+        let bodies = self.gather_and_kick(history_dt);
+        pairs || walls || bodies
+    }
+
+    /// Contact of every candidate pair into its slot; returns whether some
+    /// overlap exceeds the smaller element radius.
+    fn pair_contacts(&mut self, dt: f64) -> bool {
+        let deep = AtomicBool::new(false);
+        let material = self.settings.material;
+        let planar = self.settings.planar;
+        let (bodies, owner, segs, radii, points) = (
+            &self.bodies,
+            &self.element_owner,
+            &self.segments,
+            &self.element_radii,
+            &self.point_elements,
+        );
+        self.contacts
+            .par_iter_mut()
+            .with_min_len(MIN_PARTICLES_PER_TASK)
+            .zip(self.pair_active.par_iter_mut())
+            .zip(self.pair_force.par_iter_mut())
+            .zip(
+                self.neighbors
+                    .pairs
+                    .par_iter()
+                    .zip(self.pair_damping.par_iter()),
+            )
+            .for_each(|(((slot, active), force), (pair, &[gamma_n, gamma_t]))| {
+                let (ea, eb) = (pair.element_a as usize, pair.element_b as usize);
+                let [a0, a1] = &segs[ea];
+                let [b0, b1] = &segs[eb];
+                let geometry = if points[ea] && points[eb] {
+                    contact_point_point(a0, radii[ea], b0, radii[eb])
+                } else if !planar && !lines_may_touch(a0, a1, b0, b1, radii[ea] + radii[eb]) {
+                    None
+                } else {
+                    contact_element_element(a0, a1, radii[ea], b0, b1, radii[eb])
+                };
+                let Some(g) = geometry else {
+                    // Closed slots are always the default: most candidates
+                    // stay closed, so skip rewriting them.
+                    if *active {
+                        *slot = PairContact::default();
+                        *active = false;
+                    }
+                    return;
+                };
+                *active = true;
+                if g.overlap > radii[ea].min(radii[eb]) {
+                    deep.store(true, Ordering::Relaxed);
+                }
+                let (i, j) = (owner[ea] as usize, owner[eb] as usize);
+                let (bi, bj) = (&bodies[i], &bodies[j]);
+                let velocity = surface_velocity(bj, &g.point) - surface_velocity(bi, &g.point);
+                let vn = velocity.dot(&g.normal);
+                let vt = velocity - g.normal * vn;
+                let fn_ = normal_force_damped(&material, g.overlap, vn, gamma_n);
+                let t = tangential_force_damped(
+                    &material,
+                    &slot.history,
+                    &g.normal,
+                    &vt,
+                    g.overlap,
+                    gamma_t,
+                    dt,
+                );
+                *force = [g.normal * fn_ + t.force, g.point];
+                *slot = PairContact {
+                    active: true,
+                    point: g.point,
+                    normal: g.normal,
+                    overlap: g.overlap,
+                    normal_force: fn_,
+                    tangential_force: t.force,
+                    history: t.displacement,
+                };
+            });
+        deep.into_inner()
+    }
+
+    /// Element–wall contacts into their slots; returns whether some overlap
+    /// exceeds the element radius.
+    fn element_wall_contacts(&mut self) -> bool {
+        let deep = AtomicBool::new(false);
+        let material = self.settings.material;
+        let (bodies, props, owner, segs, radii, walls) = (
+            &self.bodies,
+            &self.properties,
+            &self.element_owner,
+            &self.segments,
+            &self.element_radii,
+            &self.settings.walls,
+        );
+        // Wall candidates are few (the particles along the walls): split
+        // them only when there are thousands, fork-joins cost more.
+        self.wall_contacts
+            .par_iter_mut()
+            .with_min_len(MIN_WALL_CANDIDATES_PER_TASK)
+            .zip(self.neighbors.wall_candidates.par_iter())
+            .for_each(|(slot, cand)| {
+                let e = cand.element as usize;
+                let wall = &walls[cand.wall as usize];
+                let [s0, s1] = &segs[e];
+                let Some(g) = wall.contact(s0, s1, radii[e]) else {
+                    if slot.active {
+                        *slot = WallContact::default();
+                    }
+                    return;
+                };
+                if g.overlap > radii[e] {
+                    deep.store(true, Ordering::Relaxed);
+                }
+                let p = owner[e] as usize;
+                let velocity = surface_velocity(&bodies[p], &g.point) - wall.velocity();
+                let vn = velocity.dot(&g.normal);
+                *slot = WallContact {
+                    active: true,
+                    point: g.point,
+                    normal: g.normal,
+                    overlap: g.overlap,
+                    normal_force: normal_force(&material, g.overlap, vn, props[p].mass),
+                };
+            });
+        deep.into_inner()
+    }
+
+    /// Each particle sums its own contacts in neighbour-list order, adds
+    /// gravity, and takes the second half kick. Returns whether some
+    /// particle became non-finite or left the bounds.
+    fn gather_and_kick(&mut self, dt: f64) -> bool {
+        let (gravity, planar) = (self.settings.gravity, self.settings.planar);
+        let bounds = self.settings.bounds;
+        let (nl, forces, active, walls) = (
+            &self.neighbors,
+            &self.pair_force,
+            &self.pair_active,
+            &self.wall_contacts,
+        );
+        let bad = AtomicBool::new(false);
+        self.bodies
+            .par_iter_mut()
+            .with_min_len(MIN_PARTICLES_PER_TASK)
+            .zip(self.properties.par_iter())
+            .enumerate()
+            .for_each(|(p, (b, props))| {
+                if props.fixed {
+                    if non_finite(b).is_some() || out_of_bounds(&bounds, b) {
+                        bad.store(true, Ordering::Relaxed);
+                    }
+                    return;
+                }
+                let mut force = gravity * props.mass;
+                let mut torque = Vector3::zeros();
+                let pairs =
+                    &nl.pair_index[nl.pair_offsets[p] as usize..nl.pair_offsets[p + 1] as usize];
+                for &entry in pairs {
+                    let k = (entry & !PARTICLE_I) as usize;
+                    if !active[k] {
+                        continue;
+                    }
+                    let [on_j, point] = &forces[k];
+                    let f = if entry & PARTICLE_I != 0 {
+                        -on_j
+                    } else {
+                        *on_j
+                    };
+                    force += f;
+                    torque += (point - b.position).cross(&f);
+                }
+                for c in &walls[nl.wall_offsets[p] as usize..nl.wall_offsets[p + 1] as usize] {
+                    if c.active {
+                        let f = c.normal * c.normal_force;
+                        force += f;
+                        torque += (c.point - b.position).cross(&f);
+                    }
+                }
+                if planar {
+                    force.z = 0.0;
+                    torque.x = 0.0;
+                    torque.y = 0.0;
+                }
+                b.force = force;
+                b.torque = torque;
+                b.velocity += force * (0.5 * dt * props.inverse_mass);
+                b.angular_momentum += torque * (0.5 * dt);
+                b.angular_velocity =
+                    angular_velocity(&b.orientation, &b.angular_momentum, &props.moments);
+                if maybe_non_finite(b) || out_of_bounds(&bounds, b) {
+                    bad.store(true, Ordering::Relaxed);
+                }
+            });
+        bad.into_inner()
+    }
+}

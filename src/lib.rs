@@ -8,6 +8,7 @@
 //! - [`cli`]: the `campaign` command line.
 
 pub mod analysis;
+pub mod atomic_file;
 pub mod campaign;
 pub mod cli;
 pub mod dem;

@@ -17,7 +17,7 @@ pub fn packing(particles: Vec<PackedParticle>) -> Packing {
         particles,
         contacts: Vec::new(),
         wall_forces: Vec::new(),
-        gravity: [0.0, -9.81, 0.0],
+        gravity: [0.0, -crate::dem::material::GRAVITY, 0.0],
     }
 }
 

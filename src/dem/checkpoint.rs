@@ -26,15 +26,15 @@
 //! [`write_checkpoint`] is atomic: the file at `path` is either the old
 //! checkpoint or the new one, never a partial write.
 
-use std::ffi::OsString;
-use std::fs::{self, File};
-use std::io::Write;
+use std::fs;
 use std::path::{Path, PathBuf};
 
 use bincode::Options;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use sha2::{Digest, Sha256};
+
+use crate::atomic_file::write_bytes_atomically;
 
 /// Format version written into every checkpoint; bump when the layout of any checkpointed state changes.
 pub const CHECKPOINT_VERSION: u32 = 1;
@@ -129,13 +129,6 @@ fn codec() -> impl Options {
         .reject_trailing_bytes()
 }
 
-/// `<path>.tmp`, in the same directory as `path`.
-fn tmp_path(path: &Path) -> PathBuf {
-    let mut os: OsString = path.as_os_str().to_owned();
-    os.push(".tmp");
-    PathBuf::from(os)
-}
-
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> CheckpointError + '_ {
     move |source| CheckpointError::Io {
         path: path.to_path_buf(),
@@ -166,30 +159,7 @@ pub fn write_checkpoint<T: Serialize>(
     let checksum: [u8; CHECKSUM_LEN] = Sha256::digest(&bytes).into();
     bytes.extend_from_slice(&checksum);
 
-    let tmp = tmp_path(path);
-    let written = (|| {
-        let mut file = File::create(&tmp).map_err(io_err(&tmp))?;
-        file.write_all(&bytes).map_err(io_err(&tmp))?;
-        file.sync_all().map_err(io_err(&tmp))?;
-        drop(file);
-        fs::rename(&tmp, path).map_err(io_err(path))
-    })();
-    if written.is_err() {
-        // Best effort: do not leave a partial temporary file behind.
-        let _ = fs::remove_file(&tmp);
-        return written;
-    }
-
-    // Make the rename itself durable (best effort: not every platform or
-    // file system lets a directory be opened and synced).
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    if let Ok(d) = File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
+    write_bytes_atomically(path, &bytes).map_err(io_err(path))
 }
 
 /// Read and verify magic, version, checksum, spec hash, then decode.
@@ -293,8 +263,10 @@ pub fn read_checkpoint<T: DeserializeOwned>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::atomic_file::temp_path;
     use nalgebra::Vector3;
     use serde::Deserialize;
+    use std::ffi::OsString;
     use std::sync::atomic::{AtomicUsize, Ordering};
 
     #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -421,7 +393,7 @@ mod tests {
     fn no_tmp_file_left_behind() {
         let dir = TempDir::new();
         let (path, _) = written(&dir);
-        assert!(!tmp_path(&path).exists());
+        assert!(!temp_path(&path).unwrap().exists());
         let names: Vec<_> = fs::read_dir(&dir.0)
             .unwrap()
             .map(|e| e.unwrap().file_name())
@@ -434,7 +406,7 @@ mod tests {
         let dir = TempDir::new();
         let (path, _) = written(&dir);
         // A stale temporary from an interrupted write is overwritten, too.
-        fs::write(tmp_path(&path), b"stale partial write").unwrap();
+        fs::write(temp_path(&path).unwrap(), b"stale partial write").unwrap();
         let mut next = sample();
         next.step += 1;
         next.positions.push(Vector3::new(4.0, 5.0, 6.0));
@@ -442,7 +414,7 @@ mod tests {
         let back: State = read_checkpoint(&path, &spec()).unwrap();
         assert_eq!(back.step, next.step);
         assert_eq!(bits(&back), bits(&next));
-        assert!(!tmp_path(&path).exists());
+        assert!(!temp_path(&path).unwrap().exists());
     }
 
     #[test]
@@ -450,7 +422,7 @@ mod tests {
         let dir = TempDir::new();
         let (path, bytes) = written(&dir);
         // A directory where the temporary file should go makes the write fail.
-        fs::create_dir(tmp_path(&path)).unwrap();
+        fs::create_dir(temp_path(&path).unwrap()).unwrap();
         let err = write_checkpoint(&path, &spec(), &sample()).unwrap_err();
         assert!(matches!(err, CheckpointError::Io { .. }), "{err:?}");
         assert_names_path(&err, &path);

@@ -2,6 +2,10 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Gravitational acceleration [m/s²] (the paper's `g`; the study's runs
+/// pull along `−y`).
+pub const GRAVITY: f64 = 9.81;
+
 /// Contact-law and particle parameters, SI units. Defaults are the paper's
 /// Table I ([`Material::paper`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -12,11 +12,11 @@
 //! and `-inf`, which Rust re-parses but VTK's ASCII reader may not.
 
 use std::fmt::Display;
-use std::fs::{self, File};
 use std::io::{self, BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use super::packing::Packing;
+use crate::atomic_file::write_atomically;
 
 /// VTK cell type of a two-point line.
 const VTK_LINE: u8 = 3;
@@ -384,40 +384,6 @@ pub fn save_contacts_csv(packing: &Packing, path: &Path) -> io::Result<()> {
     write_atomically(path, |w| write_contacts_csv(packing, w))
 }
 
-/// The temporary file next to `path` that [`write_atomically`] writes
-/// first: `<name>.<pid>.tmp` in the same directory (so the rename stays on
-/// one file system, and concurrent processes do not share it).
-fn temp_path(path: &Path) -> io::Result<PathBuf> {
-    let name = path
-        .file_name()
-        .ok_or_else(|| invalid_input(format!("{} does not name a file", path.display())))?;
-    let mut tmp = name.to_os_string();
-    tmp.push(format!(".{}.tmp", std::process::id()));
-    Ok(path.with_file_name(tmp))
-}
-
-/// Runs `write` on a buffered temporary file next to `path`, flushes and
-/// syncs it, then renames it to `path`. On any error the temporary file is
-/// removed and `path` is left as it was.
-fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>,
-) -> io::Result<()> {
-    let tmp = temp_path(path)?;
-    let result = (|| {
-        let mut w = BufWriter::new(File::create(&tmp)?);
-        write(&mut w)?;
-        w.flush()?;
-        w.get_ref().sync_all()?;
-        drop(w);
-        fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -426,6 +392,7 @@ mod tests {
     use crate::dem::walls::Wall;
     use crate::geometry::ShapeKind;
     use nalgebra::Vector3;
+    use std::fs;
 
     /// Awkward floats: each must survive the text round trip bit for bit.
     const AWKWARD: [f64; 8] = [
@@ -540,7 +507,7 @@ mod tests {
                 },
             ],
             wall_forces: vec![[0.0, 0.0, -3.0]],
-            gravity: [0.0, 0.0, -9.81],
+            gravity: [0.0, 0.0, -crate::dem::material::GRAVITY],
         }
     }
 

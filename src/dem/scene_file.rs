@@ -71,7 +71,7 @@ pub struct ParticleSpec {
 }
 
 fn default_gravity() -> Vector3<f64> {
-    Vector3::new(0.0, -9.81, 0.0)
+    Vector3::new(0.0, -super::material::GRAVITY, 0.0)
 }
 fn default_dt() -> f64 {
     2e-6

@@ -2,6 +2,7 @@
 //! display, and the files of a finished run (`result.json`, `packing.json`,
 //! `packing.vtu`, `contacts.vtp`, `contacts.csv`).
 
+use crate::atomic_file::write_bytes_atomically;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -375,14 +376,10 @@ fn write_progress(dir: &Path, run: &PackingRun) {
     let _ = write_json(&dir.join("progress.json"), &progress);
 }
 
-/// Write JSON to a temporary file and rename it into place.
+/// Write JSON atomically (`atomic_file`): readers never see half a file.
 pub fn write_json(path: &Path, value: &Value) -> std::io::Result<()> {
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(
-        &tmp,
-        serde_json::to_vec_pretty(value).map_err(std::io::Error::other)?,
-    )?;
-    std::fs::rename(&tmp, path)
+    let bytes = serde_json::to_vec_pretty(value).map_err(std::io::Error::other)?;
+    write_bytes_atomically(path, &bytes)
 }
 
 /// Progress: a bar with phase, simulated time and ETA on a terminal, a log

@@ -315,8 +315,7 @@ pub const REST_KINETIC_ENERGY: f64 = 1e-3;
 /// still move, measured 0.009 at 1e-3 m̄gd, 0.001 a few ms later).
 pub const REST_UNBALANCED_FORCE: f64 = 0.005;
 
-/// Gravitational acceleration [m/s²] (the paper's `g`, along `−y`).
-pub const GRAVITY: f64 = 9.81;
+pub use crate::dem::material::GRAVITY;
 
 /// One run of the study. Every field has the paper's default except the
 /// domain, Ψ and seed.

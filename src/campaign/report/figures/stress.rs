@@ -147,7 +147,7 @@ mod tests {
             particles: vec![cross(0.01, 0.01), cross(0.03, 0.01)],
             contacts: vec![],
             wall_forces: vec![],
-            gravity: [0.0, -9.81, 0.0],
+            gravity: [0.0, -crate::dem::material::GRAVITY, 0.0],
         };
         let snapshot = StressSnapshot {
             packing,

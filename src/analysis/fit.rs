@@ -81,16 +81,16 @@ pub enum ShapeType {
     B,
 }
 
-/// Two-sided 95 % Student-t quantile `t_{0.975, dof}`.
-fn student_t_975(dof: usize) -> Result<f64, String> {
-    let t = StudentsT::new(0.0, 1.0, dof as f64)
-        .map_err(|e| format!("Student-t distribution with {dof} dof: {e}"))?;
-    let q = t.inverse_cdf(0.975);
-    if q.is_finite() && q > 0.0 {
-        Ok(q)
-    } else {
-        Err(format!("Student-t quantile with {dof} dof is not finite"))
+/// Two-sided 95 % Student-t quantile `t_{0.975, dof}` (`None` for no
+/// degree of freedom). The one used by the analysis and the report.
+pub fn t_975(dof: usize) -> Option<f64> {
+    if dof == 0 {
+        return None;
     }
+    let q = StudentsT::new(0.0, 1.0, dof as f64)
+        .ok()?
+        .inverse_cdf(0.975);
+    (q.is_finite() && q > 0.0).then_some(q)
 }
 
 /// Tail exponent k of paper Eq. 2 by weighted least squares on `ln P`.
@@ -172,7 +172,8 @@ fn tail_exponent_opts(hist: &Histogram, min_count: u64, reweight: bool) -> Resul
     }
     let dof = n - 2;
     let stderr = (chi2 / dof as f64 / sxx).sqrt();
-    let t = student_t_975(dof)?;
+    let t =
+        t_975(dof).ok_or_else(|| format!("no Student-t quantile for {dof} degrees of freedom"))?;
     let k = -slope;
     // The bins hold averages of A e^{−k f}: A e^{−k f_b} sinh(k Δ/2)/(k Δ/2).
     let half = 0.5 * k * hist.bin_width;

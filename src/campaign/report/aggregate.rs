@@ -22,9 +22,10 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use super::fits::{PSI_TOLERANCE, t_975};
+use super::fits::PSI_TOLERANCE;
 use super::paper::{Interlock, aspect_ratio, interlocking_distances};
 use super::records::{RunRecord, StoredHistogram, domain_rank, shape_rank};
+use crate::analysis::fit::t_975;
 
 /// A histogram pooled over seeds.
 #[derive(Debug, Clone, PartialEq)]

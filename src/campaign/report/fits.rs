@@ -27,7 +27,8 @@ use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use statrs::distribution::{ContinuousCDF, StudentsT};
+
+use crate::analysis::fit::t_975;
 
 /// Fewest distinct Ψ values a fit across Ψ accepts.
 pub const MIN_DISTINCT_PSI: usize = 3;
@@ -143,17 +144,6 @@ impl BreakpointFit {
 /// The hinge model at Ψ.
 pub fn hinge(psi: f64, psi_crit: f64, plateau: f64, slope: f64) -> f64 {
     plateau - slope * (psi_crit - psi).max(0.0)
-}
-
-/// Two-sided 95 % Student-t quantile.
-pub fn t_975(dof: usize) -> Option<f64> {
-    if dof == 0 {
-        return None;
-    }
-    let q = StudentsT::new(0.0, 1.0, dof as f64)
-        .ok()?
-        .inverse_cdf(0.975);
-    (q.is_finite() && q > 0.0).then_some(q)
 }
 
 /// Number of distinct Ψ values (within [`PSI_TOLERANCE`]).

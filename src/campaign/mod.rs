@@ -1,6 +1,8 @@
 //! The campaign layer: campaign files, the job queue and its store, workers,
 //! Slurm job arrays of workers.
 
+pub mod display;
+pub mod eta;
 pub mod guard;
 pub mod plan;
 pub mod queue;

@@ -91,6 +91,8 @@ struct Active {
     lease_lost: bool,
     /// When the child was started.
     started: std::time::SystemTime,
+    /// The progress last written to the store.
+    reported: RunProgress,
 }
 
 /// The run directory of a claimed run. A campaign name or run key that
@@ -137,6 +139,7 @@ pub async fn run_worker(store: &Store, config: &WorkerConfig) -> Result<WorkerSu
         out_of_time: false,
         registered: false,
         last_heartbeat: Instant::now(),
+        last_progress: Instant::now(),
     };
     let mut outage = Outage::new(config.db_outage);
     loop {
@@ -187,6 +190,7 @@ struct Loop {
     out_of_time: bool,
     registered: bool,
     last_heartbeat: Instant,
+    last_progress: Instant,
 }
 
 impl Loop {
@@ -238,6 +242,10 @@ impl Loop {
         if self.last_heartbeat.elapsed() >= heartbeat_every {
             heartbeat(store, config, identity, &mut self.active).await?;
             self.last_heartbeat = Instant::now();
+            self.last_progress = Instant::now();
+        } else if self.last_progress.elapsed() >= PROGRESS_EVERY {
+            report_progress(store, config, &mut self.active).await?;
+            self.last_progress = Instant::now();
         }
         Ok(false)
     }
@@ -507,6 +515,7 @@ async fn fill(
                     dir,
                     lease_lost: false,
                     started,
+                    reported: RunProgress::default(),
                 });
                 if fresh {
                     store.fresh_started(id, &token).await?;
@@ -594,11 +603,32 @@ fn spawn_run(config: &WorkerConfig, claim: &ClaimedRun, dir: &Path) -> std::io::
     std::fs::create_dir_all(dir)?;
     let spec = toml::to_string(&claim.spec.resolved()).map_err(std::io::Error::other)?;
     std::fs::write(dir.join("spec.toml"), spec)?;
-    let log = std::fs::OpenOptions::new()
+    // An earlier attempt's progress is not this one's.
+    let _ = std::fs::remove_file(dir.join("progress.json"));
+    let mut log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(dir.join("run.log"))?;
     let threads = config.threads_per_run.unwrap_or(claim.threads_per_run);
+    // Where each attempt begins in the log. Best effort: a log that cannot
+    // be written (full disk) must not keep the run from starting.
+    {
+        use std::io::Write;
+        let _ = writeln!(
+            log,
+            "{ATTEMPT_LINE}{}/{} of {} {} Ψ={} seed {} started {} on {} ({} thread{})",
+            claim.attempt,
+            claim.max_attempts,
+            claim.campaign,
+            claim.spec.domain,
+            claim.spec.psi,
+            claim.spec.seed,
+            super::display::utc(super::store::now_ms()),
+            hostname(),
+            threads,
+            if threads == 1 { "" } else { "s" }
+        );
+    }
     Command::new(&config.binary)
         .arg("run")
         .arg("--spec")
@@ -610,7 +640,9 @@ fn spawn_run(config: &WorkerConfig, claim: &ClaimedRun, dir: &Path) -> std::io::
         .arg("--checkpoint-every")
         .arg(config.checkpoint_every_s.to_string())
         .arg("--exit-with-parent")
-        .env("RUST_LOG", "warn")
+        // Info: the run's progress lines (phase, %, simulated time, top
+        // force, every 10 s and at each phase) go into run.log.
+        .env("RUST_LOG", "info")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::from(log))
@@ -694,17 +726,69 @@ async fn reap(
             (Outcome::Failed(_), true) => summary.failed += 1,
         }
         if config.verbose {
+            let wall_s = a.started.elapsed().map(|d| d.as_secs_f64()).unwrap_or(0.0);
             eprintln!(
-                "{} {} {} Ψ={} seed {}",
-                if kept { outcome.name() } else { "lease lost:" },
-                a.claim.campaign,
-                a.claim.spec.domain,
-                a.claim.spec.psi,
-                a.claim.spec.seed
+                "{}",
+                finished_line(&a.claim, &outcome, result.as_ref(), kept, wall_s)
             );
         }
     }
     Ok(())
+}
+
+/// The worker's line for an ended attempt: `done demo 3d Ψ=0.419 seed 1:
+/// 4 min 38 s, k = 0.90 [0.85, 0.94]`, `failed … (attempt 1/2, queued
+/// again): ERROR`, `interrupted …: checkpointed after 2 min 01 s, queued
+/// again`, `lease lost: …`. `attempt_wall_s` is this attempt's wall time
+/// [s]; a done run reports its result's (over all attempts).
+fn finished_line(
+    claim: &ClaimedRun,
+    outcome: &Outcome,
+    result: Option<&serde_json::Value>,
+    kept: bool,
+    attempt_wall_s: f64,
+) -> String {
+    use super::display::duration;
+    let run = format!(
+        "{} {} Ψ={} seed {}",
+        claim.campaign, claim.spec.domain, claim.spec.psi, claim.spec.seed
+    );
+    if !kept {
+        return format!(
+            "lease lost: {run} after {} (cancelled, or another worker has it now)",
+            duration(attempt_wall_s)
+        );
+    }
+    match outcome {
+        Outcome::Done => {
+            let typed = result.and_then(|v| {
+                serde_json::from_value::<crate::run::result::RunResult>(v.clone()).ok()
+            });
+            match typed {
+                Some(r) => format!("done {run}: {}, {}", duration(r.wall_time_s), r.k_summary()),
+                None => format!(
+                    "done {run}: {} (this attempt; result.json has no readable k)",
+                    duration(attempt_wall_s)
+                ),
+            }
+        }
+        Outcome::Interrupted => format!(
+            "interrupted {run}: checkpointed after {}, queued again",
+            duration(attempt_wall_s)
+        ),
+        Outcome::Failed(error) => format!(
+            "failed {run} (attempt {}/{}, {}) after {}: {}",
+            claim.attempt,
+            claim.max_attempts,
+            if claim.attempt < claim.max_attempts {
+                "queued again"
+            } else {
+                "no attempt left"
+            },
+            duration(attempt_wall_s),
+            guard::cut(error, 300)
+        ),
+    }
 }
 
 fn outcome_of(status: std::process::ExitStatus, dir: &Path) -> Outcome {
@@ -727,8 +811,12 @@ fn outcome_of(status: std::process::ExitStatus, dir: &Path) -> Outcome {
     }
 }
 
-/// Why a run's log says it failed: the message of a panic, else the last
-/// line that is not Rust's backtrace hint, cut to 500 characters.
+/// The worker's line that opens each attempt in run.log.
+const ATTEMPT_LINE: &str = "worker: attempt ";
+
+/// Why a run's log says its latest attempt failed: the message of a panic,
+/// else the last line that is neither Rust's backtrace hint nor a progress
+/// (info) line, cut to 500 characters.
 fn log_tail(path: &Path) -> String {
     let Ok(text) = std::fs::read_to_string(path) else {
         return String::new();
@@ -739,10 +827,15 @@ fn log_tail(path: &Path) -> String {
         start += 1;
     }
     let tail = &text[start..];
+    // The latest attempt's lines only.
+    let tail = match tail.rfind(&format!("\n{ATTEMPT_LINE}")) {
+        Some(i) => &tail[i + 1..],
+        None => tail,
+    };
     let lines: Vec<&str> = tail
         .lines()
         .map(str::trim_end)
-        .filter(|l| !l.trim().is_empty())
+        .filter(|l| !l.trim().is_empty() && !l.starts_with(ATTEMPT_LINE) && !is_info_line(l))
         .collect();
     let panic = lines.iter().rposition(|l| l.contains("panicked at"));
     let line = match panic {
@@ -760,6 +853,14 @@ fn log_tail(path: &Path) -> String {
     guard::cut(&line, 500)
 }
 
+/// A tracing line of level INFO (`2025-03-01T14:05:09.123456Z  INFO …`):
+/// progress, not a reason for a failure.
+fn is_info_line(line: &str) -> bool {
+    let mut words = line.split_whitespace();
+    words.next().is_some_and(|t| t.ends_with('Z') && t.contains('T'))
+        && words.next() == Some("INFO")
+}
+
 /// Whether result.json was written since `since` (by this attempt).
 fn wrote_result_since(dir: &Path, since: std::time::SystemTime) -> bool {
     std::fs::metadata(dir.join("result.json"))
@@ -772,6 +873,11 @@ fn read_result(dir: &Path) -> Option<serde_json::Value> {
     serde_json::from_str(&text).ok()
 }
 
+/// How often the runs' progress.json (written by the runs at most every
+/// 2 s) is looked at between heartbeats, and passed on to the store when
+/// it changed.
+const PROGRESS_EVERY: Duration = Duration::from_secs(2);
+
 /// Renew every lease and record progress; a lost lease stops its child.
 async fn heartbeat(
     store: &Store,
@@ -782,13 +888,43 @@ async fn heartbeat(
     store.worker_heartbeat(identity, config.jobs).await?;
     for a in active.iter_mut().filter(|a| !a.lease_lost) {
         let progress = read_progress(&a.dir);
-        if !store
-            .heartbeat(a.claim.id, &a.claim.lease_token, config.lease_ms, &progress)
-            .await?
-        {
-            a.lease_lost = true;
-            terminate(&a.child);
+        renew(store, config, a, progress).await?;
+    }
+    Ok(())
+}
+
+/// Between heartbeats: the progress of each run whose progress.json has
+/// changed since it was last stored (renewing its lease with it), so that
+/// `status` is a few seconds behind the run, not a quarter lease.
+async fn report_progress(
+    store: &Store,
+    config: &WorkerConfig,
+    active: &mut [Active],
+) -> Result<(), StoreError> {
+    for a in active.iter_mut().filter(|a| !a.lease_lost) {
+        let progress = read_progress(&a.dir);
+        if progress != RunProgress::default() && progress != a.reported {
+            renew(store, config, a, progress).await?;
         }
+    }
+    Ok(())
+}
+
+/// Renew one run's lease with its progress; a lost lease stops its child.
+async fn renew(
+    store: &Store,
+    config: &WorkerConfig,
+    a: &mut Active,
+    progress: RunProgress,
+) -> Result<(), StoreError> {
+    if store
+        .heartbeat(a.claim.id, &a.claim.lease_token, config.lease_ms, &progress)
+        .await?
+    {
+        a.reported = progress;
+    } else {
+        a.lease_lost = true;
+        terminate(&a.child);
     }
     Ok(())
 }
@@ -809,7 +945,34 @@ fn read_progress(dir: &Path) -> RunProgress {
 
 #[cfg(test)]
 mod tests {
-    use super::transient_code;
+    use super::{log_tail, transient_code};
+
+    #[test]
+    fn a_failure_is_told_by_the_latest_attempt_not_its_progress() {
+        let dir = std::env::temp_dir().join(format!("gc-log-tail-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let log = dir.join("run.log");
+        std::fs::write(
+            &log,
+            "worker: attempt 1/2 of c 2d Ψ=0.9 seed 1 started …\n\
+             error: simulation failed: overlap\n\
+             worker: attempt 2/2 of c 2d Ψ=0.9 seed 1 started …\n\
+             2025-03-01T14:05:09.123456Z  INFO fill 0% t = 0.0000 s, top force 0.0 N, wall 0 s\n",
+        )
+        .unwrap();
+        // Killed without a word: nothing of the first attempt, no progress.
+        assert_eq!(log_tail(&log), "");
+        std::fs::write(
+            &log,
+            "worker: attempt 1/2 of c 2d Ψ=0.9 seed 1 started …\n\
+             2025-03-01T14:05:09.123456Z  INFO settle 40% t = 0.1 s\n\
+             2025-03-01T14:05:10.123456Z  WARN slow\n\
+             error: simulation failed: overlap\n",
+        )
+        .unwrap();
+        assert_eq!(log_tail(&log), "error: simulation failed: overlap");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn passing_database_trouble_is_told_from_lasting() {

@@ -1,6 +1,7 @@
 //! Subcommands of `campaign`, mapped onto library calls. Errors a user can
 //! fix (bad input) exit with code 2, failures of a run with code 1.
 
+mod inspect;
 mod plan;
 mod queue;
 mod results;
@@ -63,8 +64,14 @@ enum Command {
     /// The runs of a campaign file and their predicted cost (N, dt, steps,
     /// hours), without touching any database.
     Plan(plan::PlanArgs),
-    /// Progress of campaigns: counts, running runs, failures.
+    /// Progress of campaigns: counts, running runs, failures, ETA.
     Status(queue::StatusArgs),
+    /// One run: spec, state, attempts, directory, wall time and key
+    /// results (RUN: run key, unique prefix, or CAMPAIGN:domain:psi:seed).
+    Show(inspect::ShowArgs),
+    /// Print one run's run.log; --follow keeps printing until the run
+    /// ends.
+    Logs(inspect::LogsArgs),
     /// Work off queued runs of the database.
     Worker(queue::WorkerArgs),
     /// Cancel a campaign's queued and running runs.
@@ -371,6 +378,8 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Submit(args) => queue::submit(args),
         Command::Plan(args) => plan::plan(args),
         Command::Status(args) => queue::status(args),
+        Command::Show(args) => inspect::show(args),
+        Command::Logs(args) => inspect::logs(args),
         Command::Worker(args) => queue::worker(args),
         Command::Cancel(args) => queue::cancel(args),
         Command::Retry(args) => queue::retry(args),

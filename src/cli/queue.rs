@@ -494,7 +494,7 @@ impl RunFilter {
 
 /// Whether a stored Ψ is the value `wanted` of a campaign file: equal to 9
 /// significant digits (stored values of a range may carry float noise).
-fn same_psi(stored: f64, wanted: f64) -> bool {
+pub(super) fn same_psi(stored: f64, wanted: f64) -> bool {
     (stored - wanted).abs() <= 1e-9 * wanted.abs().max(1.0)
 }
 
@@ -752,6 +752,15 @@ pub fn print_status(status: &[CampaignStatus]) {
             "{}: {} runs — {} done, {} running, {} queued, {} failed, {} cancelled",
             c.name, c.total, c.done, c.running, c.queued, c.failed, c.cancelled
         );
+        match c.eta_s {
+            Some(e) if e > 0.0 => println!(
+                "  ETA {} for the whole campaign: {}",
+                crate::campaign::display::duration(e),
+                c.eta_basis
+            ),
+            Some(_) => {}
+            None => println!("  {}", c.eta_basis),
+        }
         for j in &c.slurm_jobs {
             let tasks = match &j.tasks {
                 None => String::new(),

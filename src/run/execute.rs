@@ -386,10 +386,13 @@ pub fn write_json(path: &Path, value: &Value) -> std::io::Result<()> {
 }
 
 /// Progress: a bar with phase, simulated time and ETA on a terminal, a log
-/// line every 10 s otherwise.
+/// line every 10 s and at the start of each phase otherwise (a worker's
+/// run.log).
 struct Progress {
     bar: Option<indicatif::ProgressBar>,
     last_line: Instant,
+    /// Phase of the last log line.
+    last_phase: Option<&'static str>,
 }
 
 impl Progress {
@@ -408,6 +411,7 @@ impl Progress {
         Progress {
             bar,
             last_line: Instant::now(),
+            last_phase: None,
         }
     }
 
@@ -428,13 +432,16 @@ impl Progress {
                 bar.set_position((fraction * 1000.0) as u64);
                 bar.set_message(message);
             }
-            None if self.last_line.elapsed() >= Duration::from_secs(10) => {
+            None if self.last_line.elapsed() >= Duration::from_secs(10)
+                || self.last_phase != Some(phase) =>
+            {
                 tracing::info!(
                     "{phase} {:.0}% {message}, wall {:.0} s",
                     fraction * 100.0,
                     started.elapsed().as_secs_f64()
                 );
                 self.last_line = Instant::now();
+                self.last_phase = Some(phase);
             }
             None => {}
         }

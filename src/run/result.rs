@@ -133,6 +133,20 @@ impl RunResult {
         // Plain data with string keys: serialising cannot fail.
         serde_json::to_value(self).expect("RunResult serialises")
     }
+
+    /// The tail exponent with its 95 % interval, as worker lines and
+    /// `campaign show` print it: `k = 0.90 [0.85, 0.94]`, `k = 0.90` (no
+    /// interval) or `k undefined (why)`.
+    pub fn k_summary(&self) -> String {
+        match (self.analysis.k, self.analysis.k_ci95) {
+            (Some(k), Some([lo, hi])) => format!("k = {k:.2} [{lo:.2}, {hi:.2}]"),
+            (Some(k), None) => format!("k = {k:.2}"),
+            (None, _) => match self.analysis.notes.get("k") {
+                Some(why) => format!("k undefined ({why})"),
+                None => "k undefined".to_string(),
+            },
+        }
+    }
 }
 
 #[cfg(test)]

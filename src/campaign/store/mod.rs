@@ -12,12 +12,14 @@
 //! concurrent submissions cannot race them.
 
 pub mod backend;
+mod lookup;
 
 use serde::Serialize;
 use sqlx::any::AnyRow;
 use sqlx::{Any, AnyPool, Row, Transaction};
 
 pub use backend::{Backend, DbLocation};
+pub use lookup::{AttemptRecord, RunRecord};
 
 use super::queue::{Outcome, RunState, RunTicket, after_attempt};
 use super::spec::Campaign;
@@ -123,7 +125,7 @@ pub struct ClaimedRun {
 }
 
 /// What a worker reports with a heartbeat.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct RunProgress {
     pub phase: Option<String>,
     pub fraction: Option<f64>,
@@ -201,6 +203,12 @@ pub struct CampaignStatus {
     pub cancelled: usize,
     pub runs: Vec<RunStatus>,
     pub slurm_jobs: Vec<SlurmJob>,
+    /// Wall time until the campaign's queued and running runs have ended
+    /// [s], from the wall times of its finished runs; `None` before the
+    /// first finishes or while no worker runs it ([`super::eta`]).
+    pub eta_s: Option<f64>,
+    /// What `eta_s` is based on, or why it is unknown.
+    pub eta_basis: String,
 }
 
 /// The campaign database.
@@ -820,6 +828,33 @@ impl Store {
         }))
     }
 
+    /// Domain and wall time over all attempts [s] of each done run of a
+    /// campaign.
+    pub async fn finished_wall_times(&self, name: &str) -> Result<Vec<(String, f64)>, StoreError> {
+        sqlx::query_as(
+            "SELECT r.domain, s.wall_time_s FROM results s JOIN runs r ON r.id = s.run_id
+             JOIN campaigns c ON c.id = r.campaign_id
+             WHERE c.name = $1 AND r.state = 'done' AND s.wall_time_s IS NOT NULL ORDER BY r.id",
+        )
+        .bind(name)
+        .fetch_all(&self.pool())
+        .await
+        .map_err(|e| self.sql(e))
+    }
+
+    /// Runs at once (`--jobs`) of the workers that have not stopped and
+    /// were heard from in the last five minutes (at `now`, Unix ms).
+    pub async fn live_worker_slots(&self, now: i64) -> Result<usize, StoreError> {
+        let n: Option<i64> = sqlx::query_scalar(
+            "SELECT CAST(SUM(jobs) AS BIGINT) FROM workers WHERE stopped_at IS NULL AND last_heartbeat > $1",
+        )
+        .bind(now - 300_000)
+        .fetch_one(&self.pool())
+        .await
+        .map_err(|e| self.sql(e))?;
+        Ok(n.unwrap_or(0).max(0) as usize)
+    }
+
     /// Names of all campaigns.
     pub async fn campaign_names(&self) -> Result<Vec<String>, StoreError> {
         sqlx::query_scalar("SELECT name FROM campaigns ORDER BY id")
@@ -884,7 +919,16 @@ impl Store {
             let runs: Vec<RunStatus> = rows.iter().map(|r| run_status(r, now)).collect();
             let count = |s: RunState| runs.iter().filter(|r| r.state == s.name()).count();
             let slurm_jobs = self.slurm_jobs(&name).await?;
+            let eta = if runs.iter().any(|r| r.state == "queued" || r.state == "running") {
+                let finished = self.finished_wall_times(&name).await?;
+                let slots = self.live_worker_slots(now).await?;
+                super::eta::estimate(&runs, &finished, slots)
+            } else {
+                super::eta::estimate(&runs, &[], 0)
+            };
             out.push(CampaignStatus {
+                eta_s: eta.eta_s,
+                eta_basis: eta.basis,
                 total: runs.len(),
                 queued: count(RunState::Queued),
                 running: count(RunState::Running),

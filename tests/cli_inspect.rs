@@ -143,9 +143,8 @@ fn show_and_logs_of_a_finished_run_by_key_prefix_and_name() {
 
     // show: by key, by prefix (the run directory's name, in capitals too),
     // by CAMPAIGN:domain:psi:seed; the same run each time.
-    let show = |run: &str| {
-        json_of(stdout(&mut campaign(&dir, &db, &["show", run, "--json"])).as_bytes())
-    };
+    let show =
+        |run: &str| json_of(stdout(&mut campaign(&dir, &db, &["show", run, "--json"])).as_bytes());
     let shown = show(&key);
     assert_eq!(shown["run_key"], key.as_str());
     assert_eq!(shown["run"], "tiny:2d:0.96:1");
@@ -217,8 +216,10 @@ fn show_and_logs_of_a_finished_run_by_key_prefix_and_name() {
         .to_string();
     let err = refused(&mut campaign(&dir, &db, &["show", &absent]));
     assert!(
-        err.contains(&format!("no run key in {} starts with '{absent}'", db.display()))
-            && err.contains("status --json"),
+        err.contains(&format!(
+            "no run key in {} starts with '{absent}'",
+            db.display()
+        )) && err.contains("status --json"),
         "{err}"
     );
     let err = refused(&mut campaign(&dir, &db, &["logs", "tiny:2d:0.5:1"]));
@@ -254,7 +255,10 @@ fn show_and_logs_of_a_finished_run_by_key_prefix_and_name() {
     // The other name form tells them apart; the new one has no log yet.
     assert_eq!(show("again:2d:0.96:1")["state"], "queued");
     let err = refused(&mut campaign(&dir, &db, &["logs", "again:2d:0.96:1"]));
-    assert!(err.contains("not started yet") && err.contains("--follow"), "{err}");
+    assert!(
+        err.contains("not started yet") && err.contains("--follow"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -280,9 +284,13 @@ fn logs_follow_waits_for_the_run_and_ends_with_it() {
         follow.try_wait().unwrap().is_none(),
         "--follow ended while the run was queued"
     );
-    campaign(&dir, &db, &["-q", "worker", "--exit-when-empty", "--jobs", "1"])
-        .assert()
-        .success();
+    campaign(
+        &dir,
+        &db,
+        &["-q", "worker", "--exit-when-empty", "--jobs", "1"],
+    )
+    .assert()
+    .success();
     let status = wait_at_most(&mut follow, Duration::from_secs(20), "logs --follow");
     assert!(status.success(), "{status:?}");
     let mut out = String::new();

@@ -158,8 +158,16 @@ mod tests {
         // Work left: 3d 0.5·100 + 2·100, 2d 10 = 260 s, one at a time.
         let eta = estimate(&runs, &finished, 4);
         assert_eq!(eta.eta_s, Some(260.0));
-        assert!(eta.basis.contains("3d 1 min 40 s over 1 run"), "{}", eta.basis);
-        assert!(eta.basis.contains("4 runs left / 1 at once"), "{}", eta.basis);
+        assert!(
+            eta.basis.contains("3d 1 min 40 s over 1 run"),
+            "{}",
+            eta.basis
+        );
+        assert!(
+            eta.basis.contains("4 runs left / 1 at once"),
+            "{}",
+            eta.basis
+        );
         // Nothing running: the live workers' slots, but not shorter than
         // the longest run left.
         let queued: Vec<RunStatus> = runs
@@ -190,7 +198,11 @@ mod tests {
         // A domain without a finished run takes the campaign's mean.
         let eta = estimate(&runs, &[("3d".into(), 50.0)], 1);
         assert_eq!(eta.eta_s, Some(100.0));
-        assert!(eta.basis.contains("2d has no finished run"), "{}", eta.basis);
+        assert!(
+            eta.basis.contains("2d has no finished run"),
+            "{}",
+            eta.basis
+        );
         let done = [run("3d", "done", None)];
         assert_eq!(estimate(&done, &[], 0).eta_s, Some(0.0));
     }

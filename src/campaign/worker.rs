@@ -857,7 +857,9 @@ fn log_tail(path: &Path) -> String {
 /// progress, not a reason for a failure.
 fn is_info_line(line: &str) -> bool {
     let mut words = line.split_whitespace();
-    words.next().is_some_and(|t| t.ends_with('Z') && t.contains('T'))
+    words
+        .next()
+        .is_some_and(|t| t.ends_with('Z') && t.contains('T'))
         && words.next() == Some("INFO")
 }
 

@@ -431,7 +431,10 @@ impl<'a> Shown<'a> {
                         res.top_wall_force_n, res.bottom_wall_force_n
                     ),
                 );
-                line("result file", self.dir.join("result.json").display().to_string());
+                line(
+                    "result file",
+                    self.dir.join("result.json").display().to_string(),
+                );
             }
             Some(Err(e)) => line("result", format!("stored but unreadable: {e}")),
             None => line("result", "none yet".into()),

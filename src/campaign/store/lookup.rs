@@ -60,7 +60,8 @@ pub struct AttemptRecord {
     pub error: Option<String>,
 }
 
-const RUN_COLUMNS: &str = "r.id, c.name AS campaign, r.run_key, r.domain, r.shape, r.psi, r.seed, r.state,
+const RUN_COLUMNS: &str =
+    "r.id, c.name AS campaign, r.run_key, r.domain, r.shape, r.psi, r.seed, r.state,
     r.attempts, r.max_attempts, r.worker_deaths, r.phase, r.fraction, r.sim_time_s, r.started_at,
     r.updated_at, r.last_error, r.spec_json, s.result_json
     FROM runs r JOIN campaigns c ON c.id = r.campaign_id LEFT JOIN results s ON s.run_id = r.id";

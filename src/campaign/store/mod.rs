@@ -919,7 +919,10 @@ impl Store {
             let runs: Vec<RunStatus> = rows.iter().map(|r| run_status(r, now)).collect();
             let count = |s: RunState| runs.iter().filter(|r| r.state == s.name()).count();
             let slurm_jobs = self.slurm_jobs(&name).await?;
-            let eta = if runs.iter().any(|r| r.state == "queued" || r.state == "running") {
+            let eta = if runs
+                .iter()
+                .any(|r| r.state == "queued" || r.state == "running")
+            {
                 let finished = self.finished_wall_times(&name).await?;
                 let slots = self.live_worker_slots(now).await?;
                 super::eta::estimate(&runs, &finished, slots)

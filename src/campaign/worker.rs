@@ -818,15 +818,26 @@ const ATTEMPT_LINE: &str = "worker: attempt ";
 /// else the last line that is neither Rust's backtrace hint nor a progress
 /// (info) line, cut to 500 characters.
 fn log_tail(path: &Path) -> String {
-    let Ok(text) = std::fs::read_to_string(path) else {
+    use std::io::{Read, Seek, SeekFrom};
+    // Only the end of a long log matters, and no more than that is read (a
+    // log that is a device, such as /dev/full, never ends).
+    const TAIL: u64 = 64 * 1024;
+    let Ok(mut file) = std::fs::File::open(path) else {
         return String::new();
     };
-    // Only the end of a long log matters.
-    let mut start = text.len().saturating_sub(64 * 1024);
-    while !text.is_char_boundary(start) {
-        start += 1;
+    let len = file.metadata().map(|m| m.len()).unwrap_or(0);
+    if file
+        .seek(SeekFrom::Start(len.saturating_sub(TAIL)))
+        .is_err()
+    {
+        return String::new();
     }
-    let tail = &text[start..];
+    let mut bytes = Vec::new();
+    if file.take(TAIL).read_to_end(&mut bytes).is_err() {
+        return String::new();
+    }
+    let text = String::from_utf8_lossy(&bytes);
+    let tail = text.trim_start_matches('\0');
     // The latest attempt's lines only.
     let tail = match tail.rfind(&format!("\n{ATTEMPT_LINE}")) {
         Some(i) => &tail[i + 1..],

@@ -366,6 +366,10 @@ fn init_logging(quiet: bool, verbose: u8) {
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_target(false)
+        // A log that cannot be written (stderr on a full disk) must not
+        // end the command: tracing's own complaint would go to stderr by
+        // eprintln!, which panics there.
+        .log_internal_errors(false)
         .try_init();
 }
 

@@ -313,3 +313,76 @@ fn logs_follow_waits_for_the_run_and_ends_with_it() {
     assert!(out.contains("done: 16 particles"), "{out}");
     assert!(err.contains("is done"), "{err}");
 }
+
+/// A run of about a minute: `show` sees its progress within seconds (not
+/// only at the lease renewal, 15 s by default), `logs` its first lines,
+/// and a cancel stops it.
+#[test]
+fn show_and_logs_of_a_running_run_see_its_progress_within_seconds() {
+    let dir = scratch("running");
+    let long = TINY[..TINY.find("[[domain]]").unwrap()]
+        .replace("n = 16", "n = 120")
+        .replace("settle = \"early-stop\"", "settle = \"paper\"")
+        + "[[domain]]\ndomain = \"3d\"\npsi = [0.86]\n";
+    let (file, db) = tiny_campaign(&dir, &long);
+    campaign(&dir, &db, &["submit", "--detach"])
+        .arg(&file)
+        .assert()
+        .success();
+    let mut worker = Process::new(bin())
+        .args(["-q", "worker", "--exit-when-empty", "--jobs", "1", "--db"])
+        .arg(&db)
+        .current_dir(&dir)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    let mut started_at = None;
+    let seen = loop {
+        let out = campaign(&dir, &db, &["show", "tiny:3d:0.86:1", "--json"])
+            .assert()
+            .success();
+        let shown = json_of(&out.get_output().stdout);
+        if shown["state"] == "running" {
+            started_at.get_or_insert_with(Instant::now);
+            if shown["fraction"].as_f64().unwrap_or(0.0) > 0.0 {
+                break shown;
+            }
+        }
+        assert_ne!(
+            shown["state"], "done",
+            "ended before its progress was seen: {shown}"
+        );
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "no progress in the store after 30 s: {shown}"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    let lag = started_at.unwrap().elapsed();
+    assert!(
+        lag < Duration::from_secs(10),
+        "progress reached the store {lag:?} after the run started"
+    );
+    assert!(seen["phase"].is_string(), "{seen}");
+    assert!(seen["running_for_s"].as_f64().is_some(), "{seen}");
+    assert_eq!(seen["result"], Value::Null, "{seen}");
+    let text = stdout(&mut campaign(&dir, &db, &["show", "tiny:3d:0.86:1"]));
+    assert!(text.contains("running: "), "{text}");
+    let log = stdout(&mut campaign(&dir, &db, &["logs", "tiny:3d:0.86:1"]));
+    assert!(log.contains("worker: attempt 1/1 of tiny 3d"), "{log}");
+    campaign(&dir, &db, &["cancel", "tiny"]).assert().success();
+    let status = wait_at_most(&mut worker, Duration::from_secs(30), "worker after cancel");
+    assert!(status.success(), "{status:?}");
+    assert_eq!(
+        json_of(
+            stdout(&mut campaign(
+                &dir,
+                &db,
+                &["show", "tiny:3d:0.86:1", "--json"]
+            ))
+            .as_bytes()
+        )["state"],
+        "cancelled"
+    );
+}

@@ -67,6 +67,26 @@ fn batch_period(slab: f64) -> f64 {
 /// caps it).
 const REST_SETTLE_TIME: f64 = 0.3;
 
+/// Settling after a fill that held the deep bed, per metre of fill
+/// height [s/m]: released, the deep bed compacts under the weight poured
+/// onto it while it was held (measured 2.07 s for a 3.77 m fill, 2D
+/// crosses Ψ = 0.473, W = 30 L; 0.44 s for 1.36 m, 3D stars Ψ = 0.419,
+/// D = 10 L).
+const RELEASED_SETTLE_TIME_PER_METRE: f64 = 0.55;
+
+/// Rate of the pour's fill over the dense rate, per free particle-step:
+/// the falling batches rebuild the neighbour list every few steps, and the
+/// held particles still pass through the rebuild and the segment refresh
+/// (measured 1.96 against 4.5 M/s for 2D crosses Ψ = 0.473, W = 30 L, on
+/// an idle machine; stars at 3D D = 10 L, Ψ = 0.419, 0.38 against 2.2 M/s
+/// with other builds on the cores part of the time, so 0.3 is an estimate).
+fn fill_rate_factor(shape: ShapeKind) -> f64 {
+    match shape {
+        ShapeKind::Star => 0.3,
+        ShapeKind::Cross | ShapeKind::Sphere => 0.44,
+    }
+}
+
 /// Compression: the wall travels the gap and the bed's compaction,
 /// measured as 3.6 % of the bed height (3D stars, Ψ = 0.53, 180 N).
 const COMPACTION: f64 = 0.036;
@@ -198,7 +218,15 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
     let paper_settle = 3.0 * (2.0 * fill_height / GRAVITY).sqrt();
     let settle_time = match spec.settle {
         SettleRule::Paper => paper_settle,
-        SettleRule::Rest | SettleRule::EarlyStop => REST_SETTLE_TIME.min(paper_settle),
+        SettleRule::Rest | SettleRule::EarlyStop => {
+            let released = match spec.fill {
+                Fill::Pour if spec.freeze_depth > 0.0 => {
+                    RELEASED_SETTLE_TIME_PER_METRE * fill_height
+                }
+                _ => 0.0,
+            };
+            REST_SETTLE_TIME.max(released).min(paper_settle)
+        }
     };
     let settle_steps = steps(settle_time);
     let compress_steps = steps((COMPACTION * bed_height + 0.1 * d) / spec.compression_speed);
@@ -237,7 +265,10 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
         compress_steps,
         measure_steps,
         particle_steps,
-        hours: particle_steps / rate / 3600.0,
+        hours: (particle_steps - fill_particle_steps
+            + fill_particle_steps / fill_rate_factor(shape))
+            / rate
+            / 3600.0,
         fill_height_m: fill_height,
         impact_speed_m_s: impact,
         impact_overlap_over_d: overlap,

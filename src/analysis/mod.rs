@@ -19,7 +19,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::dem::packing::Packing;
-use crate::run::spec::Domain;
+use crate::geometry::Domain;
 
 pub mod fit;
 pub mod forces;

@@ -7,8 +7,8 @@ use std::f64::consts::PI;
 
 use crate::dem::packing::{PackedParticle, Packing};
 use crate::dem::walls::Wall;
+use crate::geometry::Domain;
 use crate::geometry::ShapeKind;
-use crate::run::spec::Domain;
 
 use super::rdf::{RDF_CYLINDER_MARGIN_OVER_L, RDF_WALL_MARGIN_OVER_L, RdfGeometry};
 

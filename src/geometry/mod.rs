@@ -1,8 +1,11 @@
 //! Geometry of spherocylinders and their clusters. Nothing here can fail:
 //! functions return values (never NaN) or `Option`.
 
+mod domain;
 pub mod segment;
 pub mod union;
+
+pub use domain::Domain;
 
 use serde::{Deserialize, Serialize};
 

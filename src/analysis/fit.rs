@@ -63,7 +63,7 @@ pub struct MleFit {
 
 /// Parameters of the Mueth et al. form `a (1 − b e^{−f²}) e^{−β f}`
 /// (paper Eq. 1), with their standard errors. All dimensionless.
-#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct Mueth {
     pub a: f64,
     pub b: f64,
@@ -79,6 +79,16 @@ pub struct Mueth {
 pub enum ShapeType {
     A,
     B,
+}
+
+impl ShapeType {
+    /// "A" or "B", as in files and tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            ShapeType::A => "A",
+            ShapeType::B => "B",
+        }
+    }
 }
 
 /// Two-sided 95 % Student-t quantile `t_{0.975, dof}` (`None` for no

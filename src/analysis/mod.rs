@@ -34,7 +34,7 @@ pub use fit::{
 };
 pub use forces::{Histogram, force_histogram, normalise_by_mean};
 pub use rdf::{Rdf, RdfGeometry, RdfResult, radial_distribution, rdf_peaks};
-pub use stress::{first_invariant, particle_stress, principal_stresses};
+pub use stress::{first_invariant, first_invariants, particle_stress, principal_stresses};
 pub use structure::{
     DomainExtent, coordination_number, cross_in_plane_area, domain_extent, packing_fraction,
     rattler_fraction,
@@ -208,10 +208,7 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
     }
 
     // --- Particle stresses (Eq. 8) and P(i).
-    let i1: Vec<f64> = particle_stress(packing)
-        .iter()
-        .map(first_invariant)
-        .collect();
+    let i1 = first_invariants(packing);
     let stress_invariant = match normalise_by_mean(&i1) {
         Ok(i) => i,
         Err(e) => {

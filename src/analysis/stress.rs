@@ -81,6 +81,15 @@ pub fn first_invariant(sigma: &Matrix3<f64>) -> f64 {
     sigma.trace()
 }
 
+/// First invariant `I_1` of every particle's stress (Eq. 8) [Pa], in
+/// particle order.
+pub fn first_invariants(packing: &Packing) -> Vec<f64> {
+    particle_stress(packing)
+        .iter()
+        .map(first_invariant)
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::forces::normalise_by_mean;

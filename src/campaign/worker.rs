@@ -14,7 +14,10 @@ use tokio::signal::unix::{SignalKind, signal};
 
 use super::guard;
 use super::queue::Outcome;
-use super::store::{ClaimedRun, RunProgress, Store, StoreError, WorkerIdentity};
+use super::store::{ClaimedRun, Store, StoreError, WorkerIdentity};
+use crate::run::dir::RunDir;
+use crate::run::progress::RunProgress;
+use crate::run::result::RunResult;
 
 /// Exit status of `campaign run` after a signal-triggered checkpoint.
 const EXIT_INTERRUPTED: i32 = 75;
@@ -92,7 +95,8 @@ struct Active {
     /// When the child was started.
     started: std::time::SystemTime,
     /// The progress last written to the store.
-    reported: RunProgress,
+    /// The progress last stored (none yet: `None`).
+    reported: Option<RunProgress>,
 }
 
 /// The run directory of a claimed run. A campaign name or run key that
@@ -515,7 +519,7 @@ async fn fill(
                     dir,
                     lease_lost: false,
                     started,
-                    reported: RunProgress::default(),
+                    reported: None,
                 });
                 if fresh {
                     store.fresh_started(id, &token).await?;
@@ -538,7 +542,7 @@ async fn fill(
 /// reports why.
 fn prepare_checkpoint(claim: &ClaimedRun, dir: &Path) {
     use crate::dem::checkpoint::{CheckpointError, read_checkpoint, spec_hash};
-    let path = dir.join("checkpoint.bin");
+    let path = RunDir::new(&dir).checkpoint();
     if !path.exists() {
         return;
     }
@@ -572,7 +576,7 @@ fn prepare_checkpoint(claim: &ClaimedRun, dir: &Path) {
     if let Ok(mut log) = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
-        .open(dir.join("run.log"))
+        .open(RunDir::new(&dir).log())
     {
         use std::io::Write;
         let _ = writeln!(log, "{line}");
@@ -602,13 +606,13 @@ async fn fail_claim(
 fn spawn_run(config: &WorkerConfig, claim: &ClaimedRun, dir: &Path) -> std::io::Result<Child> {
     std::fs::create_dir_all(dir)?;
     let spec = toml::to_string(&claim.spec.resolved()).map_err(std::io::Error::other)?;
-    std::fs::write(dir.join("spec.toml"), spec)?;
+    std::fs::write(RunDir::new(&dir).spec(), spec)?;
     // An earlier attempt's progress is not this one's.
-    let _ = std::fs::remove_file(dir.join("progress.json"));
+    let _ = std::fs::remove_file(RunDir::new(&dir).progress());
     let mut log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
-        .open(dir.join("run.log"))?;
+        .open(RunDir::new(&dir).log())?;
     let threads = config.threads_per_run.unwrap_or(claim.threads_per_run);
     // Where each attempt begins in the log. Best effort: a log that cannot
     // be written (full disk) must not keep the run from starting.
@@ -632,7 +636,7 @@ fn spawn_run(config: &WorkerConfig, claim: &ClaimedRun, dir: &Path) -> std::io::
     Command::new(&config.binary)
         .arg("run")
         .arg("--spec")
-        .arg(dir.join("spec.toml"))
+        .arg(RunDir::new(&dir).spec())
         .arg("--out")
         .arg(dir)
         .arg("--threads")
@@ -688,14 +692,13 @@ async fn reap(
             // A complete result written by this attempt counts whatever the
             // exit: a child that cannot write its log (full disk) panics
             // after writing its result.
-            Outcome::Failed(_) if wrote_result_since(&a.dir, a.started) => read_result(&a.dir)
-                .filter(|r| r.get("final_state_hash").and_then(|h| h.as_str()).is_some()),
+            Outcome::Failed(_) if wrote_result_since(&a.dir, a.started) => read_result(&a.dir),
             _ => None,
         };
         let outcome = match (&outcome, &result) {
             (Outcome::Done, None) => Outcome::Failed(format!(
                 "the run exited 0 but {} is unreadable",
-                a.dir.join("result.json").display()
+                RunDir::new(&a.dir).result().display()
             )),
             (Outcome::Failed(why), Some(_)) => {
                 eprintln!(
@@ -744,7 +747,7 @@ async fn reap(
 fn finished_line(
     claim: &ClaimedRun,
     outcome: &Outcome,
-    result: Option<&serde_json::Value>,
+    result: Option<&RunResult>,
     kept: bool,
     attempt_wall_s: f64,
 ) -> String {
@@ -760,18 +763,10 @@ fn finished_line(
         );
     }
     match outcome {
-        Outcome::Done => {
-            let typed = result.and_then(|v| {
-                serde_json::from_value::<crate::run::result::RunResult>(v.clone()).ok()
-            });
-            match typed {
-                Some(r) => format!("done {run}: {}, {}", duration(r.wall_time_s), r.k_summary()),
-                None => format!(
-                    "done {run}: {} (this attempt; result.json has no readable k)",
-                    duration(attempt_wall_s)
-                ),
-            }
-        }
+        Outcome::Done => match result {
+            Some(r) => format!("done {run}: {}, {}", duration(r.wall_time_s), r.k_summary()),
+            None => format!("done {run}: {} (this attempt)", duration(attempt_wall_s)),
+        },
         Outcome::Interrupted => format!(
             "interrupted {run}: checkpointed after {}, queued again",
             duration(attempt_wall_s)
@@ -796,7 +791,7 @@ fn outcome_of(status: std::process::ExitStatus, dir: &Path) -> Outcome {
         Some(0) => Outcome::Done,
         Some(EXIT_INTERRUPTED) => Outcome::Interrupted,
         code => {
-            let tail = log_tail(&dir.join("run.log"));
+            let tail = log_tail(&RunDir::new(&dir).log());
             let how = match code {
                 Some(101) => "the run panicked (exit status 101)".to_string(),
                 Some(c) => format!("exit status {c}"),
@@ -876,14 +871,15 @@ fn is_info_line(line: &str) -> bool {
 
 /// Whether result.json was written since `since` (by this attempt).
 fn wrote_result_since(dir: &Path, since: std::time::SystemTime) -> bool {
-    std::fs::metadata(dir.join("result.json"))
+    std::fs::metadata(RunDir::new(&dir).result())
         .and_then(|m| m.modified())
         .is_ok_and(|t| t >= since)
 }
 
-fn read_result(dir: &Path) -> Option<serde_json::Value> {
-    let text = std::fs::read_to_string(dir.join("result.json")).ok()?;
-    serde_json::from_str(&text).ok()
+/// The run's complete result, if its result.json reads as one.
+fn read_result(dir: &Path) -> Option<RunResult> {
+    let text = std::fs::read_to_string(RunDir::new(dir).result()).ok()?;
+    RunResult::from_json(&text).ok()
 }
 
 /// How often the runs' progress.json (written by the runs at most every
@@ -900,7 +896,7 @@ async fn heartbeat(
 ) -> Result<(), StoreError> {
     store.worker_heartbeat(identity, config.jobs).await?;
     for a in active.iter_mut().filter(|a| !a.lease_lost) {
-        let progress = read_progress(&a.dir);
+        let progress = RunProgress::read(&RunDir::new(&a.dir));
         renew(store, config, a, progress).await?;
     }
     Ok(())
@@ -915,8 +911,8 @@ async fn report_progress(
     active: &mut [Active],
 ) -> Result<(), StoreError> {
     for a in active.iter_mut().filter(|a| !a.lease_lost) {
-        let progress = read_progress(&a.dir);
-        if progress != RunProgress::default() && progress != a.reported {
+        let progress = RunProgress::read(&RunDir::new(&a.dir));
+        if progress.is_some() && progress != a.reported {
             renew(store, config, a, progress).await?;
         }
     }
@@ -928,10 +924,15 @@ async fn renew(
     store: &Store,
     config: &WorkerConfig,
     a: &mut Active,
-    progress: RunProgress,
+    progress: Option<RunProgress>,
 ) -> Result<(), StoreError> {
     if store
-        .heartbeat(a.claim.id, &a.claim.lease_token, config.lease_ms, &progress)
+        .heartbeat(
+            a.claim.id,
+            &a.claim.lease_token,
+            config.lease_ms,
+            progress.as_ref(),
+        )
         .await?
     {
         a.reported = progress;
@@ -942,29 +943,16 @@ async fn renew(
     Ok(())
 }
 
-fn read_progress(dir: &Path) -> RunProgress {
-    let value: Option<serde_json::Value> = std::fs::read_to_string(dir.join("progress.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok());
-    match value {
-        Some(v) => RunProgress {
-            phase: v.get("phase").and_then(|p| p.as_str()).map(str::to_string),
-            fraction: v.get("fraction").and_then(|f| f.as_f64()),
-            sim_time_s: v.get("sim_time_s").and_then(|f| f.as_f64()),
-        },
-        None => RunProgress::default(),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::{log_tail, transient_code};
+    use crate::run::dir::RunDir;
 
     #[test]
     fn a_failure_is_told_by_the_latest_attempt_not_its_progress() {
         let dir = std::env::temp_dir().join(format!("gc-log-tail-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let log = dir.join("run.log");
+        let log = RunDir::new(&dir).log();
         std::fs::write(
             &log,
             "worker: attempt 1/2 of c 2d Ψ=0.9 seed 1 started …\n\

@@ -2,6 +2,7 @@
 //! queue, named by its run key, a unique prefix of it (the run directory's
 //! name is one), or `CAMPAIGN:domain:psi:seed`.
 
+use crate::run::dir::RunDir;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -433,7 +434,7 @@ impl<'a> Shown<'a> {
                 );
                 line(
                     "result file",
-                    self.dir.join("result.json").display().to_string(),
+                    RunDir::new(&self.dir).result().display().to_string(),
                 );
             }
             Some(Err(e)) => line("result", format!("stored but unreadable: {e}")),
@@ -506,7 +507,7 @@ const POLL: Duration = Duration::from_millis(500);
 
 async fn follow(store: &Store, args: &LogsArgs, runs_dir: &Path) -> Result<ExitCode> {
     let mut run = resolve(store, &args.run).await?;
-    let path = run_dir(runs_dir, &run.campaign, &run.run_key).join("run.log");
+    let path = RunDir::new(run_dir(runs_dir, &run.campaign, &run.run_key)).log();
     if !path.exists() && !args.follow {
         return Err(usage(if run.state == "queued" {
             format!(

@@ -1,6 +1,7 @@
 //! `campaign submit | status | worker | cancel | retry | list`: the
 //! campaign queue's commands.
 
+use crate::run::result::RunResult;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -505,12 +506,13 @@ async fn status_json(
     c: &CampaignStatus,
     runs_dir: &Path,
 ) -> Result<serde_json::Value> {
-    let results: std::collections::HashMap<String, serde_json::Value> = if c.done > 0 {
+    let results: std::collections::HashMap<String, RunResult> = if c.done > 0 {
         store
             .results(&c.name)
             .await
             .map_err(store_error)?
             .into_iter()
+            .filter_map(|s| Some((s.run_key, s.result.ok()?)))
             .collect()
     } else {
         Default::default()
@@ -519,14 +521,14 @@ async fn status_json(
     if let Some(runs) = value.get_mut("runs").and_then(|r| r.as_array_mut()) {
         for (run, r) in runs.iter_mut().zip(&c.runs) {
             let result = results.get(&r.run_key);
-            let field = |k: &str| result.and_then(|v| v.get(k)).cloned().unwrap_or_default();
+
             if let Some(obj) = run.as_object_mut() {
                 obj.insert(
                     "dir".into(),
                     json!(run_dir(runs_dir, &c.name, &r.run_key).display().to_string()),
                 );
-                obj.insert("wall_time_s".into(), field("wall_time_s"));
-                obj.insert("k".into(), field("k"));
+                obj.insert("wall_time_s".into(), json!(result.map(|r| r.wall_time_s)));
+                obj.insert("k".into(), json!(result.and_then(|r| r.analysis.k)));
             }
         }
     }

@@ -63,6 +63,16 @@ pub fn results(args: ResultsArgs) -> Result<ExitCode> {
             .await
             .map_err(store_error)?
             .into_iter()
+            .filter_map(|s| match s.result {
+                Ok(r) => Some((s.run_key, r.to_value())),
+                Err(why) => {
+                    tracing::warn!(
+                        "run {}: {why}; its result columns are left empty",
+                        s.run_key
+                    );
+                    None
+                }
+            })
             .collect();
         store.close().await;
         let runs = status.into_iter().flat_map(|c| c.runs);

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::ShapeKind;
 
 /// The four domains of docs/spec.md §4.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum Domain {
     /// Box `x ∈ [0, W]`, planar particles (crosses).
     #[serde(rename = "2d")]

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 /// element is centred on the origin: a cross has arms along `x` and `y`
 /// (plane normal `z`), a star has arms along `x`, `y` and `z`, a sphere is one
 /// element of zero segment length.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ShapeKind {
     Sphere,

@@ -9,8 +9,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use serde_json::{Value, json};
+use serde_json::Value;
 
+use super::dir::RunDir;
+use super::progress::RunProgress;
 use super::protocol::{HEIGHT_RULE, MeasureState, PackingRun, Phase, RunCheckpoint, SpecRefused};
 use super::result::{PhaseSteps, RunResult};
 use super::spec::RunSpec;
@@ -51,7 +53,7 @@ impl RunOptions {
     pub fn checkpoint_path(&self) -> PathBuf {
         self.checkpoint
             .clone()
-            .unwrap_or_else(|| self.out_dir.join("checkpoint.bin"))
+            .unwrap_or_else(|| RunDir::new(&self.out_dir).checkpoint())
     }
 
     /// Defaults for `out_dir`: 2 threads, checkpoints every 5 minutes, a
@@ -152,10 +154,14 @@ pub fn execute(
             source,
         })?;
     }
-    let _ = write_json(
-        &options.out_dir.join("progress.json"),
-        &json!({"phase": "done", "fraction": 1.0, "sim_time_s": run.sim.time, "step": run.sim.step}),
-    );
+    let done = RunProgress {
+        phase: Phase::Done,
+        fraction: 1.0,
+        sim_time_s: run.sim.time,
+        step: run.sim.step,
+        n_particles: Some(run.sim.len()),
+    };
+    let _ = done.write(&RunDir::new(&options.out_dir));
     progress.finish("done");
     Ok(RunOutcome::Completed(Box::new(result)))
 }
@@ -329,7 +335,7 @@ pub fn analysis_input(spec: &RunSpec, nominal_length: f64) -> AnalysisInput {
 }
 
 fn write_outputs(dir: &Path, packing: &Packing, result: &RunResult) -> Result<(), RunError> {
-    let path = dir.join("packing.json");
+    let path = RunDir::new(dir).packing();
     let value = serde_json::to_value(packing).unwrap_or(Value::Null);
     write_json(&path, &value).map_err(|source| RunError::Output { path, source })?;
     write_analysis_outputs(dir, packing, result)
@@ -343,15 +349,16 @@ pub fn write_analysis_outputs(
     result: &RunResult,
 ) -> Result<(), RunError> {
     let err = |path: PathBuf| move |source| RunError::Output { path, source };
-    let vtu = dir.join("packing.vtu");
+    let files = RunDir::new(dir);
+    let vtu = files.packing_vtu();
     let invariant = &result.analysis.stress_invariant;
     let invariant = (invariant.len() == packing.particles.len()).then_some(&invariant[..]);
     save_packing_vtu(packing, invariant, &vtu).map_err(err(vtu))?;
-    let vtp = dir.join("contacts.vtp");
+    let vtp = files.contacts_vtp();
     save_contacts_vtp(packing, &vtp).map_err(err(vtp))?;
-    let csv = dir.join("contacts.csv");
+    let csv = files.contacts_csv();
     save_contacts_csv(packing, &csv).map_err(err(csv))?;
-    let result_path = dir.join("result.json");
+    let result_path = files.result();
     write_json(&result_path, &result.to_value()).map_err(err(result_path))
 }
 
@@ -365,15 +372,15 @@ fn write_progress(dir: &Path, run: &PackingRun) {
         return;
     }
     *last = Some(Instant::now());
-    let progress = json!({
-        "phase": run.state.phase.name(),
-        "fraction": run.progress(),
-        "sim_time_s": run.sim.time,
-        "step": run.sim.step,
-        "n_particles": run.sim.len(),
-    });
+    let progress = RunProgress {
+        phase: run.state.phase,
+        fraction: run.progress(),
+        sim_time_s: run.sim.time,
+        step: run.sim.step,
+        n_particles: Some(run.sim.len()),
+    };
     // Progress is advisory: a failed write must not stop the run.
-    let _ = write_json(&dir.join("progress.json"), &progress);
+    let _ = progress.write(&RunDir::new(dir));
 }
 
 /// Write JSON atomically (`atomic_file`): readers never see half a file.

@@ -24,8 +24,11 @@ use serde::Serialize;
 
 use super::fits::PSI_TOLERANCE;
 use super::paper::{Interlock, aspect_ratio, interlocking_distances};
-use super::records::{RunRecord, StoredHistogram, domain_rank, shape_rank};
+use super::records::{RunRecord, domain_rank, shape_rank};
+use crate::analysis::fit::ShapeType;
 use crate::analysis::fit::t_975;
+use crate::analysis::forces::Histogram;
+use crate::geometry::{Domain, ShapeKind};
 
 /// A histogram pooled over seeds.
 #[derive(Debug, Clone, PartialEq)]
@@ -76,7 +79,7 @@ pub struct PsiPoint {
     pub aspect_ratio: Option<f64>,
     /// Finished runs (results) at this Ψ.
     pub n_runs: usize,
-    pub seeds: Vec<i64>,
+    pub seeds: Vec<u64>,
     /// Mean number of particles.
     pub n_particles: Option<f64>,
     /// Packing fraction φ, mean and sd [-].
@@ -196,11 +199,11 @@ fn majority_type(runs: &[&RunRecord]) -> (Option<String>, TypeCounts) {
     let counts = TypeCounts {
         a: runs
             .iter()
-            .filter(|r| r.shape_type.as_deref() == Some("A"))
+            .filter(|r| r.shape_type == Some(ShapeType::A))
             .count(),
         b: runs
             .iter()
-            .filter(|r| r.shape_type.as_deref() == Some("B"))
+            .filter(|r| r.shape_type == Some(ShapeType::B))
             .count(),
     };
     let label = match (counts.a, counts.b) {
@@ -214,9 +217,7 @@ fn majority_type(runs: &[&RunRecord]) -> (Option<String>, TypeCounts) {
 
 /// Sum of the histograms' counts over the runs (those with the first
 /// run's bins; others are left out).
-pub fn pool_histograms<'a>(
-    hists: impl Iterator<Item = &'a StoredHistogram>,
-) -> Option<PooledHistogram> {
+pub fn pool_histograms<'a>(hists: impl Iterator<Item = &'a Histogram>) -> Option<PooledHistogram> {
     let mut pooled: Option<PooledHistogram> = None;
     let mut width = 0.0;
     for h in hists {
@@ -253,9 +254,9 @@ pub fn pool_histograms<'a>(
 }
 
 /// G(r) averaged over the runs with an RDF, weighted by their number of
-/// reference particles (equal weights when unknown).
+/// reference particles.
 fn mean_rdf(runs: &[&RunRecord]) -> Option<MeanRdf> {
-    let weight = |r: &RunRecord| r.n_rdf_reference.unwrap_or(1.0);
+    let weight = |r: &RunRecord| r.n_rdf_reference as f64;
     let with_rdf: Vec<&RunRecord> = runs
         .iter()
         .copied()
@@ -310,7 +311,7 @@ fn largest(values: Vec<f64>) -> Option<f64> {
 }
 
 /// Aggregate the runs of one (domain, shape, Ψ); `runs` is not empty.
-pub fn aggregate_point(shape: &str, runs: &[&RunRecord]) -> PsiPoint {
+pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
     // Runs are grouped within 1e-6 in Ψ; their mean is their Ψ.
     let psi = mean(&collect(runs, |r| Some(r.psi))).unwrap_or_default();
     let ks = collect(runs, |r| r.k);
@@ -318,16 +319,16 @@ pub fn aggregate_point(shape: &str, runs: &[&RunRecord]) -> PsiPoint {
     let z = collect(runs, |r| r.coordination_number);
     let (k_pooled, k_pooled_se, k_ci95, k_ci95_method) = pooled_k(runs);
     let (shape_type, shape_type_counts) = majority_type(runs);
-    let recorded_ratio = runs.iter().find_map(|r| r.aspect_ratio);
+    let recorded_ratio = runs.first().map(|r| r.aspect_ratio);
     let ratio = aspect_ratio(shape, psi, recorded_ratio);
-    let mut seeds: Vec<i64> = runs.iter().filter_map(|r| r.seed).collect();
+    let mut seeds: Vec<u64> = runs.iter().map(|r| r.seed).collect();
     seeds.sort_unstable();
     PsiPoint {
         psi,
         aspect_ratio: ratio,
         n_runs: runs.len(),
         seeds,
-        n_particles: mean(&collect(runs, |r| r.n_particles)),
+        n_particles: mean(&collect(runs, |r| Some(r.n_particles as f64))),
         packing_fraction: mean(&phi),
         packing_fraction_sd: sample_sd(&phi),
         coordination_number: mean(&z),
@@ -356,13 +357,13 @@ pub fn aggregate_point(shape: &str, runs: &[&RunRecord]) -> PsiPoint {
 
 /// Runs of one (domain, shape), split by Ψ (increasing).
 pub struct Series<'a> {
-    pub domain: String,
-    pub shape: String,
+    pub domain: Domain,
+    pub shape: ShapeKind,
     pub by_psi: Vec<Vec<&'a RunRecord>>,
 }
 
 /// Sort key of an entry: ranked domain, ranked shape.
-type EntryKey = ((usize, String), (usize, String));
+type EntryKey = ((usize, Domain), (usize, ShapeKind));
 
 /// Group records by (domain, shape) in the paper's order, then by Ψ
 /// (within [`PSI_TOLERANCE`]).
@@ -370,7 +371,10 @@ pub fn group_series(records: &[RunRecord]) -> Vec<Series<'_>> {
     let mut by_entry: BTreeMap<EntryKey, Vec<&RunRecord>> = BTreeMap::new();
     for r in records {
         by_entry
-            .entry((domain_rank(&r.domain), shape_rank(&r.shape)))
+            .entry((
+                (domain_rank(r.domain), r.domain),
+                (shape_rank(r.shape), r.shape),
+            ))
             .or_default()
             .push(r);
     }

@@ -6,12 +6,12 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use serde_json::Value;
-
 use super::Report;
 use super::figures::{FigureFile, write_figures};
-use super::records::{RunRecord, StoredHistogram, read_records};
+use super::records::{RunRecord, read_records};
 use super::tables::{campaign_tables, counts_line, entry_tables, entry_title, html_escape};
+use crate::analysis::forces::Histogram;
+use crate::campaign::store::StoredResult;
 
 /// Paths of everything [`write_report`] wrote.
 #[derive(Debug, Clone, PartialEq)]
@@ -49,10 +49,10 @@ fn csv_line(fields: &[String]) -> String {
 /// The identifying columns of a run: domain, shape, psi, seed.
 fn id_fields(r: &RunRecord) -> Vec<String> {
     vec![
-        r.domain.clone(),
-        r.shape.clone(),
+        r.domain.to_string(),
+        r.shape.name().to_string(),
         r.psi.to_string(),
-        r.seed.map_or(String::new(), |s| s.to_string()),
+        r.seed.to_string(),
     ]
 }
 
@@ -92,9 +92,9 @@ pub fn runs_csv(records: &[RunRecord]) -> String {
         let mut row = id_fields(r);
         let peak = |i: usize| csv_num(r.rdf_peaks_over_l.get(i).copied());
         row.extend([
-            r.key.clone().unwrap_or_default(),
-            csv_num(r.aspect_ratio),
-            csv_num(r.n_particles),
+            r.key.clone(),
+            csv_num(Some(r.aspect_ratio)),
+            r.n_particles.to_string(),
             csv_num(r.packing_fraction),
             csv_num(r.coordination_number),
             csv_num(r.k),
@@ -105,16 +105,16 @@ pub fn runs_csv(records: &[RunRecord]) -> String {
             csv_num(r.mueth.map(|m| m.a)),
             csv_num(r.mueth.map(|m| m.b)),
             csv_num(r.mueth.map(|m| m.beta)),
-            r.shape_type.clone().unwrap_or_default(),
+            r.shape_type.map_or("", |t| t.name()).to_string(),
             csv_num(r.f_max),
             csv_num(r.i_max),
             peak(0),
             peak(1),
             peak(2),
-            csv_num(r.top_wall_force_n),
-            csv_num(r.height_over_width),
-            csv_num(r.max_overlap_over_d),
-            csv_num(r.wall_time_s),
+            csv_num(Some(r.top_wall_force_n)),
+            csv_num(Some(r.height_over_width)),
+            csv_num(Some(r.max_overlap_over_d)),
+            csv_num(Some(r.wall_time_s)),
         ]);
         out.push_str(&csv_line(&row));
     }
@@ -125,7 +125,7 @@ pub fn runs_csv(records: &[RunRecord]) -> String {
 pub fn histogram_csv(
     records: &[RunRecord],
     variable: &str,
-    pick: impl Fn(&RunRecord) -> Option<&StoredHistogram>,
+    pick: impl Fn(&RunRecord) -> Option<&Histogram>,
 ) -> String {
     let mut out = format!("domain,shape,psi,seed,{variable},density,count\n");
     for r in records {
@@ -234,11 +234,11 @@ pub fn html(report: &Report, figures: &[FigureFile]) -> String {
 }
 
 /// Write every file of the report into `out_dir` (created if needed).
-/// `results` are the same values [`super::build_report`] was given; the
+/// `results` are the same results [`super::build_report`] was given; the
 /// CSV files list each run from them.
 pub fn write_report(
     report: &Report,
-    results: &[Value],
+    results: &[StoredResult],
     out_dir: &Path,
 ) -> std::io::Result<ReportFiles> {
     write_report_with_packing(report, results, out_dir, None)
@@ -248,7 +248,7 @@ pub fn write_report(
 /// invariants is given.
 pub fn write_report_with_packing(
     report: &Report,
-    results: &[Value],
+    results: &[StoredResult],
     out_dir: &Path,
     stress: Option<&super::figures::StressSnapshot>,
 ) -> std::io::Result<ReportFiles> {

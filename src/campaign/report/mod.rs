@@ -20,9 +20,10 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
-use serde_json::Value;
 
-use super::store::{RunStatus, Store, StoreError};
+use super::store::{RunStatus, Store, StoreError, StoredResult};
+use crate::geometry::{Domain, ShapeKind};
+use crate::run::dir::RunDir;
 
 pub mod aggregate;
 pub mod figures;
@@ -58,8 +59,8 @@ pub struct PsiCrit {
 /// One (domain, shape) of the campaign: its points and fits across Ψ.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DomainReport {
-    pub domain: String,
-    pub shape: String,
+    pub domain: Domain,
+    pub shape: ShapeKind,
     /// One point per Ψ, increasing.
     pub points: Vec<PsiPoint>,
     pub linear_fit: Option<LinearFit>,
@@ -102,10 +103,11 @@ pub struct MissingRun {
 /// A finished run whose tail exponent is null, with the analysis' reason.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunWithoutK {
-    pub domain: String,
-    pub shape: String,
+    pub run_key: String,
+    pub domain: Domain,
+    pub shape: ShapeKind,
     pub psi: f64,
-    pub seed: Option<i64>,
+    pub seed: u64,
     pub reason: String,
 }
 
@@ -160,7 +162,7 @@ fn domain_report(series: &Series<'_>) -> DomainReport {
     let points: Vec<PsiPoint> = series
         .by_psi
         .iter()
-        .map(|runs| aggregate_point(&series.shape, runs))
+        .map(|runs| aggregate_point(series.shape, runs))
         .collect();
     let fit_points = DomainReport::fit_points(series);
     let mut notes = BTreeMap::new();
@@ -184,8 +186,8 @@ fn domain_report(series: &Series<'_>) -> DomainReport {
         );
     }
     DomainReport {
-        domain: series.domain.clone(),
-        shape: series.shape.clone(),
+        domain: series.domain,
+        shape: series.shape,
         points,
         linear_fit,
         paper_form_fit,
@@ -194,8 +196,8 @@ fn domain_report(series: &Series<'_>) -> DomainReport {
             ci95: hinge.as_ref().and_then(|h| h.bootstrap.ci95),
             fit: hinge,
         },
-        psi_crit_geometric: paper::geometric_psi_crit(&series.shape),
-        paper: paper::paper_values(&series.domain, &series.shape),
+        psi_crit_geometric: paper::geometric_psi_crit(series.shape),
+        paper: paper::paper_values(series.domain, series.shape),
         notes,
     }
 }
@@ -226,7 +228,7 @@ fn run_counts(runs: &[RunStatus], results: usize) -> RunCounts {
 /// Runs not done, and done runs without a result (when the results carry
 /// their run keys).
 fn missing_runs(runs: &[RunStatus], records: &[RunRecord]) -> Vec<MissingRun> {
-    let keys: BTreeSet<&str> = records.iter().filter_map(|r| r.key.as_deref()).collect();
+    let keys: BTreeSet<&str> = records.iter().map(|r| r.key.as_str()).collect();
     runs.iter()
         .filter(|r| r.state != "done" || (!keys.is_empty() && !keys.contains(r.run_key.as_str())))
         .map(|r| MissingRun {
@@ -251,8 +253,9 @@ fn runs_without_k(records: &[RunRecord]) -> Vec<RunWithoutK> {
         .iter()
         .filter(|r| r.k.is_none())
         .map(|r| RunWithoutK {
-            domain: r.domain.clone(),
-            shape: r.shape.clone(),
+            run_key: r.key.clone(),
+            domain: r.domain,
+            shape: r.shape,
             psi: r.psi,
             seed: r.seed,
             reason: r
@@ -267,7 +270,7 @@ fn runs_without_k(records: &[RunRecord]) -> Vec<RunWithoutK> {
 /// Build the report of campaign `campaign` from its runs' `result.json`
 /// values and the queue's run list (empty when unknown). Pure; never
 /// panics, never NaN: what cannot be computed is null with a reason.
-pub fn build_report(campaign: &str, results: &[Value], runs: &[RunStatus]) -> Report {
+pub fn build_report(campaign: &str, results: &[StoredResult], runs: &[RunStatus]) -> Report {
     let (records, skipped) = read_records(results);
     let domains = group_series(&records).iter().map(domain_report).collect();
     Report {
@@ -299,17 +302,7 @@ pub async fn report_campaign_with_runs(
     out_dir: &Path,
     runs_dir: Option<&Path>,
 ) -> Result<Report, ReportError> {
-    let results: Vec<Value> = store
-        .results(name)
-        .await?
-        .into_iter()
-        .map(|(key, mut v)| {
-            if let Some(obj) = v.as_object_mut() {
-                obj.entry("run_key").or_insert(Value::String(key));
-            }
-            v
-        })
-        .collect();
+    let results = store.results(name).await?;
     let runs = store
         .status(Some(name))
         .await?
@@ -328,39 +321,38 @@ pub async fn report_campaign_with_runs(
     Ok(report)
 }
 
-/// The first finished 2D run's packing with its stress invariants, if its
-/// files are there.
+/// The first finished 2D run's packing with its per-particle stress
+/// invariants, if its `packing.json` is there.
 fn stress_snapshot(
     runs_dir: &Path,
     campaign: &str,
-    results: &[Value],
+    results: &[StoredResult],
 ) -> Option<figures::StressSnapshot> {
-    results.iter().find_map(|r| {
-        if r.get("domain")?.as_str()? != "2d" {
+    results.iter().find_map(|stored| {
+        let r = stored.result.as_ref().ok()?;
+        if r.domain != Domain::TwoD {
             return None;
         }
-        let key = r.get("run_key")?.as_str()?;
-        let dir = crate::campaign::worker::run_dir(runs_dir, campaign, key);
+        let dir = RunDir::new(crate::campaign::worker::run_dir(
+            runs_dir,
+            campaign,
+            &stored.run_key,
+        ));
         let packing: crate::dem::packing::Packing =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("packing.json")).ok()?).ok()?;
-        let spec: crate::run::spec::RunSpec =
-            serde_json::from_value(r.get("spec")?.clone()).ok()?;
-        let length = r.get("aspect_ratio")?.as_f64()? * spec.material.diameter;
-        let analysis = crate::analysis::analyze(
-            &packing,
-            &crate::run::execute::analysis_input(&spec, length),
-        );
-        (analysis.stress_invariant.len() == packing.particles.len()).then(|| {
-            figures::StressSnapshot {
-                label: format!(
-                    "2D {} Ψ = {:.3}, seed {}",
-                    spec.shape(),
-                    spec.psi,
-                    spec.seed
-                ),
-                invariant: analysis.stress_invariant,
-                packing,
-            }
+            serde_json::from_str(&std::fs::read_to_string(dir.packing()).ok()?).ok()?;
+        let invariant = crate::analysis::forces::normalise_by_mean(
+            &crate::analysis::stress::first_invariants(&packing),
+        )
+        .ok()?;
+        (invariant.len() == packing.particles.len()).then(|| figures::StressSnapshot {
+            label: format!(
+                "2D {} Ψ = {:.3}, seed {}",
+                r.shape.name(),
+                r.spec.psi,
+                r.seed
+            ),
+            invariant,
+            packing,
         })
     })
 }

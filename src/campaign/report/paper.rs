@@ -5,6 +5,7 @@
 use serde::Serialize;
 
 use crate::dem::shape::critical_sphericity;
+use crate::geometry::Domain;
 use crate::geometry::ShapeKind;
 use crate::geometry::union::aspect_ratio_for_sphericity;
 
@@ -68,21 +69,20 @@ pub struct PaperValues {
     pub k_mueth: f64,
 }
 
-/// Whether the domain is pseudo-2D or 3D.
-fn is_three_dimensional(domain: &str) -> bool {
-    domain.starts_with("pseudo2d") || domain == "3d"
-}
-
 /// The paper's values for a domain and shape (docs/spec.md §7).
-pub fn paper_values(domain: &str, shape: &str) -> PaperValues {
-    let (cross, star, sphere) = (shape == "cross", shape == "star", shape == "sphere");
-    let two_d_crosses = cross && domain == "2d";
-    let stars_3d = star && is_three_dimensional(domain);
+pub fn paper_values(domain: Domain, shape: ShapeKind) -> PaperValues {
+    let (cross, star, sphere) = (
+        shape == ShapeKind::Cross,
+        shape == ShapeKind::Star,
+        shape == ShapeKind::Sphere,
+    );
+    let two_d_crosses = cross && domain == Domain::TwoD;
+    let stars_3d = star && domain != Domain::TwoD;
     let (a, b) = linear_data_implied();
     PaperValues {
         linear: two_d_crosses.then_some([a, b]),
         linear_printed: two_d_crosses.then_some([LINEAR_PRINTED.0, LINEAR_PRINTED.1]),
-        paper_form: (star && domain == "pseudo2d-T2").then_some([
+        paper_form: (star && domain == Domain::Pseudo2dT2).then_some([
             PAPER_FORM_T2.0,
             PAPER_FORM_T2.1,
             PAPER_FORM_T2.2,
@@ -102,26 +102,16 @@ pub fn paper_values(domain: &str, shape: &str) -> PaperValues {
     }
 }
 
-/// The shape kind of a name, if known.
-pub fn shape_kind(shape: &str) -> Option<ShapeKind> {
-    match shape {
-        "sphere" => Some(ShapeKind::Sphere),
-        "cross" => Some(ShapeKind::Cross),
-        "star" => Some(ShapeKind::Star),
-        _ => None,
-    }
-}
-
 /// Geometric Ψ_crit of a shape (`docs/physics.md`): crosses 0.754, stars
 /// 0.7796, spheres and unknown shapes `None`.
-pub fn geometric_psi_crit(shape: &str) -> Option<f64> {
-    shape_kind(shape).and_then(critical_sphericity)
+pub fn geometric_psi_crit(shape: ShapeKind) -> Option<f64> {
+    critical_sphericity(shape)
 }
 
 /// L/d of a shape at Ψ, from the run (`recorded`) or else from the union
 /// geometry.
-pub fn aspect_ratio(shape: &str, psi: f64, recorded: Option<f64>) -> Option<f64> {
-    recorded.or_else(|| shape_kind(shape).and_then(|k| aspect_ratio_for_sphericity(k, psi)))
+pub fn aspect_ratio(shape: ShapeKind, psi: f64, recorded: Option<f64>) -> Option<f64> {
+    recorded.or_else(|| aspect_ratio_for_sphericity(shape, psi))
 }
 
 /// An analytic centre distance of interlocking particles, over L.
@@ -159,7 +149,7 @@ pub fn cross_contact_distance_over_d(a: f64) -> f64 {
 /// `D3 = 3 D1` (paper Eq. 11); stars `J1/L = √3 d/L` (Eq. 12) and `2 J1`
 /// (the paper's expected second peak); spheres `d/L = 1`. Empty for unknown
 /// shapes or a non-positive `a`.
-pub fn interlocking_distances(shape: &str, a: Option<f64>) -> Vec<Interlock> {
+pub fn interlocking_distances(shape: ShapeKind, a: Option<f64>) -> Vec<Interlock> {
     let item = |label: &str, r: f64| Interlock {
         label: label.to_string(),
         r_over_l: r,
@@ -168,16 +158,15 @@ pub fn interlocking_distances(shape: &str, a: Option<f64>) -> Vec<Interlock> {
         return Vec::new();
     };
     match shape {
-        "cross" => {
+        ShapeKind::Cross => {
             let d1 = cross_contact_distance_over_d(a) / a;
             vec![item("D1", d1), item("D2", 2.0 * d1), item("D3", 3.0 * d1)]
         }
-        "star" => {
+        ShapeKind::Star => {
             let j1 = 3f64.sqrt() / a;
             vec![item("J1", j1), item("2J1", 2.0 * j1)]
         }
-        "sphere" => vec![item("d", 1.0)],
-        _ => Vec::new(),
+        ShapeKind::Sphere => vec![item("d", 1.0)],
     }
 }
 
@@ -196,12 +185,12 @@ mod tests {
     /// D3/L = 2.24; stars at Ψ = 0.702 (L/d = 3): J1/L = 0.58.
     #[test]
     fn interlocking_distances_match_table_ii() {
-        let d = interlocking_distances("cross", Some(3.0));
+        let d = interlocking_distances(ShapeKind::Cross, Some(3.0));
         let r: Vec<f64> = d.iter().map(|x| x.r_over_l).collect();
         assert!((r[0] - 0.745).abs() < 0.006 && (r[1] - 1.49).abs() < 0.01);
         assert!((r[2] - 2.24).abs() < 0.01);
         // Ψ = 0.995 (L/d = 1.17): 0.98, 1.95, 2.93 (Table II, docs/spec.md §2).
-        let d = interlocking_distances("cross", Some(1.17));
+        let d = interlocking_distances(ShapeKind::Cross, Some(1.17));
         let want = [0.98, 1.95, 2.93];
         assert!(
             d.iter()
@@ -211,13 +200,13 @@ mod tests {
         );
         // Table II's other rows: Ψ = 0.473, 0.518, 0.585 (L/d 11, 8.5, 6).
         for (a, d1) in [(11.0, 0.55), (8.5, 0.57), (6.0, 0.61)] {
-            let r = interlocking_distances("cross", Some(a))[0].r_over_l;
+            let r = interlocking_distances(ShapeKind::Cross, Some(a))[0].r_over_l;
             assert!((r - d1).abs() < 0.01, "L/d = {a}: {r}");
         }
-        let j = interlocking_distances("star", Some(3.0));
+        let j = interlocking_distances(ShapeKind::Star, Some(3.0));
         assert!((j[0].r_over_l - 0.577).abs() < 0.001);
-        assert!(interlocking_distances("cross", None).is_empty());
-        assert!((geometric_psi_crit("cross").unwrap_or(0.0) - 0.754).abs() < 1e-3);
-        assert!(geometric_psi_crit("sphere").is_none());
+        assert!(interlocking_distances(ShapeKind::Cross, None).is_empty());
+        assert!((geometric_psi_crit(ShapeKind::Cross).unwrap_or(0.0) - 0.754).abs() < 1e-3);
+        assert!(geometric_psi_crit(ShapeKind::Sphere).is_none());
     }
 }

@@ -431,10 +431,10 @@ pub fn without_k_table(r: &Report) -> Table {
     let mut t = Table::new(&["domain", "shape", "Ψ", "seed", "why k is null"]);
     for w in &r.without_k {
         t.row(vec![
-            w.domain.clone(),
-            w.shape.clone(),
+            w.domain.to_string(),
+            w.shape.to_string(),
             format!("{:.3}", w.psi),
-            w.seed.map_or("—".into(), |s| s.to_string()),
+            w.seed.to_string(),
             w.reason.clone(),
         ]);
     }

@@ -9,7 +9,8 @@ use serde_json::{Value, json};
 
 use super::fits::{hinge, paper_form};
 use super::*;
-use crate::campaign::store::RunStatus;
+use crate::campaign::store::{RunStatus, StoredResult};
+use crate::geometry::ShapeKind;
 
 /// A normal deviate of standard deviation `sd` (Box–Muller).
 fn gauss(rng: &mut ChaCha8Rng, sd: f64) -> f64 {
@@ -56,11 +57,45 @@ fn rdf(d1: f64) -> Value {
     json!({"r_over_l": r, "g": g})
 }
 
-/// One run's `result.json` with tail exponent `k` (null when `None`).
-fn result(domain: &str, shape: &str, psi: f64, seed: u64, k: Option<f64>, ratio: f64) -> Value {
+/// A complete result to build on: a tiny 2D run's `result.json` of an
+/// earlier version (every field the report reads is overwritten).
+fn base_result() -> Value {
+    serde_json::from_str(include_str!(
+        "../../../tests/snapshots/result-v1988239-2d.json"
+    ))
+    .unwrap()
+}
+
+/// `overlay`'s fields over `base`'s (the `spec` object merged field by
+/// field).
+fn overlaid(mut base: Value, overlay: Value) -> Value {
+    for (key, value) in overlay.as_object().unwrap() {
+        match (base.get_mut(key), value) {
+            (Some(Value::Object(b)), Value::Object(o)) if key == "spec" => {
+                b.extend(o.clone());
+            }
+            _ => {
+                base[key] = value.clone();
+            }
+        }
+    }
+    base
+}
+
+/// One run's result with tail exponent `k` (null when `None`), run key
+/// `{domain}-{shape}-{psi}-{seed}` as [`status`] names it.
+fn result(
+    domain: &str,
+    shape: &str,
+    psi: f64,
+    seed: u64,
+    k: Option<f64>,
+    ratio: f64,
+) -> StoredResult {
     let se = 0.02;
     let kk = k.unwrap_or(1.3);
-    let d1 = paper::interlocking_distances(shape, Some(ratio))
+    let kind: ShapeKind = serde_json::from_value(json!(shape)).unwrap();
+    let d1 = paper::interlocking_distances(kind, Some(ratio))
         .first()
         .map_or(1.0, |i| i.r_over_l);
     let mut v = json!({
@@ -96,7 +131,10 @@ fn result(domain: &str, shape: &str, psi: f64, seed: u64, k: Option<f64>, ratio:
     if k.is_none() {
         v["notes"] = json!({"k": "only 3 tail bins (f > 1) with counts (need 5)"});
     }
-    v
+    StoredResult {
+        run_key: format!("{domain}-{shape}-{psi}-{seed}"),
+        result: Ok(serde_json::from_value(overlaid(base_result(), v)).unwrap()),
+    }
 }
 
 /// A run of the queue.
@@ -139,7 +177,7 @@ fn star_campaign(
     sd: f64,
     rng_seed: u64,
     model: impl Fn(f64) -> f64,
-) -> Vec<Value> {
+) -> Vec<StoredResult> {
     let mut rng = ChaCha8Rng::seed_from_u64(rng_seed);
     PSIS.iter()
         .flat_map(|&psi| (1..=seeds).map(move |s| (psi, s)))
@@ -196,7 +234,7 @@ fn linear_and_paper_form_campaigns_recover_their_parameters() {
 
 /// The small fixed campaign of the snapshot: 2D crosses at three Ψ, two
 /// seeds each, two sphere runs; one failed and one queued run.
-fn small_campaign() -> (Vec<Value>, Vec<RunStatus>) {
+fn small_campaign() -> (Vec<StoredResult>, Vec<RunStatus>) {
     let crosses = [
         (0.518, 8.5, [1.30, 1.34]),
         (0.754, 3.0, [1.36, 1.38]),
@@ -514,7 +552,10 @@ fn partial_campaign_reports_and_lists_what_is_missing() {
     let mut results = results;
     results.push(result("2d", "cross", 0.96, 2, None, 1.5));
     runs.push(status("2d", "cross", 0.96, 2, "done", None));
-    results.push(json!({"k": 1.2}));
+    results.push(StoredResult {
+        run_key: "unreadable".into(),
+        result: Err("its stored result does not read (missing field `spec`)".into()),
+    });
     let report = build_report("partial", &results, &runs);
     let states: Vec<&str> = report.missing.iter().map(|m| m.state.as_str()).collect();
     assert_eq!(
@@ -531,7 +572,10 @@ fn partial_campaign_reports_and_lists_what_is_missing() {
     assert_eq!(report.counts.queued, 1);
     assert_eq!(report.without_k.len(), 1);
     assert!(report.without_k[0].reason.contains("tail bins"));
-    assert_eq!(report.skipped, ["result #10: no domain"]);
+    assert_eq!(
+        report.skipped,
+        ["run unreadable: its stored result does not read (missing field `spec`)"]
+    );
     let md = markdown_tables(&report);
     assert!(md.contains("## Missing runs (5)"), "{md}");
     assert!(md.contains("non-finite velocity \\| particle 3"), "{md}");
@@ -566,7 +610,7 @@ fn empty_and_degenerate_campaigns_report_without_error() {
     std::fs::remove_dir_all(&dir).unwrap();
 
     // All k null, and two Ψ only: fits null with reasons, no NaN.
-    let results: Vec<Value> = [0.702, 0.86]
+    let results: Vec<StoredResult> = [0.702, 0.86]
         .iter()
         .flat_map(|&psi| (1..=2).map(move |s| result("3d", "star", psi, s, None, 3.0)))
         .collect();
@@ -602,7 +646,7 @@ fn empty_and_degenerate_campaigns_report_without_error() {
 
 #[test]
 fn pooled_k_and_histograms() {
-    let results: Vec<Value> = [(1, 1.30), (2, 1.40), (3, 1.50)]
+    let results: Vec<StoredResult> = [(1, 1.30), (2, 1.40), (3, 1.50)]
         .iter()
         .map(|&(s, k)| result("3d", "star", 0.702, s, Some(k), 3.0))
         .collect();
@@ -661,7 +705,7 @@ async fn report_campaign_from_the_store() {
                 .unwrap();
             continue;
         }
-        let mut v = result(
+        let stored = result(
             "2d",
             "cross",
             spec.psi,
@@ -669,9 +713,9 @@ async fn report_campaign_from_the_store() {
             Some(1.3 + 0.1 * spec.psi),
             2.0,
         );
-        v.as_object_mut().unwrap().remove("spec_hash");
+        let r = stored.result.unwrap();
         store
-            .finish(c.id, &c.lease_token, &Outcome::Done, Some(&v), 0)
+            .finish(c.id, &c.lease_token, &Outcome::Done, Some(&r), 0)
             .await
             .unwrap();
     }

@@ -14,6 +14,8 @@
 pub mod backend;
 mod lookup;
 
+use crate::run::progress::RunProgress;
+use crate::run::result::RunResult;
 use serde::Serialize;
 use sqlx::any::AnyRow;
 use sqlx::{Any, AnyPool, Row, Transaction};
@@ -124,12 +126,12 @@ pub struct ClaimedRun {
     pub threads_per_run: usize,
 }
 
-/// What a worker reports with a heartbeat.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct RunProgress {
-    pub phase: Option<String>,
-    pub fraction: Option<f64>,
-    pub sim_time_s: Option<f64>,
+/// One done run's stored result, by run key.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredResult {
+    pub run_key: String,
+    /// The result, or why the stored JSON does not read as one.
+    pub result: Result<RunResult, String>,
 }
 
 /// Who a worker is.
@@ -601,7 +603,7 @@ impl Store {
         run_id: i64,
         token: &str,
         lease_ms: i64,
-        progress: &RunProgress,
+        progress: Option<&RunProgress>,
     ) -> Result<bool, StoreError> {
         let now = now_ms();
         let mut tx = self.begin().await?;
@@ -611,9 +613,9 @@ impl Store {
              WHERE id = $6 AND lease_token = $7 AND state = 'running'",
         )
         .bind(now + lease_ms)
-        .bind(&progress.phase)
-        .bind(progress.fraction)
-        .bind(progress.sim_time_s)
+        .bind(progress.map(|p| p.phase.name()))
+        .bind(progress.map(|p| p.fraction))
+        .bind(progress.map(|p| p.sim_time_s))
         .bind(now)
         .bind(run_id)
         .bind(token)
@@ -632,7 +634,7 @@ impl Store {
         run_id: i64,
         token: &str,
         outcome: &Outcome,
-        result: Option<&serde_json::Value>,
+        result: Option<&RunResult>,
         backoff_base_ms: i64,
     ) -> Result<bool, StoreError> {
         let now = now_ms();
@@ -1043,11 +1045,10 @@ impl Store {
         Ok(done.rows_affected())
     }
 
-    /// `result.json` of every done run of a campaign, with its run key.
-    pub async fn results(
-        &self,
-        name: &str,
-    ) -> Result<Vec<(String, serde_json::Value)>, StoreError> {
+    /// The result of every done run of a campaign, in queue order. A
+    /// stored result that does not read as a [`RunResult`] (written by
+    /// another version, or edited) comes back with the reason instead.
+    pub async fn results(&self, name: &str) -> Result<Vec<StoredResult>, StoreError> {
         let id = self.campaign_id(name).await?;
         let rows: Vec<(String, String)> = sqlx::query_as(
             "SELECT r.run_key, s.result_json FROM results s JOIN runs r ON r.id = s.run_id
@@ -1059,7 +1060,11 @@ impl Store {
         .map_err(|e| self.sql(e))?;
         Ok(rows
             .into_iter()
-            .filter_map(|(k, j)| serde_json::from_str(&j).ok().map(|v| (k, v)))
+            .map(|(run_key, json)| StoredResult {
+                result: RunResult::from_json(&json)
+                    .map_err(|e| format!("its stored result does not read ({e})")),
+                run_key,
+            })
             .collect())
     }
 
@@ -1129,15 +1134,10 @@ fn run_status(r: &AnyRow, now: i64) -> RunStatus {
 async fn insert_result(
     tx: &mut Tx,
     run_id: i64,
-    r: &serde_json::Value,
+    r: &RunResult,
     now: i64,
 ) -> Result<(), sqlx::Error> {
-    let f = |k: &str| r.get(k).and_then(|v| v.as_f64());
-    let ci = |i: usize| {
-        r.get("k_ci95")
-            .and_then(|v| v.get(i))
-            .and_then(|v| v.as_f64())
-    };
+    let a = &r.analysis;
     sqlx::query("DELETE FROM results WHERE run_id = $1")
         .bind(run_id)
         .execute(&mut **tx)
@@ -1149,25 +1149,25 @@ async fn insert_result(
          VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, $21)",
     )
     .bind(run_id)
-    .bind(r.get("n_particles").and_then(|v| v.as_i64()).unwrap_or(0))
-    .bind(r.get("steps").and_then(|v| v.as_i64()).unwrap_or(0))
-    .bind(f("packing_fraction"))
-    .bind(f("coordination_number"))
-    .bind(f("k"))
-    .bind(ci(0))
-    .bind(ci(1))
-    .bind(f("k_mle"))
-    .bind(r.get("shape_type").and_then(|v| v.as_str()))
-    .bind(f("top_wall_force_n"))
-    .bind(f("bottom_wall_force_n"))
-    .bind(f("side_wall_force_n"))
-    .bind(f("height_over_width"))
-    .bind(f("max_overlap_over_d"))
-    .bind(r.get("final_state_hash").and_then(|v| v.as_str()).unwrap_or(""))
-    .bind(f("wall_time_s"))
-    .bind(f("sim_time_s"))
-    .bind(f("particle_steps_per_s"))
-    .bind(r.to_string())
+    .bind(r.n_particles as i64)
+    .bind(r.steps as i64)
+    .bind(a.packing_fraction)
+    .bind(a.coordination_number)
+    .bind(a.k)
+    .bind(a.k_ci95.map(|c| c[0]))
+    .bind(a.k_ci95.map(|c| c[1]))
+    .bind(a.k_mle)
+    .bind(a.shape_type.map(|t| t.name()))
+    .bind(r.top_wall_force_n)
+    .bind(r.bottom_wall_force_n)
+    .bind(r.side_wall_force_n)
+    .bind(r.height_over_width)
+    .bind(r.max_overlap_over_d)
+    .bind(&r.final_state_hash)
+    .bind(r.wall_time_s)
+    .bind(r.sim_time_s)
+    .bind(r.particle_steps_per_s)
+    .bind(r.to_value().to_string())
     .bind(now)
     .execute(&mut **tx)
     .await?;

@@ -9,6 +9,7 @@ use crate::analysis::fit::mueth_density;
 use crate::campaign::report::DomainReport;
 use crate::campaign::report::aggregate::{PooledHistogram, PsiPoint};
 use crate::campaign::report::paper::MUETH_CURVE;
+use crate::geometry::ShapeKind;
 
 /// One curve of a distribution figure.
 struct Curve {
@@ -24,9 +25,9 @@ fn curves_of(
     entries: &[&DomainReport],
     pick: impl Fn(&PsiPoint) -> Option<Vec<(f64, f64)>>,
 ) -> Vec<Curve> {
-    let mut items: Vec<(&str, &PsiPoint)> = entries
+    let mut items: Vec<(ShapeKind, &PsiPoint)> = entries
         .iter()
-        .flat_map(|d| d.points.iter().map(move |p| (d.shape.as_str(), p)))
+        .flat_map(|d| d.points.iter().map(move |p| (d.shape, p)))
         .collect();
     items.sort_by(|a, b| a.1.psi.total_cmp(&b.1.psi));
     let n = items.len().max(2) - 1;
@@ -35,7 +36,7 @@ fn curves_of(
         .enumerate()
         .filter_map(|(i, (shape, p))| {
             let points = pick(p)?;
-            let sphere = *shape == "sphere";
+            let sphere = *shape == ShapeKind::Sphere;
             Some(Curve {
                 label: format!("{shape} Ψ = {:.3} ({} runs)", p.psi, p.n_runs),
                 colour: if sphere {
@@ -234,9 +235,9 @@ pub(super) fn rdf_figure(domain: &str, entries: &[&DomainReport]) -> RdfFigure {
             .map(|i| (i.label.clone(), i.r_over_l))
             .collect()
     };
-    let mut items: Vec<(&str, &PsiPoint)> = entries
+    let mut items: Vec<(ShapeKind, &PsiPoint)> = entries
         .iter()
-        .flat_map(|d| d.points.iter().map(move |p| (d.shape.as_str(), p)))
+        .flat_map(|d| d.points.iter().map(move |p| (d.shape, p)))
         .filter(|(_, p)| p.rdf.is_some())
         .collect();
     items.sort_by(|a, b| a.1.psi.total_cmp(&b.1.psi));
@@ -252,7 +253,7 @@ pub(super) fn rdf_figure(domain: &str, entries: &[&DomainReport]) -> RdfFigure {
                 .iter()
                 .zip(&rdf.g)
                 .map(|(&r, &g)| (r, g + offset));
-            let sphere = *shape == "sphere";
+            let sphere = *shape == ShapeKind::Sphere;
             let curve = Curve {
                 label: format!("{shape} Ψ = {:.3} (+{offset:.0})", p.psi),
                 colour: if sphere {

@@ -16,6 +16,7 @@ use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
 use super::{DomainReport, Report};
+use crate::geometry::Domain;
 
 mod distributions;
 mod k_psi;
@@ -129,12 +130,12 @@ const QUALITATIVE: [RGBColor; 6] = [
 ];
 
 /// The entries of each domain, in report order.
-fn by_domain(report: &Report) -> Vec<(String, Vec<&DomainReport>)> {
-    let mut out: Vec<(String, Vec<&DomainReport>)> = Vec::new();
+fn by_domain(report: &Report) -> Vec<(Domain, Vec<&DomainReport>)> {
+    let mut out: Vec<(Domain, Vec<&DomainReport>)> = Vec::new();
     for d in &report.domains {
         match out.iter_mut().find(|(name, _)| *name == d.domain) {
             Some((_, list)) => list.push(d),
-            None => out.push((d.domain.clone(), vec![d])),
+            None => out.push((d.domain, vec![d])),
         }
     }
     out
@@ -202,8 +203,8 @@ pub fn write_figures(
         K_PSI_CAPTION,
     )?];
     for (domain, entries) in by_domain(report) {
-        let stem = file_stem(&domain);
-        let pf = pf_figure(&domain, &entries);
+        let stem = file_stem(domain.name());
+        let pf = pf_figure(domain.name(), &entries);
         out.push(figure_file(
             &pf,
             dir,
@@ -211,7 +212,7 @@ pub fn write_figures(
             format!("P(f), {domain}"),
             PF_CAPTION,
         )?);
-        let rdf = rdf_figure(&domain, &entries);
+        let rdf = rdf_figure(domain.name(), &entries);
         out.push(figure_file(
             &rdf,
             dir,
@@ -219,7 +220,7 @@ pub fn write_figures(
             format!("G(r), {domain}"),
             RDF_CAPTION,
         )?);
-        let pi = pi_figure(&domain, &entries);
+        let pi = pi_figure(domain.name(), &entries);
         out.push(figure_file(
             &pi,
             dir,

@@ -542,7 +542,7 @@ async fn fill(
 /// reports why.
 fn prepare_checkpoint(claim: &ClaimedRun, dir: &Path) {
     use crate::dem::checkpoint::{CheckpointError, read_checkpoint, spec_hash};
-    let path = RunDir::new(&dir).checkpoint();
+    let path = RunDir::new(dir).checkpoint();
     if !path.exists() {
         return;
     }
@@ -576,7 +576,7 @@ fn prepare_checkpoint(claim: &ClaimedRun, dir: &Path) {
     if let Ok(mut log) = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
-        .open(RunDir::new(&dir).log())
+        .open(RunDir::new(dir).log())
     {
         use std::io::Write;
         let _ = writeln!(log, "{line}");
@@ -606,13 +606,13 @@ async fn fail_claim(
 fn spawn_run(config: &WorkerConfig, claim: &ClaimedRun, dir: &Path) -> std::io::Result<Child> {
     std::fs::create_dir_all(dir)?;
     let spec = toml::to_string(&claim.spec.resolved()).map_err(std::io::Error::other)?;
-    std::fs::write(RunDir::new(&dir).spec(), spec)?;
+    std::fs::write(RunDir::new(dir).spec(), spec)?;
     // An earlier attempt's progress is not this one's.
-    let _ = std::fs::remove_file(RunDir::new(&dir).progress());
+    let _ = std::fs::remove_file(RunDir::new(dir).progress());
     let mut log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
-        .open(RunDir::new(&dir).log())?;
+        .open(RunDir::new(dir).log())?;
     let threads = config.threads_per_run.unwrap_or(claim.threads_per_run);
     // Where each attempt begins in the log. Best effort: a log that cannot
     // be written (full disk) must not keep the run from starting.
@@ -636,7 +636,7 @@ fn spawn_run(config: &WorkerConfig, claim: &ClaimedRun, dir: &Path) -> std::io::
     Command::new(&config.binary)
         .arg("run")
         .arg("--spec")
-        .arg(RunDir::new(&dir).spec())
+        .arg(RunDir::new(dir).spec())
         .arg("--out")
         .arg(dir)
         .arg("--threads")
@@ -791,7 +791,7 @@ fn outcome_of(status: std::process::ExitStatus, dir: &Path) -> Outcome {
         Some(0) => Outcome::Done,
         Some(EXIT_INTERRUPTED) => Outcome::Interrupted,
         code => {
-            let tail = log_tail(&RunDir::new(&dir).log());
+            let tail = log_tail(&RunDir::new(dir).log());
             let how = match code {
                 Some(101) => "the run panicked (exit status 101)".to_string(),
                 Some(c) => format!("exit status {c}"),
@@ -871,7 +871,7 @@ fn is_info_line(line: &str) -> bool {
 
 /// Whether result.json was written since `since` (by this attempt).
 fn wrote_result_since(dir: &Path, since: std::time::SystemTime) -> bool {
-    std::fs::metadata(RunDir::new(&dir).result())
+    std::fs::metadata(RunDir::new(dir).result())
         .and_then(|m| m.modified())
         .is_ok_and(|t| t >= since)
 }

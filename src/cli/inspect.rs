@@ -434,7 +434,7 @@ impl<'a> Shown<'a> {
                 );
                 line(
                     "result file",
-                    RunDir::new(&self.dir).result().display().to_string(),
+                    RunDir::new(self.dir).result().display().to_string(),
                 );
             }
             Some(Err(e)) => line("result", format!("stored but unreadable: {e}")),

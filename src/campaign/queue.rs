@@ -1,7 +1,7 @@
 //! The queue's state machine as pure functions over plain data: which runs
 //! may be claimed, and what an attempt's outcome does to its run. The store
 //! persists what these decide (its claim statement encodes
-//! [`is_claimable`]; a test holds the two together).
+//! [`is_claimable`]; `store::claim_tests` holds the two together).
 
 use serde::{Deserialize, Serialize};
 

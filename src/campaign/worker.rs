@@ -19,8 +19,7 @@ use crate::run::dir::RunDir;
 use crate::run::progress::RunProgress;
 use crate::run::result::RunResult;
 
-/// Exit status of `campaign run` after a signal-triggered checkpoint.
-const EXIT_INTERRUPTED: i32 = 75;
+use crate::run::execute::EXIT_INTERRUPTED;
 
 /// How a worker behaves.
 #[derive(Debug, Clone)]
@@ -789,7 +788,7 @@ fn finished_line(
 fn outcome_of(status: std::process::ExitStatus, dir: &Path) -> Outcome {
     match status.code() {
         Some(0) => Outcome::Done,
-        Some(EXIT_INTERRUPTED) => Outcome::Interrupted,
+        Some(code) if code == i32::from(EXIT_INTERRUPTED) => Outcome::Interrupted,
         code => {
             let tail = log_tail(&RunDir::new(dir).log());
             let how = match code {

@@ -307,9 +307,7 @@ fn error_message(err: &anyhow::Error) -> String {
         .join("\n")
 }
 
-/// Exit status of a run stopped by SIGINT/SIGTERM after writing its
-/// checkpoint (sysexits' EX_TEMPFAIL: try again later).
-pub const EXIT_INTERRUPTED: u8 = 75;
+use crate::run::execute::EXIT_INTERRUPTED;
 
 /// Whether `-q/--quiet` was given.
 static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);

@@ -27,6 +27,11 @@ use crate::dem::scene::SimError;
 /// Largest overlap the paper allows, over the element diameter (5 %).
 pub const PAPER_OVERLAP_BOUND: f64 = 0.05;
 
+/// Exit status of `campaign run` stopped by SIGINT/SIGTERM after writing
+/// its checkpoint (sysexits' EX_TEMPFAIL: try again later); the worker
+/// reads it as "interrupted, queue again".
+pub const EXIT_INTERRUPTED: u8 = 75;
+
 /// Steps between two looks at the clock, the interrupt flag and progress.
 const CHUNK: u64 = 200;
 

@@ -12,6 +12,8 @@
 //! concurrent submissions cannot race them.
 
 pub mod backend;
+#[cfg(test)]
+mod claim_tests;
 mod lookup;
 
 use crate::run::progress::RunProgress;

@@ -1,0 +1,223 @@
+//! Reads of the queue: status of campaigns and runs, pending work, run
+//! times for ETAs and deadlines, worker slots, Slurm jobs.
+
+use sqlx::Row;
+use sqlx::any::AnyRow;
+
+use super::*;
+
+impl Store {
+    /// Whether any run (of the campaign, if given) is queued or running.
+    pub async fn has_pending(&self, campaign: Option<&str>) -> Result<bool, StoreError> {
+        let n: i64 = sqlx::query_scalar(
+            "SELECT COUNT(*) FROM runs r JOIN campaigns c ON c.id = r.campaign_id
+             WHERE r.state IN ('queued', 'running') AND ($1 IS NULL OR c.name = $1)",
+        )
+        .bind(campaign)
+        .fetch_one(&self.pool())
+        .await
+        .map_err(|e| self.sql(e))?;
+        Ok(n > 0)
+    }
+
+    /// Median wall time [s] of the finished runs (of the campaign, if
+    /// given), or `None` before the first one finishes: what a worker
+    /// expects its next run to take.
+    pub async fn expected_run_seconds(
+        &self,
+        campaign: Option<&str>,
+    ) -> Result<Option<f64>, StoreError> {
+        let mut times: Vec<f64> = sqlx::query_scalar(
+            "SELECT s.wall_time_s FROM results s JOIN runs r ON r.id = s.run_id
+             JOIN campaigns c ON c.id = r.campaign_id
+             WHERE s.wall_time_s IS NOT NULL AND ($1 IS NULL OR c.name = $1)",
+        )
+        .bind(campaign)
+        .fetch_all(&self.pool())
+        .await
+        .map_err(|e| self.sql(e))?;
+        if times.is_empty() {
+            return Ok(None);
+        }
+        times.sort_by(f64::total_cmp);
+        let m = times.len() / 2;
+        Ok(Some(if times.len() % 2 == 1 {
+            times[m]
+        } else {
+            0.5 * (times[m - 1] + times[m])
+        }))
+    }
+
+    /// Domain and wall time over all attempts [s] of each done run of a
+    /// campaign.
+    pub async fn finished_wall_times(&self, name: &str) -> Result<Vec<(String, f64)>, StoreError> {
+        sqlx::query_as(
+            "SELECT r.domain, s.wall_time_s FROM results s JOIN runs r ON r.id = s.run_id
+             JOIN campaigns c ON c.id = r.campaign_id
+             WHERE c.name = $1 AND r.state = 'done' AND s.wall_time_s IS NOT NULL ORDER BY r.id",
+        )
+        .bind(name)
+        .fetch_all(&self.pool())
+        .await
+        .map_err(|e| self.sql(e))
+    }
+
+    /// Runs at once (`--jobs`) of the workers that have not stopped and
+    /// were heard from in the last five minutes (at `now`, Unix ms).
+    pub async fn live_worker_slots(&self, now: i64) -> Result<usize, StoreError> {
+        let n: Option<i64> = sqlx::query_scalar(
+            "SELECT CAST(SUM(jobs) AS BIGINT) FROM workers WHERE stopped_at IS NULL AND last_heartbeat > $1",
+        )
+        .bind(now - 300_000)
+        .fetch_one(&self.pool())
+        .await
+        .map_err(|e| self.sql(e))?;
+        Ok(n.unwrap_or(0).max(0) as usize)
+    }
+
+    /// Names of all campaigns.
+    pub async fn campaign_names(&self) -> Result<Vec<String>, StoreError> {
+        sqlx::query_scalar("SELECT name FROM campaigns ORDER BY id")
+            .fetch_all(&self.pool())
+            .await
+            .map_err(|e| self.sql(e))
+    }
+
+    pub(super) async fn campaign_id(&self, name: &str) -> Result<i64, StoreError> {
+        let id: Option<i64> = sqlx::query_scalar("SELECT id FROM campaigns WHERE name = $1")
+            .bind(name)
+            .fetch_optional(&self.pool())
+            .await
+            .map_err(|e| self.sql(e))?;
+        match id {
+            Some(id) => Ok(id),
+            None => Err(StoreError::UnknownCampaign {
+                name: name.to_string(),
+                db: self.db.clone(),
+                known: self.campaign_names().await?,
+            }),
+        }
+    }
+
+    /// The campaign's threads per run.
+    pub async fn threads_per_run(&self, name: &str) -> Result<usize, StoreError> {
+        let id = self.campaign_id(name).await?;
+        let t: i64 = sqlx::query_scalar("SELECT threads_per_run FROM campaigns WHERE id = $1")
+            .bind(id)
+            .fetch_one(&self.pool())
+            .await
+            .map_err(|e| self.sql(e))?;
+        Ok(t.max(1) as usize)
+    }
+
+    /// Status of one campaign or of all.
+    pub async fn status(&self, name: Option<&str>) -> Result<Vec<CampaignStatus>, StoreError> {
+        let names = match name {
+            Some(n) => {
+                self.campaign_id(n).await?;
+                vec![n.to_string()]
+            }
+            None => self.campaign_names().await?,
+        };
+        let now = now_ms();
+        let mut out = Vec::new();
+        for name in names {
+            // Host and Slurm task come from the run's latest attempt.
+            let rows = sqlx::query(
+                "SELECT r.id, r.run_key, r.domain, r.shape, r.psi, r.seed, r.state, r.attempts, r.max_attempts,
+                        r.phase, r.fraction, r.sim_time_s, r.started_at, r.lease_owner, r.last_error,
+                        a.host, w.slurm_job
+                 FROM runs r JOIN campaigns c ON c.id = r.campaign_id
+                 LEFT JOIN attempts a ON a.id = (SELECT MAX(b.id) FROM attempts b WHERE b.run_id = r.id)
+                 LEFT JOIN workers w ON w.id = a.worker_id
+                 WHERE c.name = $1 ORDER BY r.id",
+            )
+            .bind(&name)
+            .fetch_all(&self.pool())
+            .await
+            .map_err(|e| self.sql(e))?;
+            let runs: Vec<RunStatus> = rows.iter().map(|r| run_status(r, now)).collect();
+            let count = |s: RunState| runs.iter().filter(|r| r.state == s.name()).count();
+            let slurm_jobs = self.slurm_jobs(&name).await?;
+            let eta = if runs
+                .iter()
+                .any(|r| r.state == "queued" || r.state == "running")
+            {
+                let finished = self.finished_wall_times(&name).await?;
+                let slots = self.live_worker_slots(now).await?;
+                crate::campaign::eta::estimate(&runs, &finished, slots)
+            } else {
+                crate::campaign::eta::estimate(&runs, &[], 0)
+            };
+            out.push(CampaignStatus {
+                eta_s: eta.eta_s,
+                eta_basis: eta.basis,
+                total: runs.len(),
+                queued: count(RunState::Queued),
+                running: count(RunState::Running),
+                done: count(RunState::Done),
+                failed: count(RunState::Failed),
+                cancelled: count(RunState::Cancelled),
+                name,
+                runs,
+                slurm_jobs,
+            });
+        }
+        Ok(out)
+    }
+
+    /// The Slurm job arrays submitted for a campaign, oldest first.
+    pub async fn slurm_jobs(&self, campaign: &str) -> Result<Vec<SlurmJob>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT j.job_id, j.workers, j.time_limit_s, j.partition, j.account, j.submitted_at
+             FROM slurm_jobs j JOIN campaigns c ON c.id = j.campaign_id WHERE c.name = $1 ORDER BY j.id",
+        )
+        .bind(campaign)
+        .fetch_all(&self.pool())
+        .await
+        .map_err(|e| self.sql(e))?;
+        Ok(rows
+            .iter()
+            .map(|r| SlurmJob {
+                job_id: r.get("job_id"),
+                workers: r.get("workers"),
+                time_limit_s: r.get("time_limit_s"),
+                partition: r.get("partition"),
+                account: r.get("account"),
+                submitted_at: r.get("submitted_at"),
+                tasks: None,
+            })
+            .collect())
+    }
+}
+
+fn run_status(r: &AnyRow, now: i64) -> RunStatus {
+    let fraction: Option<f64> = r.get("fraction");
+    let started: Option<i64> = r.get("started_at");
+    let state: String = r.get("state");
+    let eta_s = match (state.as_str(), fraction, started) {
+        ("running", Some(f), Some(t0)) if f > 0.01 => {
+            Some((now - t0) as f64 / 1000.0 * (1.0 - f) / f)
+        }
+        _ => None,
+    };
+    RunStatus {
+        id: r.get("id"),
+        run_key: r.get("run_key"),
+        domain: r.get("domain"),
+        shape: r.get("shape"),
+        psi: r.get("psi"),
+        seed: r.get("seed"),
+        state,
+        attempts: r.get("attempts"),
+        max_attempts: r.get("max_attempts"),
+        phase: r.get("phase"),
+        fraction,
+        sim_time_s: r.get("sim_time_s"),
+        eta_s,
+        lease_owner: r.get("lease_owner"),
+        host: r.get("host"),
+        slurm_job: r.get("slurm_job"),
+        last_error: r.get("last_error"),
+    }
+}

@@ -35,7 +35,7 @@ pub const TAIL_START: f64 = 1.0;
 pub const TAIL_END: f64 = 10.0;
 
 /// Least-squares fit of the tail `P(f) = A e^{−k f}` (paper Eq. 2).
-#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct TailFit {
     /// Decay exponent k [-].
     pub k: f64,
@@ -51,7 +51,7 @@ pub struct TailFit {
 
 /// Unbinned maximum-likelihood estimate of k for the exponential truncated
 /// to `[1, 10]`.
-#[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct MleFit {
     /// Decay exponent k [-].
     pub k: f64,

@@ -21,19 +21,25 @@ use serde::{Deserialize, Serialize};
 use crate::dem::packing::Packing;
 use crate::geometry::Domain;
 
+mod distribution;
 pub mod fit;
 pub mod forces;
+pub mod pairs;
 pub mod rdf;
+pub mod rdf_peaks;
 pub mod stress;
 pub mod structure;
 #[cfg(test)]
 pub(crate) mod test_support;
 
+pub use distribution::{ForceDistribution, force_distribution};
 pub use fit::{
     MleFit, Mueth, ShapeType, TailFit, fit_mueth, shape_type, tail_exponent, tail_exponent_mle,
 };
 pub use forces::{Histogram, force_histogram, normalise_by_mean};
-pub use rdf::{Rdf, RdfGeometry, RdfResult, radial_distribution, rdf_peaks};
+pub use pairs::{PairForce, pair_forces};
+pub use rdf::{Rdf, RdfGeometry, RdfResult, radial_distribution};
+pub use rdf_peaks::{RdfPeak, rdf_peaks};
 pub use stress::{first_invariant, first_invariants, particle_stress, principal_stresses};
 pub use structure::{
     DomainExtent, coordination_number, cross_in_plane_area, domain_extent, packing_fraction,
@@ -78,8 +84,12 @@ pub struct Analysis {
     /// `G(r)` at `r/L` = 0.005, 0.015, …, 2.995; both vectors empty when
     /// no particle qualifies as a reference.
     pub rdf: Rdf,
-    /// First (up to) three peak positions of G, `r/L` [-].
+    /// First (up to) three peak positions of the smoothed G, `r/L`
+    /// ([`rdf_peaks`]) [-].
     pub rdf_peaks_over_l: Vec<f64>,
+    /// Their uncertainties, `r/L` [-] (absent before they existed).
+    #[serde(default)]
+    pub rdf_peaks_sd_over_l: Vec<f64>,
     /// Number of RDF reference particles (`N_10L`, Eq. 10).
     pub n_rdf_reference: usize,
     /// Packing fraction φ [-].
@@ -95,6 +105,47 @@ pub struct Analysis {
     pub i_max: Option<f64>,
     /// Particle–particle contacts with `F_n > 0`.
     pub n_force_contacts: usize,
+    /// `P(f)` per particle pair, `f = f_pair/⟨f_pair⟩` with `f_pair` the
+    /// magnitude of the vector sum of the pair's element normal forces
+    /// ([`pairs`]); same bins. Absent in results before it existed.
+    #[serde(default)]
+    pub pf_pairs_hist: Option<Histogram>,
+    /// Tail exponent (Eq. 2, same estimator as `k`) of `pf_pairs_hist` [-].
+    #[serde(default)]
+    pub k_pairs: Option<f64>,
+    #[serde(default)]
+    pub k_pairs_ci95: Option<[f64; 2]>,
+    #[serde(default)]
+    pub k_pairs_stderr: Option<f64>,
+    /// Mueth fit (Eq. 1) of `pf_pairs_hist`.
+    #[serde(default)]
+    pub mueth_pairs: Option<Mueth>,
+    #[serde(default)]
+    pub shape_type_pairs: Option<ShapeType>,
+    /// Particle pairs with a net normal force.
+    #[serde(default)]
+    pub n_pair_contacts: usize,
+    /// Element contacts per touching pair: mean and largest.
+    #[serde(default)]
+    pub elements_per_pair_mean: Option<f64>,
+    #[serde(default)]
+    pub elements_per_pair_max: usize,
+    /// k (as `k`) of the element contacts above and below the packing's
+    /// mid-height (midway between the lowest and highest particle centre),
+    /// each normalised by its own mean: a run whose two halves differ
+    /// beyond their intervals has a depth gradient in its P(f) [-].
+    #[serde(default)]
+    pub k_upper: Option<f64>,
+    #[serde(default)]
+    pub k_upper_ci95: Option<[f64; 2]>,
+    #[serde(default)]
+    pub k_lower: Option<f64>,
+    #[serde(default)]
+    pub k_lower_ci95: Option<[f64; 2]>,
+    #[serde(default)]
+    pub n_upper_contacts: usize,
+    #[serde(default)]
+    pub n_lower_contacts: usize,
     /// Why a field is null (or a histogram empty), keyed by the field's
     /// name, e.g. `{"k": "only 3 tail bins (f > 1) with counts (need 5)"}`.
     pub notes: BTreeMap<String, String>,
@@ -103,6 +154,42 @@ pub struct Analysis {
     /// serialised.
     #[serde(skip)]
     pub stress_invariant: Vec<f64>,
+}
+
+/// The normal forces [N] of `contacts` whose contact point lies above
+/// and below the mid-height of the particle centres (height along
+/// `−gravity`).
+fn depth_halves(
+    packing: &Packing,
+    contacts: &[&crate::dem::scene::ContactRecord],
+) -> Result<(Vec<f64>, Vec<f64>), String> {
+    let g = packing.gravity;
+    let g_norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    if !(g_norm > 0.0 && g_norm.is_finite()) {
+        return Err("no gravity: the packing has no up and down".into());
+    }
+    let height = |x: [f64; 3]| -(g[0] * x[0] + g[1] * x[1] + g[2] * x[2]) / g_norm;
+    let heights: Vec<f64> = packing
+        .particles
+        .iter()
+        .map(|p| height(p.position))
+        .filter(|h| h.is_finite())
+        .collect();
+    let (Some(lo), Some(hi)) = (
+        heights.iter().copied().reduce(f64::min),
+        heights.iter().copied().reduce(f64::max),
+    ) else {
+        return Err("no particle".into());
+    };
+    let mid = 0.5 * (lo + hi);
+    let (upper, lower): (Vec<_>, Vec<_>) = contacts
+        .iter()
+        .filter(|c| height(c.point).is_finite())
+        .partition(|c| height(c.point) > mid);
+    let forces = |v: Vec<&&crate::dem::scene::ContactRecord>| -> Vec<f64> {
+        v.iter().map(|c| c.normal_force).collect()
+    };
+    Ok((forces(upper), forces(lower)))
 }
 
 /// Largest of finite values, if any.
@@ -122,16 +209,17 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
         notes.insert(key.to_string(), why);
     };
 
-    // --- P(f) over particle–particle contacts with Fn > 0 (docs/spec.md §6).
+    // --- P(f) over particle–particle element contacts with Fn > 0
+    // (docs/spec.md §6; the paper's P(f)).
     let carrying =
         |c: &&crate::dem::scene::ContactRecord| c.normal_force > 0.0 && c.normal_force.is_finite();
-    let fn_particles: Vec<f64> = packing
+    let element_contacts: Vec<&crate::dem::scene::ContactRecord> = packing
         .contacts
         .iter()
         .filter(|c| c.j.is_some())
         .filter(carrying)
-        .map(|c| c.normal_force)
         .collect();
+    let fn_particles: Vec<f64> = element_contacts.iter().map(|c| c.normal_force).collect();
     let fn_walls: Vec<f64> = packing
         .contacts
         .iter()
@@ -140,30 +228,17 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
         .map(|c| c.normal_force)
         .collect();
     let n_force_contacts = fn_particles.len();
-    let f = match normalise_by_mean(&fn_particles) {
-        Ok(f) => f,
-        Err(e) => {
-            let why = if fn_particles.is_empty() {
-                "no particle–particle contact carries force (Fn > 0)".to_string()
-            } else {
-                e
-            };
-            for key in [
-                "pf_hist",
-                "k",
-                "k_ci95",
-                "k_stderr",
-                "k_mle",
-                "mueth",
-                "shape_type",
-                "f_max",
-            ] {
-                note(key, why.clone());
-            }
-            Vec::new()
+    let elements = force_distribution(&fn_particles, "particle–particle contact");
+    for (key, why) in &elements.notes {
+        let keys: &[&str] = match *key {
+            "hist" => &["pf_hist"],
+            "k" => &["k", "k_ci95", "k_stderr"],
+            other => &[other][..],
+        };
+        for k in keys {
+            note(k, why.clone());
         }
-    };
-    let pf_hist = force_histogram(&f);
+    }
     let pf_wall_hist = match normalise_by_mean(&fn_walls) {
         Ok(fw) => Some(force_histogram(&fw)),
         Err(e) => {
@@ -177,35 +252,52 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
         }
     };
 
-    let (mut k, mut k_ci95, mut k_stderr, mut k_mle, mut mueth, mut shape) =
-        (None, None, None, None, None, None);
-    let f_max = max_of(&f);
-    if !f.is_empty() {
-        match tail_exponent(&pf_hist) {
-            Ok(t) => {
-                k = Some(t.k);
-                k_ci95 = Some(t.ci95);
-                k_stderr = Some(t.stderr);
-            }
-            Err(e) => {
-                note("k", e.clone());
-                note("k_ci95", e.clone());
-                note("k_stderr", e);
-            }
-        }
-        match tail_exponent_mle(&f) {
-            Ok(m) => k_mle = Some(m.k),
-            Err(e) => note("k_mle", e),
-        }
-        match fit_mueth(&pf_hist) {
-            Ok(m) => mueth = Some(m),
-            Err(e) => note("mueth", e),
-        }
-        match shape_type(&pf_hist) {
-            Ok(s) => shape = Some(s),
-            Err(e) => note("shape_type", e),
+    // --- The same per particle pair (docs/physics.md, "Contacts per
+    // particle pair").
+    let pairs: Vec<PairForce> = pair_forces(&packing.contacts)
+        .into_iter()
+        .filter(|p| p.normal_force > 0.0)
+        .collect();
+    let pair_forces_n: Vec<f64> = pairs.iter().map(|p| p.normal_force).collect();
+    let by_pair = force_distribution(&pair_forces_n, "particle pair");
+    for (key, why) in &by_pair.notes {
+        let keys: &[&str] = match *key {
+            "hist" => &["pf_pairs_hist"],
+            "k" => &["k_pairs", "k_pairs_ci95"],
+            "mueth" => &["mueth_pairs"],
+            "shape_type" => &["shape_type_pairs"],
+            _ => &[],
+        };
+        for k in keys {
+            note(k, why.clone());
         }
     }
+    let elements_per_pair_mean = (!pairs.is_empty())
+        .then(|| pairs.iter().map(|p| p.elements).sum::<usize>() as f64 / pairs.len() as f64);
+    let elements_per_pair_max = pairs.iter().map(|p| p.elements).max().unwrap_or(0);
+
+    // --- k of the upper and lower halves of the packing's height.
+    let halves = depth_halves(packing, &element_contacts);
+    let half_k = |forces: Option<&Vec<f64>>, name: &str, note: &mut dyn FnMut(&str, String)| {
+        let Some(forces) = forces else {
+            return None;
+        };
+        let d = force_distribution(forces, &format!("contact of the {name} half"));
+        if let Some((_, why)) = d.notes.iter().find(|(k, _)| *k == "k") {
+            note(&format!("k_{name}"), why.clone());
+        }
+        d.tail
+    };
+    if let Err(why) = &halves {
+        note("k_upper", why.clone());
+        note("k_lower", why.clone());
+    }
+    let (upper, lower) = match &halves {
+        Ok((u, l)) => (Some(u), Some(l)),
+        Err(_) => (None, None),
+    };
+    let k_upper_fit = half_k(upper, "upper", &mut note);
+    let k_lower_fit = half_k(lower, "lower", &mut note);
 
     // --- Particle stresses (Eq. 8) and P(i).
     let i1 = first_invariants(packing);
@@ -240,20 +332,20 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
             radial_distribution(&positions, &geo, input.nominal_length)
         })
     };
-    let (rdf, rdf_peaks_over_l, n_rdf_reference) = match rdf_result {
+    let (rdf, peaks, n_rdf_reference) = match rdf_result {
         Ok(r) => {
-            if r.peaks_over_l.len() < rdf::PEAKS_REPORTED {
+            if r.peaks.len() < rdf_peaks::PEAKS_REPORTED {
                 note(
                     "rdf_peaks_over_l",
                     format!(
-                        "only {} peaks with G > {} (need {})",
-                        r.peaks_over_l.len(),
-                        rdf::PEAK_MIN_G,
-                        rdf::PEAKS_REPORTED
+                        "only {} peaks of the smoothed G above {} with enough prominence (need {})",
+                        r.peaks.len(),
+                        rdf_peaks::PEAK_MIN_G,
+                        rdf_peaks::PEAKS_REPORTED
                     ),
                 );
             }
-            (r.rdf, r.peaks_over_l, r.n_reference)
+            (r.rdf, r.peaks, r.n_reference)
         }
         Err(e) => {
             note("rdf", e.clone());
@@ -261,6 +353,8 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
             (Rdf::default(), Vec::new(), 0)
         }
     };
+    let rdf_peaks_over_l: Vec<f64> = peaks.iter().map(|p| p.r_over_l).collect();
+    let rdf_peaks_sd_over_l: Vec<f64> = peaks.iter().map(|p| p.sd_over_l).collect();
     let packing_fraction =
         match extent.and_then(|e| packing_fraction(packing, input.domain, &e, input.diameter)) {
             Ok(phi) => Some(phi),
@@ -285,22 +379,38 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
     };
 
     Analysis {
-        pf_hist,
         pf_wall_hist,
         pi_hist,
-        k,
-        k_ci95,
-        k_stderr,
-        k_mle,
-        mueth,
-        shape_type: shape,
+        k: elements.tail.map(|t| t.k),
+        k_ci95: elements.tail.map(|t| t.ci95),
+        k_stderr: elements.tail.map(|t| t.stderr),
+        k_mle: elements.mle.map(|m| m.k),
+        mueth: elements.mueth,
+        shape_type: elements.shape_type,
+        f_max: elements.f_max,
+        pf_hist: elements.hist,
+        pf_pairs_hist: (!by_pair.f.is_empty()).then_some(by_pair.hist),
+        k_pairs: by_pair.tail.map(|t| t.k),
+        k_pairs_ci95: by_pair.tail.map(|t| t.ci95),
+        k_pairs_stderr: by_pair.tail.map(|t| t.stderr),
+        mueth_pairs: by_pair.mueth,
+        shape_type_pairs: by_pair.shape_type,
+        n_pair_contacts: pairs.len(),
+        elements_per_pair_mean,
+        elements_per_pair_max,
+        k_upper: k_upper_fit.map(|t| t.k),
+        k_upper_ci95: k_upper_fit.map(|t| t.ci95),
+        k_lower: k_lower_fit.map(|t| t.k),
+        k_lower_ci95: k_lower_fit.map(|t| t.ci95),
+        n_upper_contacts: upper.map_or(0, Vec::len),
+        n_lower_contacts: lower.map_or(0, Vec::len),
         rdf,
         rdf_peaks_over_l,
+        rdf_peaks_sd_over_l,
         n_rdf_reference,
         packing_fraction,
         coordination_number,
         rattler_fraction,
-        f_max,
         i_max,
         n_force_contacts,
         notes,

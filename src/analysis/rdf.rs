@@ -20,6 +20,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::rdf_peaks::{RdfPeak, rdf_peaks};
+
 /// RDF bin width over L [-].
 pub const RDF_BIN_OVER_L: f64 = 0.01;
 /// Number of RDF bins (`r/L` from 0 to 3).
@@ -31,12 +33,6 @@ pub const RDF_RANGE_OVER_L: f64 = RDF_BINS as f64 * RDF_BIN_OVER_L;
 pub const RDF_WALL_MARGIN_OVER_L: f64 = 10.0;
 /// Reference margin from the cylinder wall in 3D, over L [-].
 pub const RDF_CYLINDER_MARGIN_OVER_L: f64 = 3.0;
-/// A peak must exceed this value of G [-].
-pub const PEAK_MIN_G: f64 = 1.1;
-/// A peak must be the maximum of G within this many bins either side.
-pub const PEAK_HALF_WINDOW: usize = 5;
-/// Number of peaks reported.
-pub const PEAKS_REPORTED: usize = 3;
 
 /// `G(r)` at the bin centres.
 #[derive(Serialize, Deserialize, Debug, Clone, PartialEq, Default)]
@@ -45,6 +41,11 @@ pub struct Rdf {
     pub r_over_l: Vec<f64>,
     /// `G` [-].
     pub g: Vec<f64>,
+    /// Counting error of `G`, `sqrt(max(n, 1)) / (shell · N_ref · ρ_N)`
+    /// with `n` the bin's pair count (Poisson; pairs are not independent,
+    /// so it is a lower bound) [-]. Empty in results before it existed.
+    #[serde(default)]
+    pub g_sd: Vec<f64>,
 }
 
 /// Where the packing is and which particles may be references [m].
@@ -75,8 +76,8 @@ pub enum RdfGeometry {
 #[derive(Debug, Clone, PartialEq)]
 pub struct RdfResult {
     pub rdf: Rdf,
-    /// First [`PEAKS_REPORTED`] peak positions `r/L` (fewer if G has fewer).
-    pub peaks_over_l: Vec<f64>,
+    /// First (up to three) peaks of G ([`super::rdf_peaks`]).
+    pub peaks: Vec<RdfPeak>,
     /// `N_ref` of Eq. 10.
     pub n_reference: usize,
     /// `ρ_N` [m⁻² in 2D/pseudo-2D, m⁻³ in 3D].
@@ -288,57 +289,37 @@ pub fn radial_distribution(
     let r_over_l: Vec<f64> = (0..RDF_BINS)
         .map(|b| (b as f64 + 0.5) * RDF_BIN_OVER_L)
         .collect();
-    let g: Vec<f64> = counts
+    // Pairs expected in each bin for G = 1.
+    let expected: Vec<f64> = r_over_l
         .iter()
-        .zip(&r_over_l)
-        .map(|(&c, &x)| {
+        .map(|&x| {
             let r = x * length;
             let shell = if spatial {
                 4.0 * std::f64::consts::PI * r * r * dr
             } else {
                 2.0 * std::f64::consts::PI * r * dr
             };
-            let g = c as f64 / (shell * n_ref * number_density);
-            if g.is_finite() { g } else { 0.0 }
+            shell * n_ref * number_density
         })
         .collect();
-    let rdf = Rdf { r_over_l, g };
+    let finite_or_zero = |v: f64| if v.is_finite() { v } else { 0.0 };
+    let g: Vec<f64> = counts
+        .iter()
+        .zip(&expected)
+        .map(|(&c, &e)| finite_or_zero(c as f64 / e))
+        .collect();
+    let g_sd: Vec<f64> = counts
+        .iter()
+        .zip(&expected)
+        .map(|(&c, &e)| finite_or_zero((c.max(1) as f64).sqrt() / e))
+        .collect();
+    let rdf = Rdf { r_over_l, g, g_sd };
     Ok(RdfResult {
-        peaks_over_l: rdf_peaks(&rdf),
+        peaks: rdf_peaks(&rdf),
         rdf,
         n_reference: refs.len(),
         number_density,
     })
-}
-
-/// Peak positions `r/L` of `G`, at most [`PEAKS_REPORTED`], in increasing
-/// `r`.
-///
-/// Rule: bin `b` is a peak when `G_b > 1.1` ([`PEAK_MIN_G`]), `G_b ≥ G`
-/// of every bin within ±5 bins ([`PEAK_HALF_WINDOW`], i.e. ±0.05 L) and
-/// `G_b >` every bin among the 5 before it (so a flat top counts once, at
-/// its first bin). The position is the bin centre (resolution 0.01 L).
-pub fn rdf_peaks(rdf: &Rdf) -> Vec<f64> {
-    let g = &rdf.g;
-    let mut out = Vec::new();
-    for b in 0..g.len() {
-        if out.len() == PEAKS_REPORTED {
-            break;
-        }
-        if g[b].is_nan() || g[b] <= PEAK_MIN_G {
-            continue;
-        }
-        let lo = b.saturating_sub(PEAK_HALF_WINDOW);
-        let hi = (b + PEAK_HALF_WINDOW).min(g.len() - 1);
-        let left_ok = g[lo..b].iter().all(|&v| v < g[b]);
-        let right_ok = g[b + 1..=hi].iter().all(|&v| v <= g[b]);
-        if left_ok && right_ok {
-            if let Some(&x) = rdf.r_over_l.get(b) {
-                out.push(x);
-            }
-        }
-    }
-    out
 }
 
 #[cfg(test)]
@@ -353,6 +334,10 @@ mod tests {
             y: [0.0, h],
             margin,
         }
+    }
+
+    fn peak_positions(res: &RdfResult) -> Vec<f64> {
+        res.peaks.iter().map(|p| p.r_over_l).collect()
     }
 
     /// Peaks must sit within one bin (0.01 L) of the expected distances.
@@ -380,7 +365,7 @@ mod tests {
         // References: centres ≥ 10 a from each side: i + 0.5 ∈ [10, 30] →
         // i = 10..=29, 20 per axis.
         assert_eq!(res.n_reference, 400);
-        assert_peaks(&res.peaks_over_l, &[1.0, 2f64.sqrt(), 2.0]);
+        assert_peaks(&peak_positions(&res), &[1.0, 2f64.sqrt(), 2.0]);
         // Four neighbours at r = a fall into one bin: G = 4 / (2π r Δr ρ)
         // with ρ = 1/a², r = a (bin centre within half a bin): ≈ 63.7.
         let b = res.rdf.g.iter().cloned().fold(0.0, f64::max);
@@ -407,7 +392,7 @@ mod tests {
         let geo = planar(nx as f64 * a, ny as f64 * dy, 10.0 * a);
         let res = radial_distribution(&pts, &geo, a).unwrap();
         assert!(res.n_reference > 100);
-        assert_peaks(&res.peaks_over_l, &[1.0, 3f64.sqrt(), 2.0]);
+        assert_peaks(&peak_positions(&res), &[1.0, 3f64.sqrt(), 2.0]);
     }
 
     /// Simple cubic lattice of spacing L = 0.5 m in a cylinder: shells at
@@ -444,7 +429,7 @@ mod tests {
             .filter(|(i, j)| ((i * i + j * j) as f64).sqrt() <= 5.0)
             .count();
         assert_eq!(res.n_reference, 10 * columns);
-        assert_peaks(&res.peaks_over_l, &[1.0, 2f64.sqrt(), 3f64.sqrt()]);
+        assert_peaks(&peak_positions(&res), &[1.0, 2f64.sqrt(), 3f64.sqrt()]);
     }
 
     /// Uniform random (Poisson) points: G ≈ 1 for r/L > 0.5, bin by bin
@@ -517,11 +502,7 @@ mod tests {
         }
         let mean = sum / m as f64;
         assert!((mean - 1.0).abs() < 0.01, "mean G = {mean}");
-        assert!(
-            res.peaks_over_l.len() <= 1,
-            "noise peaks {:?}",
-            res.peaks_over_l
-        );
+        assert!(res.peaks.len() <= 1, "noise peaks {:?}", res.peaks);
     }
 
     /// Wall exclusion: an interior square lattice of spacing L (the only
@@ -554,15 +535,15 @@ mod tests {
         }
         let res = radial_distribution(&pts, &planar(w, w, 10.0 * l), l).unwrap();
         assert_eq!(res.n_reference, 400);
-        assert_peaks(&res.peaks_over_l, &[1.0, 2f64.sqrt(), 2.0]);
+        assert_peaks(&peak_positions(&res), &[1.0, 2f64.sqrt(), 2.0]);
         // Without the exclusion (margin 0) every band particle is a
         // reference and the 0.7 L shell shows up first.
         let all = radial_distribution(&pts, &planar(w, w, 0.0), l).unwrap();
         assert_eq!(all.n_reference, n_band + 400);
         assert!(
-            (all.peaks_over_l[0] - 0.7).abs() <= 0.01,
+            (all.peaks[0].r_over_l - 0.7).abs() <= 0.01,
             "{:?}",
-            all.peaks_over_l
+            all.peaks
         );
     }
 
@@ -578,7 +559,7 @@ mod tests {
         let r = radial_distribution(&[[20.0, 20.0, 0.0]], &geo, 1.0).unwrap();
         assert_eq!(r.n_reference, 1);
         assert!(r.rdf.g.iter().all(|g| *g == 0.0));
-        assert!(r.peaks_over_l.is_empty());
+        assert!(r.peaks.is_empty());
         // Coincident particles: distance 0 goes into the first bin, finite.
         let r = radial_distribution(&[[20.0, 20.0, 0.0]; 2], &geo, 1.0).unwrap();
         assert!(r.rdf.g.iter().all(|g| g.is_finite()));
@@ -587,27 +568,5 @@ mod tests {
         assert!(radial_distribution(&[[20.0, 20.0, 0.0]], &planar(0.0, 40.0, 1.0), 1.0).is_err());
         let r = radial_distribution(&[[f64::NAN, 0.0, 0.0], [20.0, 20.0, 0.0]], &geo, 1.0).unwrap();
         assert_eq!(r.n_reference, 1);
-    }
-
-    #[test]
-    fn peak_rule() {
-        let r_over_l: Vec<f64> = (0..30).map(|b| (b as f64 + 0.5) * 0.01).collect();
-        let mut g = vec![0.0; 30];
-        // A flat top of two bins counts once, at its first bin; a bump
-        // below 1.1 is no peak; a shoulder within 5 bins of a higher value
-        // is no peak.
-        g[3] = 2.0;
-        g[4] = 2.0;
-        g[10] = 1.05;
-        g[17] = 1.5;
-        g[20] = 3.0;
-        g[27] = 1.2;
-        let rdf = Rdf { r_over_l, g };
-        let p = rdf_peaks(&rdf);
-        assert_eq!(p.len(), 3);
-        assert!((p[0] - 0.035).abs() < 1e-12);
-        assert!((p[1] - 0.205).abs() < 1e-12);
-        assert!((p[2] - 0.275).abs() < 1e-12);
-        assert!(rdf_peaks(&Rdf::default()).is_empty());
     }
 }

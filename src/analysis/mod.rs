@@ -279,9 +279,7 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
     // --- k of the upper and lower halves of the packing's height.
     let halves = depth_halves(packing, &element_contacts);
     let half_k = |forces: Option<&Vec<f64>>, name: &str, note: &mut dyn FnMut(&str, String)| {
-        let Some(forces) = forces else {
-            return None;
-        };
+        let forces = forces?;
         let d = force_distribution(forces, &format!("contact of the {name} half"));
         if let Some((_, why)) = d.notes.iter().find(|(k, _)| *k == "k") {
             note(&format!("k_{name}"), why.clone());

@@ -103,12 +103,24 @@ pub struct PsiPoint {
     pub k_ci95_method: Option<String>,
     /// Mean unbinned maximum-likelihood k [-].
     pub k_mle_mean: Option<f64>,
+    /// Pooled k of the particle pairs' P(f) and its 95 % interval (same
+    /// method as `k_pooled`) [-].
+    pub k_pairs_pooled: Option<f64>,
+    pub k_pairs_ci95: Option<[f64; 2]>,
+    /// Mean element contacts per force-carrying particle pair.
+    pub elements_per_pair_mean: Option<f64>,
+    /// Mean total weight over the target force [-].
+    pub weight_over_load: Option<f64>,
+    /// Runs whose upper and lower halves' k differ beyond their intervals.
+    pub depth_gradient_runs: usize,
     pub mueth: Option<MuethMean>,
     /// "A", "B", "mixed" or null.
     pub shape_type: Option<String>,
     pub shape_type_counts: TypeCounts,
-    /// Mean positions of the first RDF peaks, `r/L` [-].
+    /// Mean positions of the first RDF peaks and their uncertainties
+    /// (`mean_peaks`), `r/L` [-].
     pub rdf_peaks_over_l: Vec<f64>,
+    pub rdf_peaks_sd_over_l: Vec<f64>,
     /// Analytic interlocking distances over L.
     pub interlocking: Vec<Interlock>,
     /// Largest f and i over the runs [-].
@@ -117,6 +129,8 @@ pub struct PsiPoint {
     /// Pooled P(f), P(i) and mean G(r) (figures and CSV, not the JSON).
     #[serde(skip)]
     pub pf: Option<PooledHistogram>,
+    #[serde(skip)]
+    pub pf_pairs: Option<PooledHistogram>,
     #[serde(skip)]
     pub pi: Option<PooledHistogram>,
     #[serde(skip)]
@@ -139,15 +153,31 @@ fn collect(runs: &[&RunRecord], f: impl Fn(&RunRecord) -> Option<f64>) -> Vec<f6
     runs.iter().filter_map(|r| f(r)).collect()
 }
 
+/// One run's tail exponent with its standard error and interval.
+type KOfRun = fn(&RunRecord) -> (Option<f64>, Option<f64>, Option<[f64; 2]>);
+
+/// The element-contact k (the paper's).
+fn k_of_elements(r: &RunRecord) -> (Option<f64>, Option<f64>, Option<[f64; 2]>) {
+    (r.k, r.k_stderr, r.k_ci95)
+}
+
+/// The particle-pair k.
+fn k_of_pairs(r: &RunRecord) -> (Option<f64>, Option<f64>, Option<[f64; 2]>) {
+    (r.k_pairs, r.k_pairs_stderr, r.k_pairs_ci95)
+}
+
 /// Pooled k, its standard error, 95 % interval and method (module doc).
-fn pooled_k(runs: &[&RunRecord]) -> (Option<f64>, Option<f64>, Option<[f64; 2]>, Option<String>) {
+fn pooled_k(
+    runs: &[&RunRecord],
+    of: KOfRun,
+) -> (Option<f64>, Option<f64>, Option<[f64; 2]>, Option<String>) {
     let weighted: Vec<(f64, f64)> = runs
         .iter()
-        .filter_map(|r| r.k.zip(r.k_stderr))
+        .filter_map(|r| of(r).0.zip(of(r).1))
         .map(|(k, se)| (k, 1.0 / (se * se)))
         .filter(|(_, w)| w.is_finite() && *w > 0.0)
         .collect();
-    let ks = collect(runs, |r| r.k);
+    let ks = collect(runs, |r| of(r).0);
     if !weighted.is_empty() {
         let sw: f64 = weighted.iter().map(|(_, w)| w).sum();
         let k = weighted.iter().map(|(k, w)| k * w).sum::<f64>() / sw;
@@ -174,7 +204,7 @@ fn pooled_k(runs: &[&RunRecord]) -> (Option<f64>, Option<f64>, Option<[f64; 2]>,
     match ks.len() {
         0 => (None, None, None, None),
         1 => {
-            let ci = runs.iter().find_map(|r| r.k.and(r.k_ci95));
+            let ci = runs.iter().find_map(|r| of(r).0.and(of(r).2));
             (
                 Some(ks[0]),
                 None,
@@ -283,16 +313,31 @@ fn mean_rdf(runs: &[&RunRecord]) -> Option<MeanRdf> {
     })
 }
 
-/// Mean position of each of the first RDF peaks over the runs that have it.
-fn mean_peaks(runs: &[&RunRecord]) -> Vec<f64> {
+/// Mean position of each of the first RDF peaks over the runs that have
+/// it, and its uncertainty: the larger of the seeds' standard error and
+/// the runs' mean own uncertainty over √n.
+fn mean_peaks(runs: &[&RunRecord]) -> (Vec<f64>, Vec<f64>) {
     let most = runs
         .iter()
         .map(|r| r.rdf_peaks_over_l.len())
         .max()
         .unwrap_or(0);
-    (0..most)
-        .filter_map(|i| mean(&collect(runs, |r| r.rdf_peaks_over_l.get(i).copied())))
-        .collect()
+    let mut positions = Vec::new();
+    let mut sds = Vec::new();
+    for i in 0..most {
+        let at = collect(runs, |r| r.rdf_peaks_over_l.get(i).copied());
+        let Some(m) = mean(&at) else { continue };
+        let own = mean(&collect(runs, |r| {
+            r.rdf_peaks_over_l
+                .get(i)
+                .and(r.rdf_peaks_sd_over_l.get(i).copied())
+        }));
+        let root_n = (at.len() as f64).sqrt();
+        let seeds = sample_sd(&at).map(|sd| sd / root_n);
+        positions.push(m);
+        sds.push(seeds.unwrap_or(0.0).max(own.unwrap_or(0.0) / root_n));
+    }
+    (positions, sds)
 }
 
 fn mueth_mean(runs: &[&RunRecord]) -> Option<MuethMean> {
@@ -317,8 +362,10 @@ pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
     let ks = collect(runs, |r| r.k);
     let phi = collect(runs, |r| r.packing_fraction);
     let z = collect(runs, |r| r.coordination_number);
-    let (k_pooled, k_pooled_se, k_ci95, k_ci95_method) = pooled_k(runs);
+    let (k_pooled, k_pooled_se, k_ci95, k_ci95_method) = pooled_k(runs, k_of_elements);
+    let (k_pairs_pooled, _, k_pairs_ci95, _) = pooled_k(runs, k_of_pairs);
     let (shape_type, shape_type_counts) = majority_type(runs);
+    let (rdf_peaks_over_l, rdf_peaks_sd_over_l) = mean_peaks(runs);
     let recorded_ratio = runs.first().map(|r| r.aspect_ratio);
     let ratio = aspect_ratio(shape, psi, recorded_ratio);
     let mut seeds: Vec<u64> = runs.iter().map(|r| r.seed).collect();
@@ -342,14 +389,21 @@ pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
         k_ci95,
         k_ci95_method,
         k_mle_mean: mean(&collect(runs, |r| r.k_mle)),
+        k_pairs_pooled,
+        k_pairs_ci95,
+        elements_per_pair_mean: mean(&collect(runs, |r| r.elements_per_pair_mean)),
+        weight_over_load: mean(&collect(runs, |r| r.weight_over_load)),
+        depth_gradient_runs: runs.iter().filter(|r| r.has_depth_gradient()).count(),
         mueth: mueth_mean(runs),
         shape_type,
         shape_type_counts,
-        rdf_peaks_over_l: mean_peaks(runs),
+        rdf_peaks_over_l,
+        rdf_peaks_sd_over_l,
         interlocking: interlocking_distances(shape, ratio),
         f_max: largest(collect(runs, |r| r.f_max)),
         i_max: largest(collect(runs, |r| r.i_max)),
         pf: pool_histograms(runs.iter().filter_map(|r| r.pf_hist.as_ref())),
+        pf_pairs: pool_histograms(runs.iter().filter_map(|r| r.pf_pairs_hist.as_ref())),
         pi: pool_histograms(runs.iter().filter_map(|r| r.pi_hist.as_ref())),
         rdf: mean_rdf(runs),
     }

@@ -77,6 +77,18 @@ pub fn runs_csv(records: &[RunRecord]) -> String {
         "mueth_b",
         "mueth_beta",
         "shape_type",
+        "k_pairs",
+        "k_pairs_ci95_lo",
+        "k_pairs_ci95_hi",
+        "n_pair_contacts",
+        "elements_per_pair_mean",
+        "k_upper",
+        "k_upper_ci95_lo",
+        "k_upper_ci95_hi",
+        "k_lower",
+        "k_lower_ci95_lo",
+        "k_lower_ci95_hi",
+        "weight_over_load",
         "f_max",
         "i_max",
         "rdf_peak1_over_l",
@@ -106,6 +118,18 @@ pub fn runs_csv(records: &[RunRecord]) -> String {
             csv_num(r.mueth.map(|m| m.b)),
             csv_num(r.mueth.map(|m| m.beta)),
             r.shape_type.map_or("", |t| t.name()).to_string(),
+            csv_num(r.k_pairs),
+            csv_num(r.k_pairs_ci95.map(|c| c[0])),
+            csv_num(r.k_pairs_ci95.map(|c| c[1])),
+            r.n_pair_contacts.to_string(),
+            csv_num(r.elements_per_pair_mean),
+            csv_num(r.k_upper),
+            csv_num(r.k_upper_ci95.map(|c| c[0])),
+            csv_num(r.k_upper_ci95.map(|c| c[1])),
+            csv_num(r.k_lower),
+            csv_num(r.k_lower_ci95.map(|c| c[0])),
+            csv_num(r.k_lower_ci95.map(|c| c[1])),
+            csv_num(r.weight_over_load),
             csv_num(r.f_max),
             csv_num(r.i_max),
             peak(0),
@@ -156,7 +180,15 @@ pub fn rdf_csv(records: &[RunRecord]) -> String {
 /// What the report says about its method, once.
 const METHOD: &str = "Each point aggregates the finished runs (seeds) of one \
 domain, shape and Ψ. k is the exponent of the exponential tail of P(f) \
-(paper Eq. 2, weighted least squares per run); \"k mean ± sd\" is over \
+(paper Eq. 2, weighted least squares per run) over the element contacts, \
+one entry per touching arm pair, as the paper counts them (Sec. II C: a \
+contact between two clusters is treated as contacts between their \
+spherocylinders); this k is the one compared with the paper's. \"k pairs\" \
+is the same estimator on one force per touching particle pair (the \
+magnitude of the vector sum of its arm contacts' normal forces), the \
+physical per-particle contact, shown beside it because two clusters \
+often touch with several arm pairs at once (\"contacts/pair\"), which \
+splits one force into parts. \"k mean ± sd\" is over \
 seeds, \"k pooled\" the inverse-variance mean of the runs' k with their \
 fit errors, its 95 % interval inflated by the Birge ratio when seeds \
 scatter more than those errors. Fits across Ψ use one point per run, \

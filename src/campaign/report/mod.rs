@@ -111,6 +111,42 @@ pub struct RunWithoutK {
     pub reason: String,
 }
 
+/// A run whose P(f) differs between the upper and lower halves of the
+/// packing (k beyond each other's 95 % intervals).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DepthGradientRun {
+    pub run_key: String,
+    pub domain: Domain,
+    pub shape: ShapeKind,
+    pub psi: f64,
+    pub seed: u64,
+    pub k_upper: Option<f64>,
+    pub k_upper_ci95: Option<[f64; 2]>,
+    pub k_lower: Option<f64>,
+    pub k_lower_ci95: Option<[f64; 2]>,
+    /// Total particle weight over the target force [-].
+    pub weight_over_load: Option<f64>,
+}
+
+fn depth_gradient_runs(records: &[RunRecord]) -> Vec<DepthGradientRun> {
+    records
+        .iter()
+        .filter(|r| r.has_depth_gradient())
+        .map(|r| DepthGradientRun {
+            run_key: r.key.clone(),
+            domain: r.domain,
+            shape: r.shape,
+            psi: r.psi,
+            seed: r.seed,
+            k_upper: r.k_upper,
+            k_upper_ci95: r.k_upper_ci95,
+            k_lower: r.k_lower,
+            k_lower_ci95: r.k_lower_ci95,
+            weight_over_load: r.weight_over_load,
+        })
+        .collect()
+}
+
 /// How many runs the campaign has, by state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 pub struct RunCounts {
@@ -136,6 +172,8 @@ pub struct Report {
     pub missing: Vec<MissingRun>,
     /// Finished runs whose k is null.
     pub without_k: Vec<RunWithoutK>,
+    /// Runs whose upper and lower halves' k differ beyond their intervals.
+    pub depth_gradient: Vec<DepthGradientRun>,
     /// Results that could not be read, with why.
     pub skipped: Vec<String>,
 }
@@ -279,6 +317,7 @@ pub fn build_report(campaign: &str, results: &[StoredResult], runs: &[RunStatus]
         domains,
         missing: missing_runs(runs, &records),
         without_k: runs_without_k(&records),
+        depth_gradient: depth_gradient_runs(&records),
         skipped,
     }
 }

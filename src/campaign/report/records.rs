@@ -34,15 +34,32 @@ pub struct RunRecord {
     pub k_mle: Option<f64>,
     pub mueth: Option<Mueth>,
     pub shape_type: Option<ShapeType>,
+    /// k of the particle pairs' P(f), its interval and error [-].
+    pub k_pairs: Option<f64>,
+    pub k_pairs_ci95: Option<[f64; 2]>,
+    pub k_pairs_stderr: Option<f64>,
+    /// Force-carrying particle pairs, and element contacts per pair.
+    pub n_pair_contacts: usize,
+    pub elements_per_pair_mean: Option<f64>,
+    /// k of the upper and lower halves of the packing [-].
+    pub k_upper: Option<f64>,
+    pub k_upper_ci95: Option<[f64; 2]>,
+    pub k_lower: Option<f64>,
+    pub k_lower_ci95: Option<[f64; 2]>,
+    /// Total particle weight over the target force (`None` in results
+    /// before it was recorded) [-].
+    pub weight_over_load: Option<f64>,
     /// `None` when no contact carried force (an empty histogram).
     pub pf_hist: Option<Histogram>,
+    pub pf_pairs_hist: Option<Histogram>,
     pub pi_hist: Option<Histogram>,
     /// `(r/L, G)` pairs; `None` when the run had no RDF reference particle.
     pub rdf: Option<(Vec<f64>, Vec<f64>)>,
     /// RDF reference particles (weights of the seed average).
     pub n_rdf_reference: usize,
-    /// First peaks of G, `r/L` [-].
+    /// First peaks of G and their uncertainties, `r/L` [-].
     pub rdf_peaks_over_l: Vec<f64>,
+    pub rdf_peaks_sd_over_l: Vec<f64>,
     /// Largest f and i [-].
     pub f_max: Option<f64>,
     pub i_max: Option<f64>,
@@ -63,11 +80,24 @@ fn finite(x: Option<f64>) -> Option<f64> {
     x.filter(|v| v.is_finite())
 }
 
+fn finite_interval(c: Option<[f64; 2]>) -> Option<[f64; 2]> {
+    c.filter(|c| c.iter().all(|v| v.is_finite()))
+}
+
 fn non_empty(h: &Histogram) -> Option<Histogram> {
     (h.counts.iter().any(|&c| c > 0) && h.bin_width > 0.0).then(|| h.clone())
 }
 
 impl RunRecord {
+    /// Whether the upper and lower halves' k differ beyond their 95 %
+    /// intervals (a depth gradient in P(f)).
+    pub fn has_depth_gradient(&self) -> bool {
+        match (self.k_upper_ci95, self.k_lower_ci95) {
+            (Some([ulo, uhi]), Some([llo, lhi])) => uhi < llo || lhi < ulo,
+            _ => false,
+        }
+    }
+
     /// The record of run `key`'s result.
     pub fn of(key: &str, r: &RunResult) -> RunRecord {
         let a = &r.analysis;
@@ -87,16 +117,28 @@ impl RunRecord {
             packing_fraction: finite(a.packing_fraction),
             coordination_number: finite(a.coordination_number),
             k: finite(a.k),
-            k_ci95: a.k_ci95.filter(|c| c.iter().all(|v| v.is_finite())),
+            k_ci95: finite_interval(a.k_ci95),
             k_stderr: finite(a.k_stderr).filter(|s| *s > 0.0),
             k_mle: finite(a.k_mle),
             mueth: a.mueth,
             shape_type: a.shape_type,
+            k_pairs: finite(a.k_pairs),
+            k_pairs_ci95: finite_interval(a.k_pairs_ci95),
+            k_pairs_stderr: finite(a.k_pairs_stderr).filter(|s| *s > 0.0),
+            n_pair_contacts: a.n_pair_contacts,
+            elements_per_pair_mean: finite(a.elements_per_pair_mean),
+            k_upper: finite(a.k_upper),
+            k_upper_ci95: finite_interval(a.k_upper_ci95),
+            k_lower: finite(a.k_lower),
+            k_lower_ci95: finite_interval(a.k_lower_ci95),
+            weight_over_load: (r.weight_over_load > 0.0).then_some(r.weight_over_load),
             pf_hist: non_empty(&a.pf_hist),
+            pf_pairs_hist: a.pf_pairs_hist.as_ref().and_then(non_empty),
             pi_hist: non_empty(&a.pi_hist),
             rdf,
             n_rdf_reference: a.n_rdf_reference,
             rdf_peaks_over_l: a.rdf_peaks_over_l.clone(),
+            rdf_peaks_sd_over_l: a.rdf_peaks_sd_over_l.clone(),
             f_max: finite(a.f_max),
             i_max: finite(a.i_max),
             top_wall_force_n: r.top_wall_force_n,

@@ -102,15 +102,6 @@ fn interval(ci: Option<[f64; 2]>, digits: usize) -> String {
     })
 }
 
-/// A list of numbers, comma-separated.
-fn list(values: &[f64], digits: usize) -> String {
-    if values.is_empty() {
-        return "—".into();
-    }
-    let v: Vec<String> = values.iter().map(|x| format!("{x:.digits$}")).collect();
-    v.join(", ")
-}
-
 /// `value ± se`.
 fn param(p: &Param, digits: usize) -> String {
     mean_sd(Some(p.value), p.se, digits)
@@ -129,6 +120,9 @@ pub fn points_table(d: &DomainReport) -> Table {
         "k pooled",
         "k 95 % CI",
         "k_MLE",
+        "k pairs (95 % CI)",
+        "contacts/pair",
+        "W/F",
         "Mueth a, b, β",
         "type",
         "f_max",
@@ -149,6 +143,9 @@ pub fn points_table(d: &DomainReport) -> Table {
             num(p.k_pooled, 3),
             interval(p.k_ci95, 3),
             num(p.k_mle_mean, 3),
+            with_interval(p.k_pairs_pooled, p.k_pairs_ci95),
+            num(p.elements_per_pair_mean, 2),
+            num(p.weight_over_load, 2),
             mueth,
             type_cell(p),
             num(p.f_max, 2),
@@ -179,9 +176,33 @@ fn type_cell(p: &PsiPoint) -> String {
     }
 }
 
+/// "0.950 [0.804, 1.096]", "0.950" or "—".
+fn with_interval(value: Option<f64>, ci: Option<[f64; 2]>) -> String {
+    match (value, ci) {
+        (Some(_), Some(_)) => format!("{} {}", num(value, 3), interval(ci, 3)),
+        _ => num(value, 3),
+    }
+}
+
+/// "0.76 ± 0.01, 1.52 ± 0.02" or "—".
+fn peaks_cell(positions: &[f64], sds: &[f64]) -> String {
+    if positions.is_empty() {
+        return "—".into();
+    }
+    positions
+        .iter()
+        .enumerate()
+        .map(|(i, x)| match sds.get(i) {
+            Some(sd) if *sd > 0.0 => format!("{x:.2} ± {sd:.2}"),
+            _ => format!("{x:.2}"),
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// RDF peaks beside the analytic interlocking distances.
 pub fn rdf_table(d: &DomainReport) -> Table {
-    let mut t = Table::new(&["Ψ", "RDF peaks r/L (mean)", "analytic r/L"]);
+    let mut t = Table::new(&["Ψ", "RDF peaks r/L (mean ± uncertainty)", "analytic r/L"]);
     for p in &d.points {
         let analytic: Vec<String> = p
             .interlocking
@@ -195,7 +216,7 @@ pub fn rdf_table(d: &DomainReport) -> Table {
         };
         t.row(vec![
             format!("{:.3}", p.psi),
-            list(&p.rdf_peaks_over_l, 2),
+            peaks_cell(&p.rdf_peaks_over_l, &p.rdf_peaks_sd_over_l),
             analytic,
         ]);
     }
@@ -426,6 +447,23 @@ pub fn missing_table(r: &Report) -> Table {
     t
 }
 
+/// Runs whose upper and lower halves' k differ beyond their intervals.
+pub fn depth_gradient_table(r: &Report) -> Table {
+    let mut t = Table::new(&["domain", "shape", "Ψ", "seed", "k upper", "k lower", "W/F"]);
+    for g in &r.depth_gradient {
+        t.row(vec![
+            g.domain.to_string(),
+            g.shape.to_string(),
+            format!("{:.3}", g.psi),
+            g.seed.to_string(),
+            with_interval(g.k_upper, g.k_upper_ci95),
+            with_interval(g.k_lower, g.k_lower_ci95),
+            num(g.weight_over_load, 2),
+        ]);
+    }
+    t
+}
+
 /// Finished runs whose k is null.
 pub fn without_k_table(r: &Report) -> Table {
     let mut t = Table::new(&["domain", "shape", "Ψ", "seed", "why k is null"]);
@@ -490,6 +528,15 @@ pub fn campaign_tables(r: &Report) -> Vec<(String, Table)> {
         out.push((
             format!("Runs without a tail exponent ({})", r.without_k.len()),
             without_k_table(r),
+        ));
+    }
+    if !r.depth_gradient.is_empty() {
+        out.push((
+            format!(
+                "Runs with a depth gradient in P(f) ({}): k of the upper and lower halves differ beyond their 95 % intervals",
+                r.depth_gradient.len()
+            ),
+            depth_gradient_table(r),
         ));
     }
     if !r.skipped.is_empty() {

@@ -272,15 +272,15 @@ const SNAPSHOT: &str = r#"Runs: 10 total — 8 done, 1 queued, 0 running, 1 fail
 
 ### Per sphericity (mean over seeds)
 
-| Ψ | L/d | runs | N | φ | Z | k mean ± sd | k pooled | k 95 % CI | k_MLE | Mueth a, b, β | type | f_max | i_max |
-|---|---|---|---|---|---|---|---|---|---|---|---|---|---|
-| 0.518 | 8.50 | 2 | 402 | 0.754 | 3.52 | 1.320 ± 0.028 | 1.320 | [1.066, 1.574] | 1.330 | 3.00, 0.75, 1.32 | B | 7.00 | 6.00 |
-| 0.754 | 3.00 | 2 | 402 | 0.801 | 3.75 | 1.370 ± 0.014 | 1.370 | [1.342, 1.398] | 1.380 | 3.00, 0.75, 1.37 | A | 7.00 | 6.00 |
-| 0.995 | 1.17 | 2 | 402 | 0.849 | 4.00 | 1.420 ± 0.014 | 1.420 | [1.392, 1.448] | 1.430 | 3.00, 0.75, 1.42 | A | 7.00 | 6.00 |
+| Ψ | L/d | runs | N | φ | Z | k mean ± sd | k pooled | k 95 % CI | k_MLE | k pairs (95 % CI) | contacts/pair | W/F | Mueth a, b, β | type | f_max | i_max |
+|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|
+| 0.518 | 8.50 | 2 | 402 | 0.754 | 3.52 | 1.320 ± 0.028 | 1.320 | [1.066, 1.574] | 1.330 | — | — | — | 3.00, 0.75, 1.32 | B | 7.00 | 6.00 |
+| 0.754 | 3.00 | 2 | 402 | 0.801 | 3.75 | 1.370 ± 0.014 | 1.370 | [1.342, 1.398] | 1.380 | — | — | — | 3.00, 0.75, 1.37 | A | 7.00 | 6.00 |
+| 0.995 | 1.17 | 2 | 402 | 0.849 | 4.00 | 1.420 ± 0.014 | 1.420 | [1.392, 1.448] | 1.430 | — | — | — | 3.00, 0.75, 1.42 | A | 7.00 | 6.00 |
 
 ### Structure: RDF peaks and interlocking distances
 
-| Ψ | RDF peaks r/L (mean) | analytic r/L |
+| Ψ | RDF peaks r/L (mean ± uncertainty) | analytic r/L |
 |---|---|---|
 | 0.518 | 0.57, 1.14 | D1 0.57, D2 1.14, D3 1.71 |
 | 0.754 | 0.75, 1.49 | D1 0.75, D2 1.49, D3 2.24 |
@@ -311,13 +311,13 @@ const SNAPSHOT: &str = r#"Runs: 10 total — 8 done, 1 queued, 0 running, 1 fail
 
 ### Per sphericity (mean over seeds)
 
-| Ψ | L/d | runs | N | φ | Z | k mean ± sd | k pooled | k 95 % CI | k_MLE | Mueth a, b, β | type | f_max | i_max |
-|---|---|---|---|---|---|---|---|---|---|---|---|---|---|
-| 1.000 | 1.00 | 2 | 402 | 0.850 | 4.00 | 1.420 ± 0.028 | 1.420 | [1.166, 1.674] | 1.430 | 3.00, 0.75, 1.42 | A | 7.00 | 6.00 |
+| Ψ | L/d | runs | N | φ | Z | k mean ± sd | k pooled | k 95 % CI | k_MLE | k pairs (95 % CI) | contacts/pair | W/F | Mueth a, b, β | type | f_max | i_max |
+|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|
+| 1.000 | 1.00 | 2 | 402 | 0.850 | 4.00 | 1.420 ± 0.028 | 1.420 | [1.166, 1.674] | 1.430 | — | — | — | 3.00, 0.75, 1.42 | A | 7.00 | 6.00 |
 
 ### Structure: RDF peaks and interlocking distances
 
-| Ψ | RDF peaks r/L (mean) | analytic r/L |
+| Ψ | RDF peaks r/L (mean ± uncertainty) | analytic r/L |
 |---|---|---|
 | 1.000 | 1.00, 2.00 | d 1.00 |
 
@@ -729,4 +729,47 @@ async fn report_campaign_from_the_store() {
     assert_eq!(report.missing[0].last_error.as_deref(), Some("diverged"));
     assert!(out.join("report.html").exists() && out.join("k_psi.png").exists());
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The particle-pair k is pooled beside the element k, and a run whose
+/// upper and lower halves' k differ beyond their intervals is listed with
+/// its weight over load; one whose halves agree is not.
+#[test]
+fn pair_k_is_pooled_and_a_depth_gradient_is_flagged() {
+    let with = |seed: u64, k_pairs: f64, upper: [f64; 2], lower: [f64; 2]| {
+        let mut stored = result("3d", "star", 0.53, seed, Some(1.1), 2.2);
+        let r = stored.result.as_mut().unwrap();
+        r.analysis.k_pairs = Some(k_pairs);
+        r.analysis.k_pairs_stderr = Some(0.05);
+        r.analysis.k_pairs_ci95 = Some([k_pairs - 0.1, k_pairs + 0.1]);
+        r.analysis.elements_per_pair_mean = Some(1.5);
+        r.analysis.k_upper = Some(0.5 * (upper[0] + upper[1]));
+        r.analysis.k_upper_ci95 = Some(upper);
+        r.analysis.k_lower = Some(0.5 * (lower[0] + lower[1]));
+        r.analysis.k_lower_ci95 = Some(lower);
+        r.weight_over_load = 1.8;
+        stored
+    };
+    let results = vec![
+        with(1, 0.9, [0.8, 0.9], [1.2, 1.3]),
+        with(2, 1.0, [1.0, 1.2], [1.1, 1.3]),
+    ];
+    let report = build_report("pairs", &results, &[]);
+    let p = &report.domains[0].points[0];
+    assert!((p.k_pairs_pooled.unwrap() - 0.95).abs() < 1e-12, "{p:?}");
+    assert_eq!(p.elements_per_pair_mean, Some(1.5));
+    assert_eq!(p.weight_over_load, Some(1.8));
+    assert_eq!(p.depth_gradient_runs, 1);
+    assert_eq!(report.depth_gradient.len(), 1);
+    assert_eq!(report.depth_gradient[0].seed, 1);
+    let md = markdown_tables(&report);
+    assert!(
+        md.contains("Runs with a depth gradient in P(f) (1)"),
+        "{md}"
+    );
+    // Two seeds scatter beyond their errors (χ² = 2): Birge-inflated, t(1).
+    assert!(
+        md.contains("| 0.950 [0.315, 1.585] | 1.50 | 1.80 |"),
+        "{md}"
+    );
 }

@@ -122,25 +122,37 @@ pub fn t_975(dof: usize) -> Option<f64> {
 /// `k ± t_{0.975, n_bins−2} · se(k)` (Student t). At least
 /// [`MIN_TAIL_BINS`] bins are needed.
 pub fn tail_exponent(hist: &Histogram) -> Result<TailFit, String> {
-    tail_exponent_opts(hist, TAIL_MIN_COUNT, true)
+    tail_exponent_opts(hist, TAIL_START, TAIL_MIN_COUNT, true)
 }
 
-/// [`tail_exponent`] with the minimum count and the reweighting as
-/// options (`reweight = false`: weights are the observed counts).
-fn tail_exponent_opts(hist: &Histogram, min_count: u64, reweight: bool) -> Result<TailFit, String> {
+/// [`tail_exponent`] over the bins with centre `f > f_start` (the fit
+/// window's sensitivity: `f > 1.5`, `f > 2`).
+pub fn tail_exponent_from(hist: &Histogram, f_start: f64) -> Result<TailFit, String> {
+    tail_exponent_opts(hist, f_start, TAIL_MIN_COUNT, true)
+}
+
+/// [`tail_exponent`] with the window start, the minimum count and the
+/// reweighting as options (`reweight = false`: weights are the observed
+/// counts).
+fn tail_exponent_opts(
+    hist: &Histogram,
+    f_start: f64,
+    min_count: u64,
+    reweight: bool,
+) -> Result<TailFit, String> {
     let norm = hist.total as f64 * hist.bin_width;
     // (f, ln P, observed count); P = n / (N Δf).
     let pts: Vec<(f64, f64, f64)> = hist
         .bin_centres
         .iter()
         .zip(&hist.counts)
-        .filter(|(f, c)| **f > TAIL_START && **c >= min_count.max(1))
+        .filter(|(f, c)| **f > f_start && **c >= min_count.max(1))
         .map(|(f, c)| (*f, (*c as f64 / norm).ln(), *c as f64))
         .collect();
     let n = pts.len();
     if n < MIN_TAIL_BINS {
         return Err(format!(
-            "only {n} tail bins (f > 1) with at least {} counts (need {MIN_TAIL_BINS})",
+            "only {n} tail bins (f > {f_start}) with at least {} counts (need {MIN_TAIL_BINS})",
             min_count.max(1)
         ));
     }
@@ -638,7 +650,7 @@ mod tests {
         for t in 0..100 {
             let mut rng = ChaCha8Rng::seed_from_u64(1000 + t);
             let h = force_histogram(&exponential(&mut rng, k, 20_000));
-            let p = tail_exponent_opts(&h, 1, false).unwrap();
+            let p = tail_exponent_opts(&h, TAIL_START, 1, false).unwrap();
             let r = tail_exponent(&h).unwrap();
             plain += usize::from(p.ci95[0] <= k && k <= p.ci95[1]);
             reweighted += usize::from(r.ci95[0] <= k && k <= r.ci95[1]);

@@ -22,6 +22,7 @@ use crate::dem::packing::Packing;
 use crate::geometry::Domain;
 
 mod distribution;
+pub mod eq2;
 pub mod fit;
 pub mod forces;
 pub mod pairs;
@@ -45,6 +46,18 @@ pub use structure::{
     DomainExtent, coordination_number, cross_in_plane_area, domain_extent, packing_fraction,
     rattler_fraction,
 };
+
+/// Starts of the fit windows of [`Analysis::k_window`] [-].
+pub const K_WINDOW_STARTS: [f64; 3] = [1.0, 1.5, 2.0];
+
+/// k over one fit window.
+#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq)]
+pub struct WindowK {
+    /// The window is `f > f_min` [-].
+    pub f_min: f64,
+    pub k: Option<f64>,
+    pub k_ci95: Option<[f64; 2]>,
+}
 
 /// What the analysis needs besides the packing.
 #[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq)]
@@ -105,6 +118,17 @@ pub struct Analysis {
     pub i_max: Option<f64>,
     /// Particle–particle contacts with `F_n > 0`.
     pub n_force_contacts: usize,
+    /// k as a reader of the paper fits Eq. 2: unweighted least squares of
+    /// `A e^{−k f}` to the densities of the bins with `f > 1` ([`eq2`]),
+    /// with its 95 % interval [-].
+    #[serde(default)]
+    pub k_eq2: Option<f64>,
+    #[serde(default)]
+    pub k_eq2_ci95: Option<[f64; 2]>,
+    /// `k` over the bins with `f > f_min` for each of
+    /// [`K_WINDOW_STARTS`]: how much the fit window moves it.
+    #[serde(default)]
+    pub k_window: Vec<WindowK>,
     /// `P(f)` per particle pair, `f = f_pair/⟨f_pair⟩` with `f_pair` the
     /// magnitude of the vector sum of the pair's element normal forces
     /// ([`pairs`]); same bins. Absent in results before it existed.
@@ -239,6 +263,25 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
             note(k, why.clone());
         }
     }
+    // --- k as a reader of the paper fits Eq. 2, and the fit window.
+    let eq2 = match eq2::k_eq2(&elements.hist) {
+        Ok(fit) => Some(fit),
+        Err(e) => {
+            note("k_eq2", e);
+            None
+        }
+    };
+    let k_window: Vec<WindowK> = K_WINDOW_STARTS
+        .iter()
+        .map(|&f_min| {
+            let fit = fit::tail_exponent_from(&elements.hist, f_min).ok();
+            WindowK {
+                f_min,
+                k: fit.map(|t| t.k),
+                k_ci95: fit.map(|t| t.ci95),
+            }
+        })
+        .collect();
     let pf_wall_hist = match normalise_by_mean(&fn_walls) {
         Ok(fw) => Some(force_histogram(&fw)),
         Err(e) => {
@@ -387,6 +430,9 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
         shape_type: elements.shape_type,
         f_max: elements.f_max,
         pf_hist: elements.hist,
+        k_eq2: eq2.map(|f| f.k),
+        k_eq2_ci95: eq2.map(|f| f.ci95),
+        k_window,
         pf_pairs_hist: (!by_pair.f.is_empty()).then_some(by_pair.hist),
         k_pairs: by_pair.tail.map(|t| t.k),
         k_pairs_ci95: by_pair.tail.map(|t| t.ci95),

@@ -43,8 +43,9 @@ pub struct Rdf {
     pub g: Vec<f64>,
     /// Counting error of `G`, `sqrt(max(n, 1)) / (shell · N_ref · ρ_N)`
     /// with `n` the bin's pair count (Poisson; pairs are not independent,
-    /// so it is a lower bound) [-]. Empty in results before it existed.
-    #[serde(default)]
+    /// so it is a lower bound) [-]. Empty in results before it existed
+    /// (and then not written).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub g_sd: Vec<f64>,
 }
 

@@ -103,6 +103,10 @@ pub struct PsiPoint {
     pub k_ci95_method: Option<String>,
     /// Mean unbinned maximum-likelihood k [-].
     pub k_mle_mean: Option<f64>,
+    /// Mean k_eq2 over seeds [-].
+    pub k_eq2_mean: Option<f64>,
+    /// Mean k over each fit window `f > f_min`: `(f_min, k)` [-].
+    pub k_window_mean: Vec<(f64, Option<f64>)>,
     /// Pooled k of the particle pairs' P(f) and its 95 % interval (same
     /// method as `k_pooled`) [-].
     pub k_pairs_pooled: Option<f64>,
@@ -389,6 +393,19 @@ pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
         k_ci95,
         k_ci95_method,
         k_mle_mean: mean(&collect(runs, |r| r.k_mle)),
+        k_eq2_mean: mean(&collect(runs, |r| r.k_eq2)),
+        k_window_mean: crate::analysis::K_WINDOW_STARTS
+            .iter()
+            .map(|&f_min| {
+                let ks = collect(runs, |r| {
+                    r.k_window
+                        .iter()
+                        .find(|(f, _)| *f == f_min)
+                        .and_then(|(_, k)| *k)
+                });
+                (f_min, mean(&ks))
+            })
+            .collect(),
         k_pairs_pooled,
         k_pairs_ci95,
         elements_per_pair_mean: mean(&collect(runs, |r| r.elements_per_pair_mean)),

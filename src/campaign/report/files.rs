@@ -77,6 +77,9 @@ pub fn runs_csv(records: &[RunRecord]) -> String {
         "mueth_b",
         "mueth_beta",
         "shape_type",
+        "k_eq2",
+        "k_f_gt_1_5",
+        "k_f_gt_2",
         "k_pairs",
         "k_pairs_ci95_lo",
         "k_pairs_ci95_hi",
@@ -103,6 +106,12 @@ pub fn runs_csv(records: &[RunRecord]) -> String {
     for r in records {
         let mut row = id_fields(r);
         let peak = |i: usize| csv_num(r.rdf_peaks_over_l.get(i).copied());
+        let window = |f_min: f64| {
+            r.k_window
+                .iter()
+                .find(|(f, _)| *f == f_min)
+                .and_then(|(_, k)| *k)
+        };
         row.extend([
             r.key.clone(),
             csv_num(Some(r.aspect_ratio)),
@@ -118,6 +127,9 @@ pub fn runs_csv(records: &[RunRecord]) -> String {
             csv_num(r.mueth.map(|m| m.b)),
             csv_num(r.mueth.map(|m| m.beta)),
             r.shape_type.map_or("", |t| t.name()).to_string(),
+            csv_num(r.k_eq2),
+            csv_num(window(1.5)),
+            csv_num(window(2.0)),
             csv_num(r.k_pairs),
             csv_num(r.k_pairs_ci95.map(|c| c[0])),
             csv_num(r.k_pairs_ci95.map(|c| c[1])),

@@ -24,14 +24,53 @@ pub const K_PLATEAU: (f64, f64) = (1.38, 0.14);
 pub const K_PLATEAU_PSI_MIN: f64 = 0.7;
 /// k = 0.87 ± 0.13 at Ψ = 0.42: `(Ψ, k, ±)`.
 pub const K_LOWEST: (f64, f64, f64) = (0.42, 0.87, 0.13);
-/// Spheres: k between 1.28 and 1.47 (paper Fig. 6a).
-pub const K_SPHERES: (f64, f64) = (1.28, 1.47);
+/// k between 1.28 and 1.47 for the most spherical clusters, Ψ = 0.995,
+/// over the domains (paper Sec. III A; not a value for spheres, which the
+/// paper shows in Fig. 5 without a k).
+pub const K_HIGH_PSI: (f64, f64, f64) = (0.995, 1.28, 1.47);
 /// Mueth et al. (3D glass spheres): k = β = 1.5.
 pub const K_MUETH: f64 = 1.5;
 /// Mueth et al.'s P(f) = a (1 − b e^{−f²}) e^{−β f}: `(a, b, β)` =
 /// (3, 0.75, 1.5) (Mueth, Jaeger & Nagel, PRE 57, 3164, 1998), the curve of
 /// the paper's Fig. 5.
 pub const MUETH_CURVE: (f64, f64, f64) = (3.0, 0.75, 1.5);
+/// This project's two tail estimators on Mueth's curve (`MUETH_CURVE`):
+/// `(k, k_eq2)`, from the curve's bin averages over the 50 bins of 0.2
+/// with 10⁸ values (counts rounded), so that "β = 1.5" and our k can be
+/// compared like for like.
+pub fn estimators_on_mueth_curve() -> (Option<f64>, Option<f64>) {
+    use crate::analysis::fit::mueth_density;
+    let (a, b, beta) = MUETH_CURVE;
+    let mut h = crate::analysis::forces::force_histogram(&[]);
+    let total = 1e8;
+    let width = h.bin_width;
+    // Bin averages by the midpoint rule on 200 sub-intervals.
+    let averages: Vec<f64> = h
+        .bin_centres
+        .iter()
+        .map(|&c| {
+            (0..200)
+                .map(|i| {
+                    let f = c - 0.5 * width + (i as f64 + 0.5) * width / 200.0;
+                    mueth_density(f, a, b, beta)
+                })
+                .sum::<f64>()
+                / 200.0
+        })
+        .collect();
+    let mass: f64 = averages.iter().sum::<f64>() * width;
+    h.counts = averages
+        .iter()
+        .map(|p| (total * p * width / mass).round() as u64)
+        .collect();
+    h.total = h.counts.iter().sum();
+    let norm = h.total as f64 * width;
+    h.densities = h.counts.iter().map(|&c| c as f64 / norm).collect();
+    let k = crate::analysis::tail_exponent(&h).ok().map(|t| t.k);
+    let k_eq2 = crate::analysis::eq2::k_eq2(&h).ok().map(|t| t.k);
+    (k, k_eq2)
+}
+
 /// The paper's Ψ_crit: ≈ 0.75 for crosses, ≈ 0.7 for stars.
 pub const PSI_CRIT_CROSS: f64 = 0.75;
 pub const PSI_CRIT_STAR: f64 = 0.7;
@@ -63,19 +102,15 @@ pub struct PaperValues {
     pub k_lowest: Option<[f64; 3]>,
     /// `(Ψ, k)` end points of the 2D series.
     pub k_2d: Option<[[f64; 2]; 2]>,
-    /// Range of k for spheres.
-    pub k_spheres: Option<[f64; 2]>,
+    /// `(Ψ, k_lo, k_hi)`: the range of k of the Ψ = 0.995 clusters.
+    pub k_high_psi: Option<[f64; 3]>,
     /// Mueth et al.'s k.
     pub k_mueth: f64,
 }
 
 /// The paper's values for a domain and shape (docs/spec.md §7).
 pub fn paper_values(domain: Domain, shape: ShapeKind) -> PaperValues {
-    let (cross, star, sphere) = (
-        shape == ShapeKind::Cross,
-        shape == ShapeKind::Star,
-        shape == ShapeKind::Sphere,
-    );
+    let (cross, star) = (shape == ShapeKind::Cross, shape == ShapeKind::Star);
     let two_d_crosses = cross && domain == Domain::TwoD;
     let stars_3d = star && domain != Domain::TwoD;
     let (a, b) = linear_data_implied();
@@ -97,7 +132,7 @@ pub fn paper_values(domain: Domain, shape: ShapeKind) -> PaperValues {
         k_plateau: stars_3d.then_some([K_PLATEAU.0, K_PLATEAU.1]),
         k_lowest: stars_3d.then_some([K_LOWEST.0, K_LOWEST.1, K_LOWEST.2]),
         k_2d: two_d_crosses.then_some([[K_2D_HIGH.0, K_2D_HIGH.1], [K_2D_LOW.0, K_2D_LOW.1]]),
-        k_spheres: sphere.then_some([K_SPHERES.0, K_SPHERES.1]),
+        k_high_psi: (cross || star).then_some([K_HIGH_PSI.0, K_HIGH_PSI.1, K_HIGH_PSI.2]),
         k_mueth: K_MUETH,
     }
 }

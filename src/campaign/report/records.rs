@@ -34,6 +34,10 @@ pub struct RunRecord {
     pub k_mle: Option<f64>,
     pub mueth: Option<Mueth>,
     pub shape_type: Option<ShapeType>,
+    /// k as a reader fits Eq. 2 (`analysis::eq2`) [-].
+    pub k_eq2: Option<f64>,
+    /// k over the windows f > 1, 1.5, 2: `(f_min, k)` [-].
+    pub k_window: Vec<(f64, Option<f64>)>,
     /// k of the particle pairs' P(f), its interval and error [-].
     pub k_pairs: Option<f64>,
     pub k_pairs_ci95: Option<[f64; 2]>,
@@ -122,6 +126,8 @@ impl RunRecord {
             k_mle: finite(a.k_mle),
             mueth: a.mueth,
             shape_type: a.shape_type,
+            k_eq2: finite(a.k_eq2),
+            k_window: a.k_window.iter().map(|w| (w.f_min, finite(w.k))).collect(),
             k_pairs: finite(a.k_pairs),
             k_pairs_ci95: finite_interval(a.k_pairs_ci95),
             k_pairs_stderr: finite(a.k_pairs_stderr).filter(|s| *s > 0.0),

@@ -6,6 +6,7 @@ use super::aggregate::PsiPoint;
 use super::fits::Param;
 use super::paper::{K_PLATEAU_PSI_MIN, LINEAR_PRINTED};
 use super::{DomainReport, Report};
+use crate::geometry::ShapeKind;
 
 /// A table of text cells.
 #[derive(Debug, Clone, PartialEq)]
@@ -174,6 +175,28 @@ fn type_cell(p: &PsiPoint) -> String {
         Some(t) => t.to_string(),
         None => "—".into(),
     }
+}
+
+/// The tail exponent by estimator and fit window, mean over seeds.
+pub fn estimators_table(d: &DomainReport) -> Table {
+    let mut headers = vec!["Ψ".to_string()];
+    headers.extend(
+        crate::analysis::K_WINDOW_STARTS
+            .iter()
+            .map(|f| format!("k, f > {f}")),
+    );
+    headers.push("k_eq2 (Eq. 2 as printed: unweighted, f > 1)".into());
+    headers.push("k pairs".into());
+    let refs: Vec<&str> = headers.iter().map(String::as_str).collect();
+    let mut t = Table::new(&refs);
+    for p in &d.points {
+        let mut row = vec![format!("{:.3}", p.psi)];
+        row.extend(p.k_window_mean.iter().map(|(_, k)| num(*k, 3)));
+        row.push(num(p.k_eq2_mean, 3));
+        row.push(num(p.k_pairs_pooled, 3));
+        t.row(row);
+    }
+    t
 }
 
 /// "0.950 [0.804, 1.096]", "0.950" or "—".
@@ -402,11 +425,18 @@ pub fn comparison_table(d: &DomainReport) -> Table {
             format!("{k:.2} ± {pm:.2}"),
         ]);
     }
-    if let Some([lo, hi]) = pv.k_spheres {
+    if let Some([psi, lo, hi]) = pv.k_high_psi {
+        t.row(vec![
+            format!("k at Ψ = {psi} (range over the paper's domains)"),
+            k_near(d, psi),
+            format!("{lo:.2}–{hi:.2}"),
+        ]);
+    }
+    if d.shape == ShapeKind::Sphere {
         t.row(vec![
             "k of spheres".into(),
             k_over(d, |_| true),
-            format!("{lo:.2}–{hi:.2}"),
+            "— (spheres appear in Fig. 5 without a k; Ψ = 0.995 clusters: 1.28–1.47)".into(),
         ]);
     }
     let betas: Vec<f64> = d
@@ -414,10 +444,16 @@ pub fn comparison_table(d: &DomainReport) -> Table {
         .iter()
         .filter_map(|p| p.mueth.map(|m| m.beta))
         .collect();
+    let (k_mueth_curve, k_eq2_mueth_curve) = super::paper::estimators_on_mueth_curve();
     t.row(vec![
         "Mueth β (Eq. 1), mean over Ψ".into(),
         num(super::aggregate::mean(&betas), 3),
-        format!("{:.1} (Mueth et al., 3D glass spheres)", pv.k_mueth),
+        format!(
+            "β = {:.1} (Mueth et al., 3D glass spheres); on their curve this report's k = {} and k_eq2 = {}",
+            pv.k_mueth,
+            num(k_mueth_curve, 2),
+            num(k_eq2_mueth_curve, 2)
+        ),
     ]);
     t
 }
@@ -506,6 +542,10 @@ fn entry_markdown(d: &DomainReport) -> String {
 pub fn entry_tables(d: &DomainReport) -> Vec<(&'static str, Table)> {
     vec![
         ("Per sphericity (mean over seeds)", points_table(d)),
+        (
+            "Tail exponent by estimator and fit window (mean over seeds)",
+            estimators_table(d),
+        ),
         (
             "Structure: RDF peaks and interlocking distances",
             rdf_table(d),

@@ -278,6 +278,14 @@ const SNAPSHOT: &str = r#"Runs: 10 total — 8 done, 1 queued, 0 running, 1 fail
 | 0.754 | 3.00 | 2 | 402 | 0.801 | 3.75 | 1.370 ± 0.014 | 1.370 | [1.342, 1.398] | 1.380 | — | — | — | 3.00, 0.75, 1.37 | A | 7.00 | 6.00 |
 | 0.995 | 1.17 | 2 | 402 | 0.849 | 4.00 | 1.420 ± 0.014 | 1.420 | [1.392, 1.448] | 1.430 | — | — | — | 3.00, 0.75, 1.42 | A | 7.00 | 6.00 |
 
+### Tail exponent by estimator and fit window (mean over seeds)
+
+| Ψ | k, f > 1 | k, f > 1.5 | k, f > 2 | k_eq2 (Eq. 2 as printed: unweighted, f > 1) | k pairs |
+|---|---|---|---|---|---|
+| 0.518 | — | — | — | — | — |
+| 0.754 | — | — | — | — | — |
+| 0.995 | — | — | — | — | — |
+
 ### Structure: RDF peaks and interlocking distances
 
 | Ψ | RDF peaks r/L (mean ± uncertainty) | analytic r/L |
@@ -305,7 +313,8 @@ const SNAPSHOT: &str = r#"Runs: 10 total — 8 done, 1 queued, 0 running, 1 fail
 |---|---|---|
 | k at Ψ = 0.995 | 1.420 ± 0.014 (Ψ = 0.995) | 1.42 |
 | k at Ψ = 0.47 | 1.320 ± 0.028 (Ψ = 0.518) | 1.32 |
-| Mueth β (Eq. 1), mean over Ψ | 1.370 | 1.5 (Mueth et al., 3D glass spheres) |
+| k at Ψ = 0.995 (range over the paper's domains) | 1.420 ± 0.014 (Ψ = 0.995) | 1.28–1.47 |
+| Mueth β (Eq. 1), mean over Ψ | 1.370 | β = 1.5 (Mueth et al., 3D glass spheres); on their curve this report's k = 1.40 and k_eq2 = 1.29 |
 
 ## 2d — sphere
 
@@ -314,6 +323,12 @@ const SNAPSHOT: &str = r#"Runs: 10 total — 8 done, 1 queued, 0 running, 1 fail
 | Ψ | L/d | runs | N | φ | Z | k mean ± sd | k pooled | k 95 % CI | k_MLE | k pairs (95 % CI) | contacts/pair | W/F | Mueth a, b, β | type | f_max | i_max |
 |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|
 | 1.000 | 1.00 | 2 | 402 | 0.850 | 4.00 | 1.420 ± 0.028 | 1.420 | [1.166, 1.674] | 1.430 | — | — | — | 3.00, 0.75, 1.42 | A | 7.00 | 6.00 |
+
+### Tail exponent by estimator and fit window (mean over seeds)
+
+| Ψ | k, f > 1 | k, f > 1.5 | k, f > 2 | k_eq2 (Eq. 2 as printed: unweighted, f > 1) | k pairs |
+|---|---|---|---|---|---|
+| 1.000 | — | — | — | — | — |
 
 ### Structure: RDF peaks and interlocking distances
 
@@ -334,8 +349,8 @@ const SNAPSHOT: &str = r#"Runs: 10 total — 8 done, 1 queued, 0 running, 1 fail
 
 | quantity | ours | paper |
 |---|---|---|
-| k of spheres | 1.420 ± 0.028 (2 runs) | 1.28–1.47 |
-| Mueth β (Eq. 1), mean over Ψ | 1.420 | 1.5 (Mueth et al., 3D glass spheres) |
+| k of spheres | 1.420 ± 0.028 (2 runs) | — (spheres appear in Fig. 5 without a k; Ψ = 0.995 clusters: 1.28–1.47) |
+| Mueth β (Eq. 1), mean over Ψ | 1.420 | β = 1.5 (Mueth et al., 3D glass spheres); on their curve this report's k = 1.40 and k_eq2 = 1.29 |
 
 ## Missing runs (2)
 

@@ -205,10 +205,15 @@ seeds, \"k pooled\" the inverse-variance mean of the runs' k with their \
 fit errors, its 95 % interval inflated by the Birge ratio when seeds \
 scatter more than those errors. Fits across Ψ use one point per run, \
 equally weighted; parameter errors are from the fit covariance, \
-intervals Student-t. Ψ_crit is the breakpoint of a continuous hinge \
+intervals Student-t. A fit needs its number of parameters + 2 distinct Ψ; \
+one whose parameter error exceeds its value is \"not determined\" and shown \
+without numbers. Ψ_crit is the breakpoint of a continuous hinge \
 (constant above, linear below) fitted by least squares over a fine grid, \
-its interval a percentile bootstrap (1000 resamples of the runs within \
-each Ψ, seeded; of the residuals when every Ψ has a single run). The geometric Ψ_crit is the sphericity below which \
+with at least 2 Ψ groups on each side (else not determined); its 95 % \
+interval is the profile likelihood's (the breakpoints whose SSE passes \
+the F test of one parameter; 96 % coverage on 200 synthetic campaigns \
+shaped like the paper's), a percentile bootstrap over the runs within \
+each Ψ (88 % coverage there) beside it. The geometric Ψ_crit is the sphericity below which \
 straight arm parts can touch (docs/physics.md); the paper's values are \
 those of Conzelmann et al., Phys. Rev. E 102, 062902 (2020), Sec. III and Fig. 6a, as docs/spec.md §7 \
 reads them (its printed 2D slope +0.18 has a sign typo).";

@@ -20,8 +20,10 @@
 //!   has a single run there is no seed scatter to resample, and the
 //!   bootstrap resamples the residuals of the best fit instead.
 //!
-//! Each fit needs at least [`MIN_DISTINCT_PSI`] distinct Ψ values and more
-//! points than parameters; otherwise it returns the reason, never NaN.
+//! Each fit needs at least its number of parameters + 2 distinct Ψ values
+//! ([`EXTRA_DISTINCT_PSI`]: a fit through no more Ψ than parameters only
+//! interpolates) and more points than parameters; otherwise it returns the
+//! reason, never NaN.
 
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
@@ -30,8 +32,8 @@ use serde::Serialize;
 
 use crate::analysis::fit::t_975;
 
-/// Fewest distinct Ψ values a fit across Ψ accepts.
-pub const MIN_DISTINCT_PSI: usize = 3;
+/// Distinct Ψ values a fit across Ψ needs beyond its parameters.
+pub const EXTRA_DISTINCT_PSI: usize = 2;
 /// Ψ values closer than this are the same sphericity [-].
 pub const PSI_TOLERANCE: f64 = 1e-6;
 /// Bootstrap resamples of the breakpoint fit.
@@ -131,6 +133,8 @@ pub struct BreakpointFit {
     pub n_points: usize,
     pub dof: usize,
     pub rms_residual: f64,
+    /// Profile-likelihood 95 % interval of Ψc ([`profile_interval`]) [-].
+    pub profile_ci95: Option<[f64; 2]>,
     pub bootstrap: Bootstrap,
 }
 
@@ -160,9 +164,10 @@ fn check(points: &[FitPoint], params: usize) -> Result<(), String> {
         return Err("no run has a tail exponent k".into());
     }
     let distinct = distinct_psi(points.iter().map(|p| p.psi));
-    if distinct < MIN_DISTINCT_PSI {
+    let needed = params + EXTRA_DISTINCT_PSI;
+    if distinct < needed {
         return Err(format!(
-            "k at {distinct} distinct Ψ (need {MIN_DISTINCT_PSI})"
+            "k at {distinct} distinct Ψ (need {needed} for {params} parameters)"
         ));
     }
     if points.len() <= params {
@@ -369,6 +374,25 @@ fn best_breakpoint(points: &[FitPoint], lo: f64, hi: f64) -> Option<f64> {
     Some(if fine_sse <= coarse_sse { fine } else { coarse })
 }
 
+/// Steps of the profile of SSE(Ψc) over `(Ψ_min, Ψ_max]`.
+const PROFILE_GRID: usize = 2000;
+
+/// Profile-likelihood 95 % interval of the breakpoint: the Ψc of
+/// `(Ψ_min, Ψ_max]` whose hinge SSE (plateau and slope refitted) stays
+/// within `SSE_min · (1 + F_{0.95}(1, n − 3)/(n − 3))` — the F test of
+/// one parameter, `F_{0.95}(1, ν) = t²_{0.975, ν}`. The range spanned by
+/// those Ψc (an interval even when the profile has two dips).
+fn profile_interval(points: &[FitPoint], sse_min: f64, dof: usize) -> Option<[f64; 2]> {
+    let t = t_975(dof)?;
+    let limit = sse_min * (1.0 + t * t / dof as f64);
+    let (lo, hi) = psi_range(points);
+    let inside: Vec<f64> = (1..=PROFILE_GRID)
+        .map(|j| lo + (hi - lo) * j as f64 / PROFILE_GRID as f64)
+        .filter(|&c| hinge_at(points, c).is_some_and(|h| h.2 <= limit))
+        .collect();
+    Some([*inside.first()?, *inside.last()?])
+}
+
 /// Range of Ψ over the points.
 fn psi_range(points: &[FitPoint]) -> (f64, f64) {
     points
@@ -495,6 +519,7 @@ pub fn fit_breakpoint(
         n_points: n,
         dof,
         rms_residual: (sse / n as f64).sqrt(),
+        profile_ci95: profile_interval(points, sse, dof),
         bootstrap: Bootstrap {
             method: String::new(),
             resamples: 0,
@@ -599,9 +624,17 @@ mod tests {
         ] {
             assert!(err.unwrap().contains("2 distinct Ψ"));
         }
-        let three = data(|_| 1.4, &[0.5, 0.7, 0.9], 1, 0.01);
-        assert!(fit_linear(&three).is_ok());
-        assert!(fit_paper_form(&three).unwrap_err().contains("3 points"));
+        // Parameters + 2 distinct Ψ: a line needs 4, the paper form 5,
+        // whatever the number of seeds.
+        let three = data(|_| 1.4, &[0.5, 0.7, 0.9], 3, 0.01);
+        assert!(
+            fit_linear(&three)
+                .unwrap_err()
+                .contains("3 distinct Ψ (need 4 for 2 parameters)")
+        );
+        let four = data(|_| 1.4, &[0.5, 0.6, 0.7, 0.9], 1, 0.01);
+        assert!(fit_linear(&four).is_ok());
+        assert!(fit_paper_form(&four).unwrap_err().contains("need 5 for 3"));
         // Constant data: the paper form has no defined exponent, but no NaN.
         let flat = data(|_| 1.4, &PSIS, 2, 0.0);
         if let Ok(f) = fit_paper_form(&flat) {
@@ -653,5 +686,58 @@ mod tests {
             "{form:?} {line:?}"
         );
         assert!(crit >= 16, "{crit}");
+    }
+
+    /// Coverage of the Ψ_crit interval on campaigns shaped like
+    /// campaigns/paper.toml (the paper's 3D Ψ grid, 3 seeds per Ψ): a
+    /// hinge at Ψc = 0.70 with the paper's plateau 1.38 and k(0.42) = 0.87,
+    /// seed scatter sd 0.05 (the scatter of the equivalence runs, 0.03–0.07),
+    /// 200 campaigns, 1000 bootstrap resamples each. Prints the measured
+    /// coverage; the nominal level is 95 %, and a percentile bootstrap of a
+    /// breakpoint is known to under-cover, so the assertion is the honest
+    /// bound the method is documented with (docs/physics.md, "Honest fits").
+    #[test]
+    fn psi_crit_interval_coverage_on_paper_shaped_campaigns() {
+        let (psi_c, plateau) = (0.70, 1.38);
+        let slope = (plateau - 0.87) / (psi_c - 0.42);
+        let grid = [
+            0.419, 0.461, 0.53, 0.585, 0.619, 0.702, 0.78, 0.86, 0.93, 0.995,
+        ];
+        let trials = 200;
+        let (mut covered, mut covered_profile) = (0, 0);
+        let (mut widths, mut widths_profile) = (Vec::new(), Vec::new());
+        for seed in 0..trials {
+            let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
+            let points: Vec<FitPoint> = grid
+                .iter()
+                .flat_map(|&psi| std::iter::repeat_n(psi, 3))
+                .map(|psi| FitPoint {
+                    psi,
+                    k: hinge(psi, psi_c, plateau, slope) + gauss(&mut rng, 0.05),
+                })
+                .collect();
+            let fit = fit_breakpoint(&points, 1000, seed).unwrap();
+            let [lo, hi] = fit.bootstrap.ci95.unwrap();
+            covered += (lo <= psi_c && psi_c <= hi) as usize;
+            widths.push(hi - lo);
+            let [plo, phi] = fit.profile_ci95.unwrap();
+            covered_profile += (plo <= psi_c && psi_c <= phi) as usize;
+            widths_profile.push(phi - plo);
+        }
+        let median = |w: &mut Vec<f64>| {
+            w.sort_by(f64::total_cmp);
+            w[w.len() / 2]
+        };
+        let coverage = covered as f64 / trials as f64;
+        let coverage_profile = covered_profile as f64 / trials as f64;
+        println!(
+            "Ψ_crit 95 % interval over {trials} campaigns: bootstrap coverage {coverage:.3} (median width {:.3}), profile coverage {coverage_profile:.3} (median width {:.3})",
+            median(&mut widths),
+            median(&mut widths_profile)
+        );
+        assert!(
+            coverage_profile >= 0.92,
+            "profile coverage {coverage_profile}"
+        );
     }
 }

@@ -28,6 +28,7 @@ use crate::run::dir::RunDir;
 pub mod aggregate;
 pub mod figures;
 pub mod files;
+pub mod fit_status;
 pub mod fits;
 pub mod paper;
 pub mod records;
@@ -42,6 +43,7 @@ pub use paper::PaperValues;
 pub use tables::{markdown_tables, terminal_summary};
 
 use aggregate::{Series, aggregate_point, group_series};
+use fit_status::{FitStatus, breakpoint_status, linear_status, paper_form_status};
 use fits::{BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, fit_breakpoint, fit_linear, fit_paper_form};
 use records::{RunRecord, read_records};
 
@@ -70,8 +72,10 @@ pub struct DomainReport {
     pub psi_crit_geometric: Option<f64>,
     /// What the paper reports for this entry.
     pub paper: PaperValues,
-    /// Why a fit is null (or a caveat), keyed by the field's name.
-    pub notes: BTreeMap<String, String>,
+    /// Each fit's status ("ok", "not-fitted", "not-determined") and
+    /// reason, keyed `linear_fit`, `paper_form_fit`, `psi_crit`
+    /// ([`fit_status`]); a fit that is not ok is null above.
+    pub fit_status: BTreeMap<String, FitStatus>,
 }
 
 impl DomainReport {
@@ -190,11 +194,6 @@ pub enum ReportError {
     },
 }
 
-/// The fit, or `None` with its reason noted under `key`.
-fn keep<T>(notes: &mut BTreeMap<String, String>, key: &str, r: Result<T, String>) -> Option<T> {
-    r.map_err(|why| notes.insert(key.to_string(), why)).ok()
-}
-
 /// Aggregate, fit and compare one (domain, shape).
 fn domain_report(series: &Series<'_>) -> DomainReport {
     let points: Vec<PsiPoint> = series
@@ -203,26 +202,44 @@ fn domain_report(series: &Series<'_>) -> DomainReport {
         .map(|runs| aggregate_point(series.shape, runs))
         .collect();
     let fit_points = DomainReport::fit_points(series);
-    let mut notes = BTreeMap::new();
-    let linear_fit = keep(&mut notes, "linear_fit", fit_linear(&fit_points));
-    let paper_form_fit = keep(&mut notes, "paper_form_fit", fit_paper_form(&fit_points));
-    let hinge = keep(
-        &mut notes,
+    let mut fit_status = BTreeMap::new();
+    let psis: Vec<f64> = points
+        .iter()
+        .filter(|p| p.k_runs > 0)
+        .map(|p| p.psi)
+        .collect();
+    // A fit is kept only when it says something (fit_status).
+    fn judged<T>(
+        fit_status: &mut BTreeMap<String, FitStatus>,
+        key: &str,
+        fit: Result<T, String>,
+        status: impl Fn(&T) -> FitStatus,
+    ) -> Option<T> {
+        let s = fit
+            .as_ref()
+            .map_or_else(|why| FitStatus::not_fitted(why.clone()), &status);
+        let ok = s.is_ok();
+        fit_status.insert(key.to_string(), s);
+        fit.ok().filter(|_| ok)
+    }
+    let linear_fit = judged(
+        &mut fit_status,
+        "linear_fit",
+        fit_linear(&fit_points),
+        linear_status,
+    );
+    let paper_form_fit = judged(
+        &mut fit_status,
+        "paper_form_fit",
+        fit_paper_form(&fit_points),
+        paper_form_status,
+    );
+    let hinge = judged(
+        &mut fit_status,
         "psi_crit",
         fit_breakpoint(&fit_points, BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED),
+        |h| breakpoint_status(h, &psis),
     );
-    if hinge.as_ref().is_some_and(|h| h.slope.value <= 0.0) {
-        notes.insert(
-            "psi_crit".into(),
-            "k does not decrease below the breakpoint (slope ≤ 0): no transition".into(),
-        );
-    }
-    if paper_form_fit.as_ref().is_some_and(|f| f.a.se.is_none()) {
-        notes.insert(
-            "paper_form_fit".into(),
-            "singular covariance: the exponent B is not determined by the data".into(),
-        );
-    }
     DomainReport {
         domain: series.domain,
         shape: series.shape,
@@ -231,12 +248,12 @@ fn domain_report(series: &Series<'_>) -> DomainReport {
         paper_form_fit,
         psi_crit: PsiCrit {
             value: hinge.as_ref().map(|h| h.psi_crit),
-            ci95: hinge.as_ref().and_then(|h| h.bootstrap.ci95),
+            ci95: hinge.as_ref().and_then(|h| h.profile_ci95),
             fit: hinge,
         },
         psi_crit_geometric: paper::geometric_psi_crit(series.shape),
         paper: paper::paper_values(series.domain, series.shape),
-        notes,
+        fit_status,
     }
 }
 

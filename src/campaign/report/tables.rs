@@ -3,6 +3,7 @@
 //! whole particles; a null value prints as "—".
 
 use super::aggregate::PsiPoint;
+use super::fit_status::FitStatus;
 use super::fits::Param;
 use super::paper::{K_PLATEAU_PSI_MIN, LINEAR_PRINTED};
 use super::{DomainReport, Report};
@@ -267,21 +268,9 @@ fn param_rows(t: &mut Table, fit: &str, rows: &[(&str, &Param, String)]) {
     }
 }
 
-/// A caveat row under a fit that exists (e.g. a singular covariance).
-fn caveat(t: &mut Table, d: &DomainReport, key: &str) {
-    if let Some(note) = d.notes.get(key) {
-        t.row(vec![
-            String::new(),
-            "note".into(),
-            note.clone(),
-            String::new(),
-            String::new(),
-        ]);
-    }
-}
-
-fn not_fitted(t: &mut Table, fit: &str, why: Option<&String>) {
-    let why = why.map_or("not fitted".to_string(), |w| format!("not fitted: {w}"));
+/// The row of a fit that is not ok: its status and reason, no number.
+fn not_fitted(t: &mut Table, fit: &str, status: Option<&FitStatus>) {
+    let why = status.map_or("not fitted".to_string(), FitStatus::describe);
     t.row(vec![fit.into(), "—".into(), why, "—".into(), "—".into()]);
 }
 
@@ -304,7 +293,7 @@ pub fn fits_table(d: &DomainReport) -> Table {
                 &[("a", &f.a, a_paper), ("b", &f.b, b_paper)],
             );
         }
-        None => not_fitted(&mut t, LINEAR, d.notes.get("linear_fit")),
+        None => not_fitted(&mut t, LINEAR, d.fit_status.get("linear_fit")),
     }
     const FORM: &str = "paper form k = −A(1 − Ψ)^B + C";
     match &d.paper_form_fit {
@@ -315,9 +304,8 @@ pub fn fits_table(d: &DomainReport) -> Table {
                 FORM,
                 &[("A", &f.a, p(0)), ("B", &f.b, p(1)), ("C", &f.c, p(2))],
             );
-            caveat(&mut t, d, "paper_form_fit");
         }
-        None => not_fitted(&mut t, FORM, d.notes.get("paper_form_fit")),
+        None => not_fitted(&mut t, FORM, d.fit_status.get("paper_form_fit")),
     }
     breakpoint_rows(&mut t, d);
     t
@@ -331,7 +319,7 @@ fn breakpoint_rows(t: &mut Table, d: &DomainReport) {
         (p, g) => format!("≈ {} (paper); {} (geometric)", paper_cell(p), num(g, 3)),
     };
     let Some(h) = &d.psi_crit.fit else {
-        not_fitted(t, HINGE, d.notes.get("psi_crit"));
+        not_fitted(t, HINGE, d.fit_status.get("psi_crit"));
         t.row(vec![
             String::new(),
             "Ψ_crit".into(),
@@ -346,9 +334,9 @@ fn breakpoint_rows(t: &mut Table, d: &DomainReport) {
         "Ψ_crit".into(),
         format!("{:.3}", h.psi_crit),
         format!(
-            "{} (bootstrap, {})",
-            interval(h.bootstrap.ci95, 3),
-            h.bootstrap.method
+            "{} (profile likelihood; bootstrap {})",
+            interval(h.profile_ci95, 3),
+            interval(h.bootstrap.ci95, 3)
         ),
         psi_paper,
     ]);
@@ -363,7 +351,6 @@ fn breakpoint_rows(t: &mut Table, d: &DomainReport) {
             ("slope s", &h.slope, "—".into()),
         ],
     );
-    caveat(t, d, "psi_crit");
 }
 
 /// The point nearest to `psi`, within 0.05.
@@ -645,7 +632,11 @@ pub fn terminal_summary(r: &Report) -> String {
 
 /// The fits of one entry, one line each.
 fn summary_fits(d: &DomainReport) -> String {
-    let why = |key: &str| d.notes.get(key).map_or("not fitted".into(), |w| w.clone());
+    let why = |key: &str| {
+        d.fit_status
+            .get(key)
+            .map_or("not fitted".into(), FitStatus::describe)
+    };
     let linear = d.linear_fit.as_ref().map_or(why("linear_fit"), |f| {
         format!("a = {}, b = {}", param(&f.a, 3), param(&f.b, 3))
     });
@@ -660,10 +651,9 @@ fn summary_fits(d: &DomainReport) -> String {
                 param(&f.c, 3)
             )
         });
-    let crit = match (d.psi_crit.value, d.notes.get("psi_crit")) {
-        (Some(v), None) => format!("{v:.3} {}", interval(d.psi_crit.ci95, 3)),
-        (Some(v), Some(caveat)) => format!("{v:.3} {} — {caveat}", interval(d.psi_crit.ci95, 3)),
-        (None, _) => why("psi_crit"),
+    let crit = match d.psi_crit.value {
+        Some(v) => format!("{v:.3} {}", interval(d.psi_crit.ci95, 3)),
+        None => why("psi_crit"),
     };
     let beside = match (d.psi_crit_geometric, d.paper.psi_crit) {
         (None, None) => String::new(),

@@ -298,14 +298,10 @@ const SNAPSHOT: &str = r#"Runs: 10 total — 8 done, 1 queued, 0 running, 1 fail
 
 | fit | parameter | ours (± se) | 95 % CI | paper |
 |---|---|---|---|---|
-| linear k = a(1 − Ψ) + b | a | -0.210 ± 0.036 | [-0.310, -0.109] | -0.19 (data-implied; printed 0.18) |
-|  | b | 1.421 ± 0.011 | [1.390, 1.453] | 1.42 (printed 1.43) |
-| paper form k = −A(1 − Ψ)^B + C | A | 0.212 ± 0.089 | [-0.072, 0.496] | — |
-|  | B | 1.016 ± 0.540 | [-0.703, 2.735] | — |
-|  | C | 1.421 ± 0.015 | [1.372, 1.470] | — |
-| breakpoint (constant above Ψ_crit) | Ψ_crit | 0.990 | [0.871, 0.995] (bootstrap, runs within Ψ) | ≈ 0.75 (paper); 0.754 (geometric) |
-|  | plateau C | 1.420 ± 0.013 | [1.379, 1.461] | — |
-|  | slope s | 0.212 ± 0.042 | [0.077, 0.347] | — |
+| linear k = a(1 − Ψ) + b | — | not fitted: k at 3 distinct Ψ (need 4 for 2 parameters) | — | — |
+| paper form k = −A(1 − Ψ)^B + C | — | not fitted: k at 3 distinct Ψ (need 5 for 3 parameters) | — | — |
+| breakpoint (constant above Ψ_crit) | — | not fitted: k at 3 distinct Ψ (need 5 for 3 parameters) | — | — |
+|  | Ψ_crit | — | — | ≈ 0.75 (paper); 0.754 (geometric) |
 
 ### Comparison with the paper
 
@@ -340,9 +336,9 @@ const SNAPSHOT: &str = r#"Runs: 10 total — 8 done, 1 queued, 0 running, 1 fail
 
 | fit | parameter | ours (± se) | 95 % CI | paper |
 |---|---|---|---|---|
-| linear k = a(1 − Ψ) + b | — | not fitted: k at 1 distinct Ψ (need 3) | — | — |
-| paper form k = −A(1 − Ψ)^B + C | — | not fitted: k at 1 distinct Ψ (need 3) | — | — |
-| breakpoint (constant above Ψ_crit) | — | not fitted: k at 1 distinct Ψ (need 3) | — | — |
+| linear k = a(1 − Ψ) + b | — | not fitted: k at 1 distinct Ψ (need 4 for 2 parameters) | — | — |
+| paper form k = −A(1 − Ψ)^B + C | — | not fitted: k at 1 distinct Ψ (need 5 for 3 parameters) | — | — |
+| breakpoint (constant above Ψ_crit) | — | not fitted: k at 1 distinct Ψ (need 5 for 3 parameters) | — | — |
 |  | Ψ_crit | — | — | — |
 
 ### Comparison with the paper
@@ -528,8 +524,9 @@ fn summary_json_and_csv_files_have_their_contract_shape() {
     let sphere = &domains[1];
     assert_eq!(sphere["shape"], "sphere");
     assert!(sphere["linear_fit"].is_null() && sphere["psi_crit"]["value"].is_null());
+    assert_eq!(sphere["fit_status"]["linear_fit"]["status"], "not-fitted");
     assert!(
-        sphere["notes"]["linear_fit"]
+        sphere["fit_status"]["linear_fit"]["reason"]
             .as_str()
             .unwrap()
             .contains("1 distinct Ψ")
@@ -632,7 +629,10 @@ fn empty_and_degenerate_campaigns_report_without_error() {
     let report = build_report("nulls", &results, &[]);
     let d = &report.domains[0];
     assert!(d.linear_fit.is_none() && d.paper_form_fit.is_none() && d.psi_crit.value.is_none());
-    assert_eq!(d.notes["linear_fit"], "no run has a tail exponent k");
+    assert_eq!(
+        d.fit_status["linear_fit"].describe(),
+        "not fitted: no run has a tail exponent k"
+    );
     assert!(
         d.points
             .iter()
@@ -640,19 +640,22 @@ fn empty_and_degenerate_campaigns_report_without_error() {
     );
     let json = serde_json::to_string(&report).unwrap();
     assert!(!json.contains("NaN"));
-    // k rising as Ψ falls: a breakpoint exists but is no transition, said so.
+    // k rising as Ψ falls: a breakpoint exists but is no transition: not
+    // determined, said so, and no number shown.
     let rising = star_campaign("3d", 2, 0.01, 5, |psi| 1.8 - 0.5 * psi.min(0.8));
     let d = &build_report("rising", &rising, &[]).domains[0];
-    assert!(d.psi_crit.value.is_some());
+    assert!(d.psi_crit.value.is_none());
     assert!(
-        d.notes["psi_crit"].contains("does not decrease"),
+        d.fit_status["psi_crit"]
+            .describe()
+            .contains("not determined: k does not decrease"),
         "{:?}",
-        d.notes
+        d.fit_status
     );
     assert!(
         tables::fits_table(d)
             .to_markdown()
-            .contains("| note | k does not decrease")
+            .contains("| — | not determined: k does not decrease")
     );
     let dir = temp_dir("nulls");
     write_report(&report, &results, &dir).unwrap();

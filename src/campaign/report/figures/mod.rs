@@ -175,7 +175,7 @@ fn figure_file(
 
 const K_PSI_CAPTION: &str = "Markers: mean k over seeds with ± one standard deviation \
 (a single run shows its own 95 % interval); dashed: linear fit, solid: paper form, \
-thick: breakpoint fit, shaded: bootstrap 95 % band of Ψ_crit, grey dotted: geometric \
+thick: breakpoint fit, shaded: profile-likelihood 95 % band of Ψ_crit, grey dotted: geometric \
 Ψ_crit, grey: the paper's fits.";
 const PF_CAPTION: &str = "Contact-force distribution, histogram counts pooled over seeds, \
 log scale; dashed black: Mueth et al.'s Eq. 1 (a = 3, b = 0.75, β = 1.5).";

@@ -12,7 +12,8 @@ use anyhow::{Context, Result};
 use clap::Args;
 use serde_json::{Value, json};
 
-use super::queue::{DbArgs, runtime, same_psi, store_error};
+use super::queue::{DbArgs, runtime, store_error};
+use super::status::same_psi;
 use super::{quiet, usage};
 use crate::campaign::display::{duration, utc};
 use crate::campaign::guard::{check_name, cut, quoted};

@@ -4,8 +4,11 @@
 mod inspect;
 mod plan;
 mod queue;
+mod report;
 mod results;
 mod slurm;
+mod status;
+mod submit;
 
 use std::process::ExitCode;
 
@@ -60,12 +63,12 @@ enum Command {
     /// Redo the analysis of a finished run from its files.
     Analyze(AnalyzeArgs),
     /// Queue a campaign file's runs and (unless --detach) work them off.
-    Submit(queue::SubmitArgs),
+    Submit(submit::SubmitArgs),
     /// The runs of a campaign file and their predicted cost (N, dt, steps,
     /// hours), without touching any database.
     Plan(plan::PlanArgs),
     /// Progress of campaigns: counts, running runs, failures, ETA.
-    Status(queue::StatusArgs),
+    Status(status::StatusArgs),
     /// One run: spec, state, attempts, directory, wall time and key
     /// results (RUN: run key, unique prefix, or CAMPAIGN:domain:psi:seed).
     Show(inspect::ShowArgs),
@@ -73,7 +76,7 @@ enum Command {
     /// ends.
     Logs(inspect::LogsArgs),
     /// Work off queued runs of the database.
-    Worker(queue::WorkerArgs),
+    Worker(submit::WorkerArgs),
     /// Cancel a campaign's queued and running runs.
     Cancel(queue::NameArgs),
     /// Queue a campaign's failed (and cancelled) runs again.
@@ -81,7 +84,7 @@ enum Command {
     /// The campaigns of the database.
     List(queue::ListArgs),
     /// k(Ψ) per domain with fits, Ψ_crit, figures and tables of a campaign.
-    Report(queue::ReportArgs),
+    Report(report::ReportArgs),
     /// A campaign's runs as a table (CSV or JSON), one row per run: spec and
     /// result fields.
     Results(results::ResultsArgs),
@@ -377,16 +380,16 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Simulate(args) => simulate(args).map(|()| ExitCode::SUCCESS),
         Command::Run(args) => run(*args),
         Command::Analyze(args) => analyze(args),
-        Command::Submit(args) => queue::submit(args),
+        Command::Submit(args) => submit::submit(args),
         Command::Plan(args) => plan::plan(args),
-        Command::Status(args) => queue::status(args),
+        Command::Status(args) => status::status(args),
         Command::Show(args) => inspect::show(args),
         Command::Logs(args) => inspect::logs(args),
-        Command::Worker(args) => queue::worker(args),
+        Command::Worker(args) => submit::worker(args),
         Command::Cancel(args) => queue::cancel(args),
         Command::Retry(args) => queue::retry(args),
         Command::List(args) => queue::list(args),
-        Command::Report(args) => queue::report(args),
+        Command::Report(args) => report::report(args),
         Command::Results(args) => results::results(args),
         Command::Slurm(args) => slurm::slurm(args),
         Command::Completions(args) => {

@@ -1,0 +1,60 @@
+//! Campaign-level tables: missing runs, runs without k, depth gradients.
+
+use super::*;
+
+/// Runs without a result.
+pub fn missing_table(r: &Report) -> Table {
+    let mut t = Table::new(&[
+        "state",
+        "domain",
+        "shape",
+        "Ψ",
+        "seed",
+        "attempts",
+        "last error",
+    ]);
+    for m in &r.missing {
+        t.row(vec![
+            m.state.clone(),
+            m.domain.clone(),
+            m.shape.clone(),
+            format!("{:.3}", m.psi),
+            m.seed.to_string(),
+            m.attempts.to_string(),
+            m.last_error.clone().unwrap_or_else(|| "—".into()),
+        ]);
+    }
+    t
+}
+
+/// Runs whose upper and lower halves' k differ beyond their intervals.
+pub fn depth_gradient_table(r: &Report) -> Table {
+    let mut t = Table::new(&["domain", "shape", "Ψ", "seed", "k upper", "k lower", "W/F"]);
+    for g in &r.depth_gradient {
+        t.row(vec![
+            g.domain.to_string(),
+            g.shape.to_string(),
+            format!("{:.3}", g.psi),
+            g.seed.to_string(),
+            with_interval(g.k_upper, g.k_upper_ci95),
+            with_interval(g.k_lower, g.k_lower_ci95),
+            num(g.weight_over_load, 2),
+        ]);
+    }
+    t
+}
+
+/// Finished runs whose k is null.
+pub fn without_k_table(r: &Report) -> Table {
+    let mut t = Table::new(&["domain", "shape", "Ψ", "seed", "why k is null"]);
+    for w in &r.without_k {
+        t.row(vec![
+            w.domain.to_string(),
+            w.shape.to_string(),
+            format!("{:.3}", w.psi),
+            w.seed.to_string(),
+            w.reason.clone(),
+        ]);
+    }
+    t
+}

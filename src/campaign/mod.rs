@@ -4,6 +4,7 @@
 pub mod display;
 pub mod eta;
 pub mod guard;
+pub mod layout;
 pub mod plan;
 pub mod queue;
 pub mod report;

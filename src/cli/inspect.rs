@@ -17,9 +17,9 @@ use super::status::same_psi;
 use super::{quiet, usage};
 use crate::campaign::display::{duration, utc};
 use crate::campaign::guard::{check_name, cut, quoted};
+use crate::campaign::layout::run_dir;
 use crate::campaign::queue::RunState;
 use crate::campaign::store::{AttemptRecord, RunRecord, Store, now_ms};
-use crate::campaign::worker::run_dir;
 use crate::run::result::RunResult;
 use crate::run::spec::{Domain, RunSpec};
 

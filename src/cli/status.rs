@@ -10,9 +10,9 @@ use serde_json::json;
 
 use super::queue::{DbArgs, named, runtime, store_error};
 use super::{quiet, usage};
+use crate::campaign::layout::run_dir;
 use crate::campaign::queue::RunState;
 use crate::campaign::store::{CampaignStatus, Store};
-use crate::campaign::worker::run_dir;
 use crate::run::result::RunResult;
 use crate::run::spec::Domain;
 

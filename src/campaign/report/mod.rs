@@ -389,7 +389,7 @@ fn stress_snapshot(
         if r.domain != Domain::TwoD {
             return None;
         }
-        let dir = RunDir::new(crate::campaign::worker::run_dir(
+        let dir = RunDir::new(crate::campaign::layout::run_dir(
             runs_dir,
             campaign,
             &stored.run_key,

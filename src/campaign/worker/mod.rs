@@ -11,13 +11,12 @@ mod heartbeat;
 mod lines;
 mod outage;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use tokio::process::Child;
 use tokio::signal::unix::{SignalKind, signal};
 
-use super::guard;
 use super::store::{ClaimedRun, Store, StoreError, WorkerIdentity};
 use crate::run::progress::RunProgress;
 use child::{reap, terminate};
@@ -25,6 +24,7 @@ use claim::{fill, time_for_another_run};
 use heartbeat::{PROGRESS_EVERY, heartbeat, report_progress};
 use outage::{Outage, poisoned};
 
+use crate::campaign::layout::checked_run_dir;
 pub use outage::is_transient;
 
 /// How a worker behaves.
@@ -102,32 +102,6 @@ struct Active {
     /// The progress last written to the store.
     /// The progress last stored (none yet: `None`).
     reported: Option<RunProgress>,
-}
-
-/// The run directory of a claimed run. A campaign name or run key that
-/// could leave `runs_dir` (a database written by an older build, or by
-/// hand) is replaced by a hash of it, so the path stays inside; workers
-/// refuse such runs ([`checked_run_dir`]).
-pub fn run_dir(runs_dir: &Path, campaign: &str, run_key: &str) -> PathBuf {
-    let safe = |s: &str, ok: bool| {
-        if ok {
-            s.to_string()
-        } else {
-            let h = crate::dem::checkpoint::spec_hash(s.as_bytes());
-            format!("invalid-{}", &crate::dem::checkpoint::hex(&h)[..16])
-        }
-    };
-    let campaign = safe(campaign, guard::check_name(campaign).is_ok());
-    let key = safe(run_key, guard::check_run_key(run_key).is_ok());
-    runs_dir.join(campaign).join(&key[..key.len().min(16)])
-}
-
-/// The run directory, or why the run's campaign name or key cannot name
-/// one.
-pub fn checked_run_dir(runs_dir: &Path, campaign: &str, run_key: &str) -> Result<PathBuf, String> {
-    let campaign_dir = guard::child_of(runs_dir, campaign)?;
-    guard::check_run_key(run_key)?;
-    Ok(campaign_dir.join(&run_key[..run_key.len().min(16)]))
 }
 
 /// Work until stopped (signal) or, with `exit_when_empty`, until nothing is

@@ -10,6 +10,7 @@
 //!
 //! Every function returns `Err(reason)` instead of a non-finite number.
 
+use super::lm::{Problem3, levenberg_marquardt};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{ContinuousCDF, StudentsT};
@@ -360,45 +361,18 @@ fn mueth_normal(pts: &Weighted, w: f64, p: &Vector3<f64>) -> (Matrix3<f64>, Vect
     (jtj, jtr)
 }
 
-/// Levenberg–Marquardt from `p`; the end point and its χ², or `None` when
-/// the start is not finite.
-fn mueth_lm(pts: &Weighted, w: f64, mut p: Vector3<f64>) -> Option<(Vector3<f64>, f64)> {
-    let mut c = mueth_chi2(pts, w, &p);
-    if !c.is_finite() {
-        return None;
-    }
-    let mut lambda = 1e-3;
-    for _ in 0..500 {
-        let (jtj, jtr) = mueth_normal(pts, w, &p);
-        let mut damped = jtj;
-        for d in 0..3 {
-            damped[(d, d)] += lambda * jtj[(d, d)].max(1e-300);
-        }
-        let step = damped.cholesky().map(|ch| ch.solve(&jtr));
-        let accepted = step.and_then(|step| {
-            let trial = p + step;
-            let ct = mueth_chi2(pts, w, &trial);
-            (ct.is_finite() && ct <= c).then_some((trial, ct))
-        });
-        match accepted {
-            Some((trial, ct)) => {
-                let converged = c - ct <= 1e-12 * c.max(1e-300);
-                p = trial;
-                c = ct;
-                lambda = (lambda / 10.0).max(1e-12);
-                if converged {
-                    break;
-                }
-            }
-            None => {
-                lambda *= 10.0;
-                if lambda > 1e12 {
-                    break;
-                }
-            }
-        }
-    }
-    Some((p, c))
+/// Levenberg–Marquardt ([`super::lm`]) from `p`; the end point and its
+/// χ², or `None` when the start is not finite.
+fn mueth_lm(pts: &Weighted, w: f64, p: Vector3<f64>) -> Option<(Vector3<f64>, f64)> {
+    let cost = |q: &Vector3<f64>| mueth_chi2(pts, w, q);
+    let normal = |q: &Vector3<f64>| mueth_normal(pts, w, q);
+    let project = |q: Vector3<f64>| q;
+    let problem = Problem3 {
+        cost: &cost,
+        normal: &normal,
+        project: &project,
+    };
+    levenberg_marquardt(&problem, p, 1e-12)
 }
 
 /// Fit of paper Eq. 1 to the densities of `hist` by Levenberg–Marquardt.

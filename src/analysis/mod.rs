@@ -25,6 +25,7 @@ mod distribution;
 pub mod eq2;
 pub mod fit;
 pub mod forces;
+pub mod lm;
 pub mod pairs;
 pub mod rdf;
 pub mod rdf_peaks;

@@ -31,6 +31,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::analysis::fit::t_975;
+use crate::analysis::lm::{Problem3, levenberg_marquardt};
 
 /// Distinct Ψ values a fit across Ψ needs beyond its parameters.
 pub const EXTRA_DISTINCT_PSI: usize = 2;
@@ -280,35 +281,21 @@ fn paper_form_start(points: &[FitPoint]) -> Option<Vector3<f64>> {
     best.map(|(_, p)| p)
 }
 
-/// Levenberg–Marquardt refinement of the paper form from `p`.
-fn paper_form_lm(points: &[FitPoint], mut p: Vector3<f64>) -> Vector3<f64> {
-    let mut sse = paper_form_sse(points, &p);
-    let mut lambda = 1e-3;
-    for _ in 0..500 {
-        let (jtj, jtr) = paper_form_normal(points, &p);
-        let damped = jtj + Matrix3::from_diagonal(&jtj.diagonal()) * lambda;
-        let Some(step) = damped.lu().solve(&jtr) else {
-            break;
-        };
-        let mut trial = p + step;
-        trial[1] = trial[1].clamp(EXPONENT_RANGE.0, EXPONENT_RANGE.1);
-        let trial_sse = paper_form_sse(points, &trial);
-        if trial_sse.is_finite() && trial_sse <= sse {
-            let converged = sse - trial_sse <= 1e-15 * sse.max(1e-300);
-            p = trial;
-            sse = trial_sse;
-            lambda = (lambda * 0.3).max(1e-12);
-            if converged {
-                break;
-            }
-        } else {
-            lambda *= 10.0;
-            if lambda > 1e12 {
-                break;
-            }
-        }
-    }
-    p
+/// Levenberg–Marquardt refinement ([`crate::analysis::lm`]) of the paper
+/// form from `p`, B kept in [`EXPONENT_RANGE`].
+fn paper_form_lm(points: &[FitPoint], p: Vector3<f64>) -> Vector3<f64> {
+    let cost = |q: &Vector3<f64>| paper_form_sse(points, q);
+    let normal = |q: &Vector3<f64>| paper_form_normal(points, q);
+    let project = |mut q: Vector3<f64>| {
+        q[1] = q[1].clamp(EXPONENT_RANGE.0, EXPONENT_RANGE.1);
+        q
+    };
+    let problem = Problem3 {
+        cost: &cost,
+        normal: &normal,
+        project: &project,
+    };
+    levenberg_marquardt(&problem, p, 1e-15).map_or(p, |(q, _)| q)
 }
 
 /// The paper's `k = −A(1 − Ψ)^B + C` by non-linear least squares.

@@ -4,6 +4,7 @@
 //! left), divided by the runs going at once — at least the longest single
 //! run left.
 
+use super::queue::RunState;
 use std::collections::BTreeMap;
 
 use super::display::duration;
@@ -25,7 +26,7 @@ pub struct CampaignEta {
 pub fn estimate(runs: &[RunStatus], finished: &[(String, f64)], slots: usize) -> CampaignEta {
     let left: Vec<&RunStatus> = runs
         .iter()
-        .filter(|r| r.state == "queued" || r.state == "running")
+        .filter(|r| matches!(r.state, RunState::Queued | RunState::Running))
         .collect();
     if left.is_empty() {
         return CampaignEta {
@@ -57,16 +58,16 @@ pub fn estimate(runs: &[RunStatus], finished: &[(String, f64)], slots: usize) ->
     let mut work = 0.0;
     let mut longest: f64 = 0.0;
     for r in &left {
-        let mean = match per_domain.get(r.domain.as_str()) {
+        let mean = match per_domain.get(r.domain.name()) {
             Some((sum, n)) => sum / *n as f64,
             None => {
-                if !assumed.contains(&r.domain.as_str()) {
-                    assumed.push(&r.domain);
+                if !assumed.contains(&r.domain.name()) {
+                    assumed.push(r.domain.name());
                 }
                 overall
             }
         };
-        let part = if r.state == "running" {
+        let part = if r.state == RunState::Running {
             1.0 - r.fraction.unwrap_or(0.0).clamp(0.0, 1.0)
         } else {
             1.0
@@ -74,7 +75,7 @@ pub fn estimate(runs: &[RunStatus], finished: &[(String, f64)], slots: usize) ->
         work += mean * part;
         longest = longest.max(mean * part);
     }
-    let running = left.iter().filter(|r| r.state == "running").count();
+    let running = left.iter().filter(|r| r.state == RunState::Running).count();
     let at_once = if running > 0 { running } else { slots };
     if at_once == 0 {
         return CampaignEta {
@@ -121,16 +122,17 @@ pub fn estimate(runs: &[RunStatus], finished: &[(String, f64)], slots: usize) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::ShapeKind;
 
     fn run(domain: &str, state: &str, fraction: Option<f64>) -> RunStatus {
         RunStatus {
             id: 0,
             run_key: String::new(),
-            domain: domain.into(),
-            shape: "star".into(),
+            domain: domain.parse().unwrap(),
+            shape: ShapeKind::Star,
             psi: 0.5,
             seed: 1,
-            state: state.into(),
+            state: RunState::parse(state).unwrap(),
             attempts: 0,
             max_attempts: 1,
             phase: None,
@@ -174,8 +176,8 @@ mod tests {
             .iter()
             .cloned()
             .map(|mut r| {
-                if r.state == "running" {
-                    r.state = "queued".into();
+                if r.state == RunState::Running {
+                    r.state = RunState::Queued;
                 }
                 r
             })

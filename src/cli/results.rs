@@ -81,9 +81,9 @@ pub fn results(args: ResultsArgs) -> Result<ExitCode> {
                 let mut row = Map::new();
                 row.insert("run_key".into(), Value::from(r.run_key.clone()));
                 row.insert("campaign".into(), Value::from(args.name.clone()));
-                row.insert("state".into(), Value::from(r.state.clone()));
-                row.insert("domain".into(), Value::from(r.domain.clone()));
-                row.insert("shape".into(), Value::from(r.shape.clone()));
+                row.insert("state".into(), Value::from(r.state.name()));
+                row.insert("domain".into(), Value::from(r.domain.name()));
+                row.insert("shape".into(), Value::from(r.shape.name()));
                 row.insert("psi".into(), Value::from(r.psi));
                 row.insert("seed".into(), Value::from(r.seed));
                 row.insert("attempts".into(), Value::from(r.attempts));

@@ -134,9 +134,9 @@ struct RunFilter {
 
 impl RunFilter {
     fn keeps(&self, r: &crate::campaign::store::RunStatus) -> bool {
-        self.domain.as_ref().is_none_or(|d| &r.domain == d)
+        self.domain.as_ref().is_none_or(|d| r.domain.name() == d)
             && self.psi.is_none_or(|p| same_psi(r.psi, p))
-            && self.state.is_none_or(|s| r.state == s.name())
+            && self.state.is_none_or(|s| r.state == s)
     }
 
     /// Keep the runs that pass, and count only those.
@@ -145,13 +145,13 @@ impl RunFilter {
             return;
         }
         c.runs.retain(|r| self.keeps(r));
-        let of = |s: &str| c.runs.iter().filter(|r| r.state == s).count();
+        let of = |s: RunState| c.runs.iter().filter(|r| r.state == s).count();
         c.total = c.runs.len();
-        c.queued = of("queued");
-        c.running = of("running");
-        c.done = of("done");
-        c.failed = of("failed");
-        c.cancelled = of("cancelled");
+        c.queued = of(RunState::Queued);
+        c.running = of(RunState::Running);
+        c.done = of(RunState::Done);
+        c.failed = of(RunState::Failed);
+        c.cancelled = of(RunState::Cancelled);
     }
 }
 
@@ -253,27 +253,27 @@ pub fn print_status(status: &[CampaignStatus]) {
                 crate::campaign::slurm::format_time_limit(j.time_limit_s.max(0) as u64)
             );
         }
-        let mut domains: Vec<&str> = c.runs.iter().map(|r| r.domain.as_str()).collect();
+        let mut domains: Vec<&str> = c.runs.iter().map(|r| r.domain.name()).collect();
         domains.dedup();
         let mut seen = std::collections::BTreeSet::new();
         for d in domains.into_iter().filter(|d| seen.insert(*d)) {
-            let of = |s: &str| {
+            let of = |s: RunState| {
                 c.runs
                     .iter()
-                    .filter(|r| r.domain == d && r.state == s)
+                    .filter(|r| r.domain.name() == d && r.state == s)
                     .count()
             };
-            let total = c.runs.iter().filter(|r| r.domain == d).count();
+            let total = c.runs.iter().filter(|r| r.domain.name() == d).count();
             println!(
                 "  {d:<12} {total:>4} runs: {} done, {} running, {} queued, {} failed, {} cancelled",
-                of("done"),
-                of("running"),
-                of("queued"),
-                of("failed"),
-                of("cancelled")
+                of(RunState::Done),
+                of(RunState::Running),
+                of(RunState::Queued),
+                of(RunState::Failed),
+                of(RunState::Cancelled)
             );
         }
-        for r in c.runs.iter().filter(|r| r.state == "running") {
+        for r in c.runs.iter().filter(|r| r.state == RunState::Running) {
             println!(
                 "  running  {} {} Ψ={} seed {}: {} {:.0}%{}{}",
                 r.domain,
@@ -288,7 +288,7 @@ pub fn print_status(status: &[CampaignStatus]) {
                 place(r)
             );
         }
-        for r in c.runs.iter().filter(|r| r.state == "failed") {
+        for r in c.runs.iter().filter(|r| r.state == RunState::Failed) {
             println!(
                 "  failed   {} {} Ψ={} seed {} after {} attempts: {}",
                 r.domain,

@@ -21,6 +21,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use super::queue::RunState;
 use super::store::{RunStatus, Store, StoreError, StoredResult};
 use crate::geometry::{Domain, ShapeKind};
 use crate::run::dir::RunDir;
@@ -94,8 +95,8 @@ impl DomainReport {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MissingRun {
     pub run_key: String,
-    pub domain: String,
-    pub shape: String,
+    pub domain: Domain,
+    pub shape: ShapeKind,
     pub psi: f64,
     pub seed: i64,
     /// queued, running, failed, cancelled, or "done" without a result.
@@ -260,7 +261,7 @@ fn domain_report(series: &Series<'_>) -> DomainReport {
 /// Counts by state from the queue's runs (from the results alone when
 /// there is no run list).
 fn run_counts(runs: &[RunStatus], results: usize) -> RunCounts {
-    let count = |s: &str| runs.iter().filter(|r| r.state == s).count();
+    let count = |s: RunState| runs.iter().filter(|r| r.state == s).count();
     if runs.is_empty() {
         return RunCounts {
             total: results,
@@ -271,11 +272,11 @@ fn run_counts(runs: &[RunStatus], results: usize) -> RunCounts {
     }
     RunCounts {
         total: runs.len(),
-        done: count("done"),
-        queued: count("queued"),
-        running: count("running"),
-        failed: count("failed"),
-        cancelled: count("cancelled"),
+        done: count(RunState::Done),
+        queued: count(RunState::Queued),
+        running: count(RunState::Running),
+        failed: count(RunState::Failed),
+        cancelled: count(RunState::Cancelled),
         results,
     }
 }
@@ -285,17 +286,19 @@ fn run_counts(runs: &[RunStatus], results: usize) -> RunCounts {
 fn missing_runs(runs: &[RunStatus], records: &[RunRecord]) -> Vec<MissingRun> {
     let keys: BTreeSet<&str> = records.iter().map(|r| r.key.as_str()).collect();
     runs.iter()
-        .filter(|r| r.state != "done" || (!keys.is_empty() && !keys.contains(r.run_key.as_str())))
+        .filter(|r| {
+            r.state != RunState::Done || (!keys.is_empty() && !keys.contains(r.run_key.as_str()))
+        })
         .map(|r| MissingRun {
             run_key: r.run_key.clone(),
-            domain: r.domain.clone(),
-            shape: r.shape.clone(),
+            domain: r.domain,
+            shape: r.shape,
             psi: r.psi,
             seed: r.seed,
-            state: if r.state == "done" {
+            state: if r.state == RunState::Done {
                 "done (no result)".into()
             } else {
-                r.state.clone()
+                r.state.name().into()
             },
             attempts: r.attempts,
             last_error: r.last_error.clone(),

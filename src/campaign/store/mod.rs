@@ -36,6 +36,7 @@ pub use lookup::{AttemptRecord, RunRecord};
 
 use super::queue::{Outcome, RunState, RunTicket, after_attempt};
 use super::spec::Campaign;
+use crate::geometry::{Domain, ShapeKind};
 use crate::run::spec::RunSpec;
 
 /// Why a store operation failed.
@@ -169,11 +170,11 @@ pub struct SubmitSummary {
 pub struct RunStatus {
     pub id: i64,
     pub run_key: String,
-    pub domain: String,
-    pub shape: String,
+    pub domain: Domain,
+    pub shape: ShapeKind,
     pub psi: f64,
     pub seed: i64,
-    pub state: String,
+    pub state: RunState,
     pub attempts: i64,
     pub max_attempts: i64,
     pub phase: Option<String>,
@@ -388,6 +389,14 @@ impl Store {
         StoreError::Sql {
             db: self.db.clone(),
             source,
+        }
+    }
+
+    /// A row this build cannot read.
+    fn refused(&self, why: String) -> StoreError {
+        StoreError::Refused {
+            db: self.db.clone(),
+            why,
         }
     }
 

@@ -136,12 +136,15 @@ impl Store {
             .fetch_all(&self.pool())
             .await
             .map_err(|e| self.sql(e))?;
-            let runs: Vec<RunStatus> = rows.iter().map(|r| run_status(r, now)).collect();
-            let count = |s: RunState| runs.iter().filter(|r| r.state == s.name()).count();
+            let runs: Vec<RunStatus> = rows
+                .iter()
+                .map(|r| run_status(r, now).map_err(|why| self.refused(why)))
+                .collect::<Result<_, _>>()?;
+            let count = |s: RunState| runs.iter().filter(|r| r.state == s).count();
             let slurm_jobs = self.slurm_jobs(&name).await?;
             let eta = if runs
                 .iter()
-                .any(|r| r.state == "queued" || r.state == "running")
+                .any(|r| matches!(r.state, RunState::Queued | RunState::Running))
             {
                 let finished = self.finished_wall_times(&name).await?;
                 let slots = self.live_worker_slots(now).await?;
@@ -191,21 +194,30 @@ impl Store {
     }
 }
 
-fn run_status(r: &AnyRow, now: i64) -> RunStatus {
+/// A run's row, or why its domain, shape or state does not read (a
+/// database edited by hand or written by another version).
+fn run_status(r: &AnyRow, now: i64) -> Result<RunStatus, String> {
     let fraction: Option<f64> = r.get("fraction");
     let started: Option<i64> = r.get("started_at");
+    let id: i64 = r.get("id");
     let state: String = r.get("state");
-    let eta_s = match (state.as_str(), fraction, started) {
-        ("running", Some(f), Some(t0)) if f > 0.01 => {
+    let state = RunState::parse(&state)
+        .ok_or_else(|| format!("run {id} has the unknown state '{state}'"))?;
+    let domain: String = r.get("domain");
+    let domain: Domain = domain.parse().map_err(|e| format!("run {id}: {e}"))?;
+    let shape: String = r.get("shape");
+    let shape: ShapeKind = shape.parse().map_err(|e| format!("run {id}: {e}"))?;
+    let eta_s = match (state, fraction, started) {
+        (RunState::Running, Some(f), Some(t0)) if f > 0.01 => {
             Some((now - t0) as f64 / 1000.0 * (1.0 - f) / f)
         }
         _ => None,
     };
-    RunStatus {
-        id: r.get("id"),
+    Ok(RunStatus {
+        id,
         run_key: r.get("run_key"),
-        domain: r.get("domain"),
-        shape: r.get("shape"),
+        domain,
+        shape,
         psi: r.get("psi"),
         seed: r.get("seed"),
         state,
@@ -219,5 +231,5 @@ fn run_status(r: &AnyRow, now: i64) -> RunStatus {
         host: r.get("host"),
         slurm_job: r.get("slurm_job"),
         last_error: r.get("last_error"),
-    }
+    })
 }

@@ -16,8 +16,8 @@ pub fn missing_table(r: &Report) -> Table {
     for m in &r.missing {
         t.row(vec![
             m.state.clone(),
-            m.domain.clone(),
-            m.shape.clone(),
+            m.domain.to_string(),
+            m.shape.to_string(),
             format!("{:.3}", m.psi),
             m.seed.to_string(),
             m.attempts.to_string(),

@@ -105,6 +105,17 @@ pub enum MeasureState {
     CapReached,
 }
 
+impl MeasureState {
+    /// The name used in `result.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            MeasureState::Equilibrium => "equilibrium",
+            MeasureState::FirstReach => "first-reach",
+            MeasureState::CapReached => "cap-reached",
+        }
+    }
+}
+
 /// The largest speed of particles at their first contact.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ImpactState {

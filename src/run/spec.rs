@@ -98,6 +98,16 @@ pub enum Fill {
     Lattice,
 }
 
+impl Fill {
+    /// The name used in files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Fill::Pour => "pour",
+            Fill::Lattice => "lattice",
+        }
+    }
+}
+
 impl std::str::FromStr for Fill {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {

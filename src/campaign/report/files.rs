@@ -256,7 +256,12 @@ pub fn html(report: &Report, figures: &[FigureFile]) -> String {
         html_escape(&counts_line(report))
     );
     for d in &report.domains {
-        let _ = writeln!(out, "<h2>{}</h2>", html_escape(&entry_title(d)));
+        let _ = writeln!(
+            out,
+            "<h2>{}</h2>\n<p>{}</p>",
+            html_escape(&entry_title(d)),
+            html_escape(&super::tables::protocol_line(d))
+        );
         for (t, table) in entry_tables(d) {
             let _ = write!(out, "<h3>{}</h3>\n{}", html_escape(t), table.to_html());
         }

@@ -73,6 +73,9 @@ pub struct DomainReport {
     pub psi_crit_geometric: Option<f64>,
     /// What the paper reports for this entry.
     pub paper: PaperValues,
+    /// The runs' protocols (fill and measured state) with their counts:
+    /// k depends on them (docs/physics.md, "Protocol equivalence").
+    pub protocols: BTreeMap<String, usize>,
     /// Each fit's status ("ok", "not-fitted", "not-determined") and
     /// reason, keyed `linear_fit`, `paper_form_fit`, `psi_crit`
     /// ([`fit_status`]); a fit that is not ok is null above.
@@ -203,6 +206,10 @@ fn domain_report(series: &Series<'_>) -> DomainReport {
         .map(|runs| aggregate_point(series.shape, runs))
         .collect();
     let fit_points = DomainReport::fit_points(series);
+    let mut protocols = BTreeMap::new();
+    for r in series.by_psi.iter().flatten() {
+        *protocols.entry(r.protocol.clone()).or_insert(0) += 1;
+    }
     let mut fit_status = BTreeMap::new();
     let psis: Vec<f64> = points
         .iter()
@@ -255,6 +262,7 @@ fn domain_report(series: &Series<'_>) -> DomainReport {
         psi_crit_geometric: paper::geometric_psi_crit(series.shape),
         paper: paper::paper_values(series.domain, series.shape),
         fit_status,
+        protocols,
     }
 }
 

@@ -50,6 +50,10 @@ pub struct RunRecord {
     pub k_upper_ci95: Option<[f64; 2]>,
     pub k_lower: Option<f64>,
     pub k_lower_ci95: Option<[f64; 2]>,
+    /// How the packing was made and measured: `fill = pour`, `measured
+    /// at equilibrium` (k depends on it: docs/physics.md, "Protocol
+    /// equivalence").
+    pub protocol: String,
     /// Total particle weight over the target force (`None` in results
     /// before it was recorded) [-].
     pub weight_over_load: Option<f64>,
@@ -138,6 +142,11 @@ impl RunRecord {
             k_lower: finite(a.k_lower),
             k_lower_ci95: finite_interval(a.k_lower_ci95),
             weight_over_load: (r.weight_over_load > 0.0).then_some(r.weight_over_load),
+            protocol: format!(
+                "{} fill, measured at {}",
+                r.fill.name(),
+                r.measure_state.name()
+            ),
             pf_hist: non_empty(&a.pf_hist),
             pf_pairs_hist: a.pf_pairs_hist.as_ref().and_then(non_empty),
             pi_hist: non_empty(&a.pi_hist),

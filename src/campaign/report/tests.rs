@@ -270,6 +270,8 @@ const SNAPSHOT: &str = r#"Runs: 10 total — 8 done, 1 queued, 0 running, 1 fail
 
 ## 2d — cross
 
+Protocol: lattice fill, measured at first-reach (6 runs). k depends on the fill and the measured state, not only on Ψ (docs/physics.md, "Protocol equivalence").
+
 ### Per sphericity (mean over seeds)
 
 | Ψ | L/d | runs | N | φ | Z | k mean ± sd | k pooled | k 95 % CI | k_MLE | k pairs (95 % CI) | contacts/pair | W/F | Mueth a, b, β | type | f_max | i_max |
@@ -313,6 +315,8 @@ const SNAPSHOT: &str = r#"Runs: 10 total — 8 done, 1 queued, 0 running, 1 fail
 | Mueth β (Eq. 1), mean over Ψ | 1.370 | β = 1.5 (Mueth et al., 3D glass spheres); on their curve this report's k = 1.40 and k_eq2 = 1.29 |
 
 ## 2d — sphere
+
+Protocol: lattice fill, measured at first-reach (2 runs). k depends on the fill and the measured state, not only on Ψ (docs/physics.md, "Protocol equivalence").
 
 ### Per sphericity (mean over seeds)
 

@@ -143,11 +143,25 @@ pub fn entry_title(d: &DomainReport) -> String {
 
 /// The tables of one entry, titled, in markdown.
 fn entry_markdown(d: &DomainReport) -> String {
-    let mut out = format!("## {}\n\n", entry_title(d));
+    let mut out = format!("## {}\n\n{}\n\n", entry_title(d), protocol_line(d));
     for (title, table) in entry_tables(d) {
         out.push_str(&format!("### {title}\n\n{}\n", table.to_markdown()));
     }
     out
+}
+
+/// "Protocol: pour fill, measured at equilibrium (6 runs); …": k depends
+/// on how the packings were made.
+pub fn protocol_line(d: &DomainReport) -> String {
+    let parts: Vec<String> = d
+        .protocols
+        .iter()
+        .map(|(p, n)| format!("{p} ({})", runs(*n)))
+        .collect();
+    format!(
+        "Protocol: {}. k depends on the fill and the measured state, not only on Ψ (docs/physics.md, \"Protocol equivalence\").",
+        parts.join("; ")
+    )
 }
 
 /// An entry's titled tables, in order.

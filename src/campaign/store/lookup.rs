@@ -6,7 +6,7 @@ use serde::Serialize;
 use sqlx::Row;
 use sqlx::any::AnyRow;
 
-use super::{Store, StoreError};
+use super::{InStore, Store, StoreError};
 
 /// A run with everything the store knows of it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -106,7 +106,7 @@ impl Store {
         .bind(limit as i64)
         .fetch_all(&self.pool())
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         Ok(rows.iter().map(record).collect())
     }
 
@@ -127,7 +127,7 @@ impl Store {
         .bind(seed)
         .fetch_all(&self.pool())
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         Ok(rows.iter().map(record).collect())
     }
 
@@ -137,7 +137,7 @@ impl Store {
             .bind(id)
             .fetch_optional(&self.pool())
             .await
-            .map_err(|e| self.sql(e))?;
+            .in_store(self)?;
         Ok(row.as_ref().map(record))
     }
 
@@ -150,7 +150,7 @@ impl Store {
         .bind(run_id)
         .fetch_all(&self.pool())
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         Ok(rows
             .iter()
             .map(|r| AttemptRecord {

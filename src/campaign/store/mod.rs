@@ -39,6 +39,18 @@ use super::spec::Campaign;
 use crate::geometry::{Domain, ShapeKind};
 use crate::run::spec::RunSpec;
 
+/// Attaches the database to an sqlx error: `query(...).await.in_store(self)?`
+/// is the one way SQL errors become [`StoreError::Sql`].
+trait InStore<T> {
+    fn in_store(self, store: &Store) -> Result<T, StoreError>;
+}
+
+impl<T> InStore<T> for Result<T, sqlx::Error> {
+    fn in_store(self, store: &Store) -> Result<T, StoreError> {
+        self.map_err(|e| store.sql(e))
+    }
+}
+
 /// Why a store operation failed.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -276,7 +288,7 @@ impl Store {
     /// a SQLite connection whose rollback failed on a full disk stays
     /// marked as inside a transaction). The old pool is closed.
     pub async fn reconnect(&self) -> Result<(), StoreError> {
-        let fresh = self.db.connect(false).await.map_err(|e| self.sql(e))?;
+        let fresh = self.db.connect(false).await.in_store(self)?;
         let old = {
             let mut guard = self
                 .pool
@@ -298,7 +310,7 @@ impl Store {
             sqlx::query(mark)
                 .execute(&store.pool())
                 .await
-                .map_err(|e| store.sql(e))?;
+                .in_store(&store)?;
         }
         Ok(store)
     }
@@ -320,9 +332,9 @@ impl Store {
                     .pool()
                     .begin_with("BEGIN EXCLUSIVE")
                     .await
-                    .map_err(|e| self.sql(e))?;
+                    .in_store(self)?;
                 migrator.run(&mut *tx).await.map_err(failed)?;
-                tx.commit().await.map_err(|e| self.sql(e))
+                tx.commit().await.in_store(self)
             }
         }
     }
@@ -373,7 +385,7 @@ impl Store {
         let exists: Option<String> = sqlx::query_scalar(self.backend().migrations_table_query())
             .fetch_optional(&self.pool())
             .await
-            .map_err(|e| self.sql(e))?;
+            .in_store(self)?;
         if exists.is_none() {
             return Ok(0);
         }
@@ -381,7 +393,7 @@ impl Store {
             sqlx::query_scalar("SELECT MAX(version) FROM _sqlx_migrations WHERE success")
                 .fetch_one(&self.pool())
                 .await
-                .map_err(|e| self.sql(e))?;
+                .in_store(self)?;
         Ok(v.unwrap_or(0))
     }
 
@@ -409,7 +421,7 @@ impl Store {
         self.pool()
             .begin_with(self.backend().begin_write())
             .await
-            .map_err(|e| self.sql(e))
+            .in_store(self)
     }
 
     /// Close the pool. On SQLite the WAL is checkpointed into the main

@@ -16,7 +16,7 @@ impl Store {
         .bind(id)
         .fetch_all(&self.pool())
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         Ok(rows
             .into_iter()
             .map(|(run_key, json)| StoredResult {

@@ -16,7 +16,7 @@ impl Store {
         .bind(campaign)
         .fetch_one(&self.pool())
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         Ok(n > 0)
     }
 
@@ -35,7 +35,7 @@ impl Store {
         .bind(campaign)
         .fetch_all(&self.pool())
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         if times.is_empty() {
             return Ok(None);
         }
@@ -59,7 +59,7 @@ impl Store {
         .bind(name)
         .fetch_all(&self.pool())
         .await
-        .map_err(|e| self.sql(e))
+        .in_store(self)
     }
 
     /// Runs at once (`--jobs`) of the workers that have not stopped and
@@ -71,7 +71,7 @@ impl Store {
         .bind(now - 300_000)
         .fetch_one(&self.pool())
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         Ok(n.unwrap_or(0).max(0) as usize)
     }
 
@@ -80,7 +80,7 @@ impl Store {
         sqlx::query_scalar("SELECT name FROM campaigns ORDER BY id")
             .fetch_all(&self.pool())
             .await
-            .map_err(|e| self.sql(e))
+            .in_store(self)
     }
 
     pub(super) async fn campaign_id(&self, name: &str) -> Result<i64, StoreError> {
@@ -88,7 +88,7 @@ impl Store {
             .bind(name)
             .fetch_optional(&self.pool())
             .await
-            .map_err(|e| self.sql(e))?;
+            .in_store(self)?;
         match id {
             Some(id) => Ok(id),
             None => Err(StoreError::UnknownCampaign {
@@ -106,7 +106,7 @@ impl Store {
             .bind(id)
             .fetch_one(&self.pool())
             .await
-            .map_err(|e| self.sql(e))?;
+            .in_store(self)?;
         Ok(t.max(1) as usize)
     }
 
@@ -135,7 +135,7 @@ impl Store {
             .bind(&name)
             .fetch_all(&self.pool())
             .await
-            .map_err(|e| self.sql(e))?;
+            .in_store(self)?;
             let runs: Vec<RunStatus> = rows
                 .iter()
                 .map(|r| run_status(r, now).map_err(|why| self.refused(why)))
@@ -178,7 +178,7 @@ impl Store {
         .bind(campaign)
         .fetch_all(&self.pool())
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         Ok(rows
             .iter()
             .map(|r| SlurmJob {

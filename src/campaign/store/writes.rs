@@ -21,17 +21,14 @@ impl Store {
         crate::campaign::guard::check_name(name).map_err(StoreError::InvalidName)?;
         let mut tx = self.begin().await?;
         if let Some(lock) = self.backend().serialize_submissions() {
-            sqlx::query(lock)
-                .execute(&mut *tx)
-                .await
-                .map_err(|e| self.sql(e))?;
+            sqlx::query(lock).execute(&mut *tx).await.in_store(self)?;
         }
         let now = now_ms();
         let existing: Option<i64> = sqlx::query_scalar("SELECT id FROM campaigns WHERE name = $1")
             .bind(name)
             .fetch_optional(&mut *tx)
             .await
-            .map_err(|e| self.sql(e))?;
+            .in_store(self)?;
         let id = match existing {
             Some(id) => {
                 let keys: Vec<String> =
@@ -39,7 +36,7 @@ impl Store {
                         .bind(id)
                         .fetch_all(&mut *tx)
                         .await
-                        .map_err(|e| self.sql(e))?;
+                        .in_store(self)?;
                 let planned: std::collections::HashSet<&str> =
                     campaign.runs.iter().map(|r| r.key.as_str()).collect();
                 if keys.iter().any(|k| !planned.contains(k.as_str())) {
@@ -56,7 +53,7 @@ impl Store {
                 .bind(id)
                 .execute(&mut *tx)
                 .await
-                .map_err(|e| self.sql(e))?;
+                .in_store(self)?;
                 id
             }
             None => sqlx::query_scalar(
@@ -73,7 +70,7 @@ impl Store {
             .bind(now)
             .fetch_one(&mut *tx)
             .await
-            .map_err(|e| self.sql(e))?,
+            .in_store(self)?,
         };
         let mut added = 0;
         for run in &campaign.runs {
@@ -94,10 +91,10 @@ impl Store {
             .bind(campaign.max_worker_deaths as i64)
             .execute(&mut *tx)
             .await
-            .map_err(|e| self.sql(e))?;
+            .in_store(self)?;
             added += done.rows_affected() as usize;
         }
-        tx.commit().await.map_err(|e| self.sql(e))?;
+        tx.commit().await.in_store(self)?;
         Ok(SubmitSummary {
             campaign: name.to_string(),
             added,
@@ -144,12 +141,12 @@ impl Store {
             .bind(limit as i64)
             .fetch_all(&mut *tx)
             .await
-            .map_err(|e| self.sql(e))?;
+            .in_store(self)?;
         let mut claimed = Vec::with_capacity(rows.len());
         for row in rows {
             claimed.push(self.open_attempt(&mut tx, &row, worker, now).await?);
         }
-        tx.commit().await.map_err(|e| self.sql(e))?;
+        tx.commit().await.in_store(self)?;
         Ok(claimed)
     }
 
@@ -172,7 +169,7 @@ impl Store {
         .bind(id)
         .execute(&mut **tx)
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         let attempt: i64 = row.get("attempts");
         let deaths: i64 = row.get("worker_deaths");
         sqlx::query(
@@ -188,13 +185,13 @@ impl Store {
         .bind(now)
         .execute(&mut **tx)
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         let (campaign, threads): (String, i64) =
             sqlx::query_as("SELECT name, threads_per_run FROM campaigns WHERE id = $1")
                 .bind(campaign_id)
                 .fetch_one(&mut **tx)
                 .await
-                .map_err(|e| self.sql(e))?;
+                .in_store(self)?;
         let spec_json: String = row.get("spec_json");
         let spec: RunSpec = serde_json::from_str(&spec_json)
             .map_err(|e| self.sql(sqlx::Error::Decode(Box::new(e))))?;
@@ -238,8 +235,8 @@ impl Store {
         .bind(token)
         .execute(&mut *tx)
         .await
-        .map_err(|e| self.sql(e))?;
-        tx.commit().await.map_err(|e| self.sql(e))?;
+        .in_store(self)?;
+        tx.commit().await.in_store(self)?;
         Ok(done.rows_affected() == 1)
     }
 
@@ -266,7 +263,7 @@ impl Store {
             .bind(token)
             .fetch_optional(&mut *tx)
             .await
-            .map_err(|e| self.sql(e))?;
+            .in_store(self)?;
         let Some(row) = row else {
             sqlx::query(
                 "UPDATE attempts SET ended_at = $1, outcome = 'lease-lost' WHERE lease_token = $2 AND ended_at IS NULL",
@@ -275,8 +272,8 @@ impl Store {
             .bind(token)
             .execute(&mut *tx)
             .await
-            .map_err(|e| self.sql(e))?;
-            tx.commit().await.map_err(|e| self.sql(e))?;
+            .in_store(self)?;
+            tx.commit().await.in_store(self)?;
             return Ok(false);
         };
         let ticket = RunTicket {
@@ -300,7 +297,7 @@ impl Store {
         .bind(token)
         .execute(&mut *tx)
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         sqlx::query(
             "UPDATE runs SET state = $1, attempts = $2, next_attempt_at = $3, last_error = COALESCE($4, last_error),
                     lease_owner = NULL, lease_token = NULL, lease_expires_at = NULL,
@@ -316,13 +313,13 @@ impl Store {
         .bind(run_id)
         .execute(&mut *tx)
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         if let Some(result) = result {
             insert_result(&mut tx, run_id, result, now)
                 .await
-                .map_err(|e| self.sql(e))?;
+                .in_store(self)?;
         }
-        tx.commit().await.map_err(|e| self.sql(e))?;
+        tx.commit().await.in_store(self)?;
         Ok(true)
     }
 
@@ -342,7 +339,7 @@ impl Store {
         .bind(token)
         .execute(&mut *tx)
         .await
-        .map_err(|e| self.sql(e))?;
+        .in_store(self)?;
         sqlx::query(
             "UPDATE attempts SET ended_at = $1, outcome = 'failed', error = $2 WHERE lease_token = $3 AND ended_at IS NULL",
         )
@@ -351,8 +348,8 @@ impl Store {
         .bind(token)
         .execute(&mut *tx)
         .await
-        .map_err(|e| self.sql(e))?;
-        tx.commit().await.map_err(|e| self.sql(e))?;
+        .in_store(self)?;
+        tx.commit().await.in_store(self)?;
         Ok(done.rows_affected() == 1)
     }
 
@@ -365,8 +362,8 @@ impl Store {
             .bind(token)
             .execute(&mut *tx)
             .await
-            .map_err(|e| self.sql(e))?;
-        tx.commit().await.map_err(|e| self.sql(e))
+            .in_store(self)?;
+        tx.commit().await.in_store(self)
     }
 
     /// Register a worker (or refresh its heartbeat).
@@ -390,8 +387,8 @@ impl Store {
         .bind(&w.slurm_job)
         .execute(&mut *tx)
         .await
-        .map_err(|e| self.sql(e))?;
-        tx.commit().await.map_err(|e| self.sql(e))
+        .in_store(self)?;
+        tx.commit().await.in_store(self)
     }
 
     /// Mark a worker stopped.
@@ -402,8 +399,8 @@ impl Store {
             .bind(&w.id)
             .execute(&mut *tx)
             .await
-            .map_err(|e| self.sql(e))?;
-        tx.commit().await.map_err(|e| self.sql(e))
+            .in_store(self)?;
+        tx.commit().await.in_store(self)
     }
 
     /// Record a submitted Slurm job array.
@@ -429,8 +426,8 @@ impl Store {
         .bind(job.submitted_at)
         .execute(&mut *tx)
         .await
-        .map_err(|e| self.sql(e))?;
-        tx.commit().await.map_err(|e| self.sql(e))
+        .in_store(self)?;
+        tx.commit().await.in_store(self)
     }
 
     /// Cancel the campaign's queued and running runs (workers notice at
@@ -446,8 +443,8 @@ impl Store {
         .bind(id)
         .execute(&mut *tx)
         .await
-        .map_err(|e| self.sql(e))?;
-        tx.commit().await.map_err(|e| self.sql(e))?;
+        .in_store(self)?;
+        tx.commit().await.in_store(self)?;
         Ok(done.rows_affected())
     }
 
@@ -474,8 +471,8 @@ impl Store {
         .bind(fresh as i64)
         .execute(&mut *tx)
         .await
-        .map_err(|e| self.sql(e))?;
-        tx.commit().await.map_err(|e| self.sql(e))?;
+        .in_store(self)?;
+        tx.commit().await.in_store(self)?;
         Ok(done.rows_affected())
     }
 }

@@ -9,7 +9,6 @@ use std::sync::Arc;
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 
 use super::domain::{BOTTOM, DomainGeometry, InitialDraw, TOP, auto_particle_count, draw_particle};
 use super::pour::{PourState, Slab, pour_batch};
@@ -17,9 +16,15 @@ use super::spec::{
     Compression, Fill, GRAVITY, Measure, ParticleCount, REST_KINETIC_ENERGY, REST_UNBALANCED_FORCE,
     RunSpec, SettleRule, WALL_OVERLAP_SLOW, WALL_OVERLAP_STOP,
 };
-use crate::dem::scene::{Bounds, DynamicState, ParticleInit, Settings, SimError, Simulation};
+use crate::dem::scene::{Bounds, ParticleInit, Settings, SimError, Simulation};
 use crate::dem::shape::ShapeTemplate;
 use crate::dem::walls::Wall;
+
+mod compression;
+mod settle;
+mod state;
+
+pub use state::{ImpactState, MeasureState, Phase, ProtocolState, RunCheckpoint, SpecRefused};
 
 /// Steps between two checks of the settling rules.
 const SETTLE_CHECK_INTERVAL: u64 = 1000;
@@ -67,117 +72,6 @@ const WALL_STALL_TIME: f64 = 0.5;
 /// Gap between the highest particle and the top wall when compression
 /// starts, in element diameters.
 const TOP_WALL_GAP: f64 = 0.1;
-
-/// Phase of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Phase {
-    Fill,
-    Settle,
-    Compress,
-    Equilibrate,
-    Hold,
-    Done,
-}
-
-impl Phase {
-    pub fn name(self) -> &'static str {
-        match self {
-            Phase::Fill => "fill",
-            Phase::Settle => "settle",
-            Phase::Compress => "compress",
-            Phase::Equilibrate => "equilibrate",
-            Phase::Hold => "hold",
-            Phase::Done => "done",
-        }
-    }
-}
-
-/// How the measured state was reached.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum MeasureState {
-    /// Static under the target load (both equilibrium criteria met).
-    Equilibrium,
-    /// The first step with the target force (and the hold, if any).
-    FirstReach,
-    /// The equilibrium measurement's time cap came first.
-    CapReached,
-}
-
-impl MeasureState {
-    /// The name used in `result.json`.
-    pub fn name(self) -> &'static str {
-        match self {
-            MeasureState::Equilibrium => "equilibrium",
-            MeasureState::FirstReach => "first-reach",
-            MeasureState::CapReached => "cap-reached",
-        }
-    }
-}
-
-/// The largest speed of particles at their first contact.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ImpactState {
-    /// Particles that have not touched anything yet, ascending.
-    pub untouched: Vec<u32>,
-    /// Largest speed at a first contact so far [m/s].
-    pub max_speed: f64,
-}
-
-/// Where the protocol stands: everything besides the simulator state that
-/// a resumed run needs.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ProtocolState {
-    pub phase: Phase,
-    /// Step at which settling ends at the latest (the paper's time).
-    pub settle_steps: u64,
-    /// Step at which settling started (the fill ended).
-    pub settle_start: u64,
-    /// Step at which settling ended (compression started).
-    pub compress_start: Option<u64>,
-    /// `compression = "limited"`: steps at which the top wall went slower
-    /// than the compression speed (one of its contacts overlapping by more
-    /// than `WALL_OVERLAP_SLOW`) …
-    #[serde(default)]
-    pub wall_slowed_steps: u64,
-    /// … and the step since which it has crept (stalled), if it does.
-    #[serde(default)]
-    pub wall_stopped_since: Option<u64>,
-    /// Step at which the top wall reached the target force.
-    pub target_reached: Option<u64>,
-    /// Early stop: positions at the last check, and that check's step.
-    pub last_check: Option<(u64, Vec<Vector3<f64>>)>,
-    /// Whether settling ended by a rest rule before the paper's time.
-    pub settled_early: bool,
-    /// The pour fill's state (`None` for the lattice).
-    pub pour: Option<PourState>,
-    pub impact: ImpactState,
-    /// Height of the fill: the lattice, or the highest slab [m].
-    pub fill_height: f64,
-    /// Step at which the equilibrium measurement gives up.
-    pub equilibrium_cap_step: Option<u64>,
-    pub measure_state: Option<MeasureState>,
-    /// Unbalanced-force ratio at the last check (and at the measurement).
-    pub unbalanced_force_ratio: Option<f64>,
-    /// Sum over the steps taken of the free particles present (the pour
-    /// adds particles and may hold the deep bed fixed): the work done.
-    pub particle_steps: u64,
-}
-
-/// A checkpoint of a run: the protocol and the simulator state.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunCheckpoint {
-    pub protocol: ProtocolState,
-    pub simulation: DynamicState,
-    /// Wall time spent before this checkpoint, over all attempts [s].
-    pub wall_time_s: f64,
-}
-
-/// Why a run cannot start.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("run spec refused: {}", .0.join("; "))]
-pub struct SpecRefused(pub Vec<String>);
 
 /// One run of the protocol.
 pub struct PackingRun {
@@ -517,154 +411,6 @@ impl PackingRun {
 
     fn hold_steps(&self) -> u64 {
         (self.spec.hold_time / self.dt).round() as u64
-    }
-
-    /// The settling rules besides the paper's time.
-    fn settled_by_rule(&mut self, step: u64) -> bool {
-        if (step - self.state.settle_start) % SETTLE_CHECK_INTERVAL != 0 {
-            return false;
-        }
-        let settled = match self.spec.settle {
-            SettleRule::Paper => false,
-            SettleRule::EarlyStop => self.settled_by_tolerance(step),
-            SettleRule::Rest => self.at_rest(),
-        };
-        if settled {
-            self.state.settled_early = true;
-        }
-        settled
-    }
-
-    /// The rest rule: kinetic energy per free particle below
-    /// `REST_KINETIC_ENERGY · m̄ g d` and unbalanced-force ratio below
-    /// `REST_UNBALANCED_FORCE`.
-    fn at_rest(&mut self) -> bool {
-        let n = self.sim.len().max(1) as f64;
-        let mean_mass = self.sim.properties.iter().map(|p| p.mass).sum::<f64>() / n;
-        let scale = mean_mass * GRAVITY * self.spec.material.diameter;
-        let kinetic = self.sim.kinetic_energy() / n;
-        let ratio = self.sim.unbalanced_force_ratio();
-        self.state.unbalanced_force_ratio = ratio;
-        tracing::debug!(
-            "rest check at t = {:.4} s: kinetic energy {:.3e} m̄gd, unbalanced force {ratio:?}",
-            self.sim.time,
-            kinetic / scale
-        );
-        kinetic < REST_KINETIC_ENERGY * scale && ratio.is_some_and(|r| r < REST_UNBALANCED_FORCE)
-    }
-
-    /// Early stop (docs/spec.md §5.2): the mean displacement per step over the last
-    /// check interval is below the tolerance.
-    fn settled_by_tolerance(&mut self, step: u64) -> bool {
-        let now: Vec<Vector3<f64>> = self.sim.bodies.iter().map(|b| b.position).collect();
-        let tolerance = self.spec.settle_tolerance();
-        let settled = self
-            .state
-            .last_check
-            .as_ref()
-            .is_some_and(|(then, before)| {
-                let mean = now
-                    .iter()
-                    .zip(before)
-                    .map(|(a, b)| (a - b).norm())
-                    .sum::<f64>()
-                    / now.len().max(1) as f64;
-                mean / ((step - then) as f64) < tolerance
-            });
-        self.state.last_check = Some((step, now));
-        settled
-    }
-
-    /// `compression = "limited"`: the factor on the wall's downward speed,
-    /// `(STOP − δ)/(STOP − SLOW)` clamped to [0, 1], where `δ` is the top
-    /// wall's largest contact overlap over the element diameter (1 with
-    /// `compression = "constant"`).
-    fn overlap_factor(&mut self) -> f64 {
-        if self.spec.compression == Compression::Constant {
-            return 1.0;
-        }
-        let overlap = self.sim.largest_wall_overlap(TOP);
-        let factor = ((WALL_OVERLAP_STOP - overlap) / (WALL_OVERLAP_STOP - WALL_OVERLAP_SLOW))
-            .clamp(0.0, 1.0);
-        if factor < 1.0 {
-            self.state.wall_slowed_steps += 1;
-        }
-        factor
-    }
-
-    /// The compression's wall speed [m/s]: the compression speed times the
-    /// overlap factor. A wall that has crept for `WALL_STALL_TIME` ends the
-    /// run: the packing carries it on a contact that does not give way.
-    fn compression_wall_speed(&mut self, step: u64) -> Result<f64, SimError> {
-        let factor = self.overlap_factor();
-        if factor >= WALL_CREEP {
-            self.state.wall_stopped_since = None;
-            return Ok(factor * self.spec.compression_speed);
-        }
-        let since = *self.state.wall_stopped_since.get_or_insert(step);
-        if (step - since) as f64 * self.dt >= WALL_STALL_TIME {
-            return Err(SimError::Protocol(format!(
-                "the top wall has stalled for {WALL_STALL_TIME} s at t = {:.4} s: one of its contacts overlaps by {:.2} d (it stops at {WALL_OVERLAP_STOP} d) and the packing under it does not give way, with {:.1} N of the {} N target; raise kn or lower target_force",
-                self.sim.time,
-                self.sim.largest_wall_overlap(TOP),
-                self.top_wall_force(),
-                self.spec.target_force
-            )));
-        }
-        Ok(factor * self.spec.compression_speed)
-    }
-
-    /// Put the top wall just above the highest particle and start it moving.
-    fn start_compression(&mut self) {
-        let y = self.bed_top() + TOP_WALL_GAP * self.spec.material.diameter;
-        if let Wall::Plane { point, .. } = &mut self.sim.settings.walls[TOP] {
-            point.y = y;
-        }
-        self.set_top_wall_velocity(-self.spec.compression_speed);
-        self.state.compress_start = Some(self.sim.step);
-        self.state.last_check = None;
-        self.state.phase = Phase::Compress;
-    }
-
-    /// The equilibrium measurement: the top wall follows the force error;
-    /// the run ends when the packing is static under the target load, or at
-    /// the cap.
-    fn servo(&mut self, step: u64) -> Result<(), SimError> {
-        let target = self.spec.target_force;
-        let error = (target - self.top_wall_force()) / target;
-        let speed = (SERVO_GAIN * error).clamp(-SERVO_LIMIT, SERVO_LIMIT);
-        let mut speed = speed * self.spec.compression_speed;
-        if speed > 0.0 {
-            speed *= self.overlap_factor();
-        }
-        self.set_top_wall_velocity(-speed);
-        let reached = self.state.target_reached.unwrap_or(step);
-        if (step - reached) % EQUILIBRIUM_CHECK_INTERVAL != 0 {
-            return Ok(());
-        }
-        let ratio = self.sim.unbalanced_force_ratio();
-        self.state.unbalanced_force_ratio = ratio;
-        let bottom = self.bottom_wall_force();
-        let balance = (bottom - self.top_wall_force() - self.weight()).abs() / bottom;
-        if error.abs() <= EQUILIBRIUM_FORCE_TOLERANCE
-            && ratio.is_some_and(|r| r < EQUILIBRIUM_UNBALANCED_FORCE)
-            && balance <= EQUILIBRIUM_BALANCE_TOLERANCE
-        {
-            self.state.phase = self.finish(MeasureState::Equilibrium);
-        } else if self
-            .state
-            .equilibrium_cap_step
-            .is_some_and(|cap| step >= cap)
-        {
-            self.state.phase = self.finish(MeasureState::CapReached);
-        }
-        Ok(())
-    }
-
-    fn set_top_wall_velocity(&mut self, vy: f64) {
-        if let Wall::Plane { velocity, .. } = &mut self.sim.settings.walls[TOP] {
-            *velocity = Vector3::new(0.0, vy, 0.0);
-        }
     }
 
     /// Normal force the packing exerts on the top wall [N] (upwards).

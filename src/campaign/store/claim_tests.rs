@@ -1,22 +1,66 @@
 //! The claim statement of [`Store::claim`] against [`is_claimable`]: every
 //! combination of state, retry time and lease expiry is set on a run of a
-//! real SQLite queue, one claim takes what the SQL allows, and that must be
-//! exactly the runs the pure function allows.
+//! real queue, one claim takes what the SQL allows, and that must be
+//! exactly the runs the pure function allows. On SQLite always; on
+//! PostgreSQL when `CAMPAIGN_TEST_POSTGRES_URL` names a server
+//! (`scripts/pg-test-server.sh`; required when `CAMPAIGN_REQUIRE_POSTGRES`
+//! is set, as in CI).
 
 use std::collections::BTreeSet;
 use std::path::Path;
 
-use super::{Store, WorkerIdentity, now_ms};
+use sqlx::Connection;
+
+use super::{DbLocation, Store, WorkerIdentity, now_ms};
 use crate::campaign::queue::{RunState, RunTicket, is_claimable};
 use crate::campaign::spec::parse_campaign;
 
 const HOUR_MS: i64 = 3_600_000;
 
 #[tokio::test]
-async fn the_claim_statement_takes_exactly_the_claimable_runs() {
+async fn the_claim_statement_takes_exactly_the_claimable_runs_on_sqlite() {
     let dir = std::env::temp_dir().join(format!("gc-claim-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
+    claim_agrees(&dir.join("q.db").as_path().into()).await;
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[tokio::test]
+async fn the_claim_statement_takes_exactly_the_claimable_runs_on_postgres() {
+    let Ok(admin) = std::env::var("CAMPAIGN_TEST_POSTGRES_URL") else {
+        assert!(
+            std::env::var("CAMPAIGN_REQUIRE_POSTGRES").is_err(),
+            "CAMPAIGN_REQUIRE_POSTGRES is set but CAMPAIGN_TEST_POSTGRES_URL is not"
+        );
+        eprintln!("skipped: set CAMPAIGN_TEST_POSTGRES_URL to run the PostgreSQL variant");
+        return;
+    };
+    let name = format!("gc_{}_claim", std::process::id());
+    let mut conn = sqlx::PgConnection::connect(&admin).await.unwrap();
+    for statement in [
+        format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)"),
+        format!("CREATE DATABASE {name}"),
+    ] {
+        sqlx::Executor::execute(&mut conn, statement.as_str())
+            .await
+            .unwrap();
+    }
+    let mut url = url::Url::parse(&admin).unwrap();
+    url.set_path(&name);
+    claim_agrees(&DbLocation::Postgres(url.to_string())).await;
+    sqlx::Executor::execute(
+        &mut conn,
+        format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)").as_str(),
+    )
+    .await
+    .unwrap();
+    conn.close().await.unwrap();
+}
+
+/// Every state × retry time × lease expiry on a run of the queue at `db`;
+/// one claim must take exactly the runs `is_claimable` allows.
+async fn claim_agrees(db: &DbLocation) {
     // 5 states × 2 retry times × 3 lease expiries = 30 runs.
     let psis: Vec<String> = (0..10)
         .map(|i| format!("{:.2}", 0.5 + 0.04 * i as f64))
@@ -26,9 +70,7 @@ async fn the_claim_statement_takes_exactly_the_claimable_runs() {
         psis.join(", ")
     );
     let campaign = parse_campaign(&text, Path::new("claim.toml")).unwrap();
-    let store = Store::open_for_writing(&dir.join("q.db").as_path().into())
-        .await
-        .unwrap();
+    let store = Store::open_for_writing(db).await.unwrap();
     store.submit(&campaign, "claim").await.unwrap();
     let ids: Vec<i64> = sqlx::query_scalar("SELECT id FROM runs ORDER BY id")
         .fetch_all(&store.pool())
@@ -90,6 +132,5 @@ async fn the_claim_statement_takes_exactly_the_claimable_runs() {
         .map(|c| c.id)
         .collect();
     store.close().await;
-    assert_eq!(claimed, expected);
-    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(claimed, expected, "{db}");
 }

@@ -44,11 +44,14 @@ const EQUILIBRIUM_CHECK_INTERVAL: u64 = 100;
 
 /// Servo of the equilibrium measurement: the top wall moves at
 /// `SERVO_GAIN · (F_target − F_top)/F_target` times the compression speed,
-/// at most `SERVO_LIMIT` times it. For a top-wall stiffness of 1e6 N/m
-/// (some 20 contacts) and 500 N the force error relaxes with a time
-/// constant of `F_target / (k · SERVO_GAIN · v)` = 20 ms, slow against the
-/// contact time and fast against the cap.
-const SERVO_GAIN: f64 = 0.1;
+/// at most `SERVO_LIMIT` times it. The force error relaxes with the time
+/// constant `F_target / (k · SERVO_GAIN · v)` for a top-wall stiffness `k`:
+/// 2 ms for 1e6 N/m (some 20 contacts) at 500 N and 0.25 m/s, still 20
+/// collision times; 0.2 s for a soft, rearranging 1e4 N/m. A gain of 0.1
+/// (until December 2026) made that 2 s, longer than the 0.5 s cap: the
+/// paper-width 2D run at Ψ = 0.754 ended cap-reached 2.4 % below the
+/// target, and reaches equilibrium in 0.12 s with 1.0 (docs/physics.md).
+const SERVO_GAIN: f64 = 1.0;
 const SERVO_LIMIT: f64 = 0.1;
 
 /// Equilibrium: the unbalanced-force ratio must fall below this value

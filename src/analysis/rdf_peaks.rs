@@ -50,12 +50,19 @@ pub struct RdfPeak {
     pub prominence: f64,
 }
 
-/// `g` smoothed by a Gaussian of `sigma` bins (module doc, step 1).
-pub fn smoothed(g: &[f64], sigma: f64) -> Vec<f64> {
+/// Unnormalised Gaussian weights of `sigma` bins on offsets
+/// `−reach..=reach`, truncated at 4σ; returns `(reach, weights)`.
+fn gaussian_kernel(sigma: f64) -> (isize, Vec<f64>) {
     let reach = (4.0 * sigma).ceil() as isize;
-    let kernel: Vec<f64> = (-reach..=reach)
+    let kernel = (-reach..=reach)
         .map(|k| (-0.5 * (k as f64 / sigma).powi(2)).exp())
         .collect();
+    (reach, kernel)
+}
+
+/// `g` smoothed by a Gaussian of `sigma` bins (module doc, step 1).
+pub fn smoothed(g: &[f64], sigma: f64) -> Vec<f64> {
+    let (reach, kernel) = gaussian_kernel(sigma);
     let n = g.len() as isize;
     (0..n)
         .map(|b| {
@@ -75,10 +82,7 @@ pub fn smoothed(g: &[f64], sigma: f64) -> Vec<f64> {
 /// Noise of the smoothed curve, `σ_s` per bin (module doc, step 2);
 /// zero where `sd` is missing.
 pub fn smoothed_noise(sd: &[f64], n: usize, sigma: f64) -> Vec<f64> {
-    let reach = (4.0 * sigma).ceil() as isize;
-    let kernel: Vec<f64> = (-reach..=reach)
-        .map(|k| (-0.5 * (k as f64 / sigma).powi(2)).exp())
-        .collect();
+    let (reach, kernel) = gaussian_kernel(sigma);
     let n = n as isize;
     (0..n)
         .map(|b| {

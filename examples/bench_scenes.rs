@@ -1,6 +1,6 @@
 //! Throughput of the three standard scenes of `scripts/bench.sh`, in
 //! particle-steps per second: `cargo run --release --example bench_scenes --
-//! SCENE THREADS REPEATS [STEPS]` with SCENE one of
+//! SCENE THREADS REPEATS [STEPS] [stages]` with SCENE one of
 //!
 //! - `spheres`: 7,452 monodisperse spheres (d = 5 mm, paper Table I) on the
 //!   simple-cubic lattice of pitch 5.2 mm inside x, z ∈ [3, 97] mm,
@@ -17,7 +17,10 @@
 //! `SCENE THREADS N STEPS SECONDS RATE`, then the resident memory: `# bare
 //! RSS` before anything is built (the program itself), `# peak RSS` (the
 //! high-water mark, loading the checkpoint included) and `# final RSS` with
-//! the last simulation alive, all in KiB.
+//! the last simulation alive, all in KiB. With `stages` the step's stage
+//! timers are on (`dem::stage_timer`) and each repeat is followed by `#
+//! stages integration 9.8% segments 3.1% …`, each stage's share of that
+//! repeat's wall time.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -147,11 +150,15 @@ fn main() {
     let threads: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1);
     let repeats: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(5);
     let steps: u64 = args.get(3).and_then(|a| a.parse().ok()).unwrap_or(10_000);
+    let stages = args.get(4).is_some_and(|a| a == "stages");
     let bare = status_kib("VmRSS:");
     let mut last = None;
     for _ in 0..repeats {
         drop(last.take());
         let mut sim = settled(scene, threads);
+        if stages {
+            sim.enable_stage_timers();
+        }
         let start = Instant::now();
         sim.run(steps).unwrap();
         let seconds = start.elapsed().as_secs_f64();
@@ -160,6 +167,14 @@ fn main() {
             "{scene} {threads} {} {steps} {seconds:.4} {rate:.0}",
             sim.len()
         );
+        if let Some(t) = sim.stage_seconds() {
+            let shares: Vec<String> = t
+                .named()
+                .iter()
+                .map(|(name, s)| format!("{name} {:.1}%", 100.0 * s / seconds))
+                .collect();
+            println!("# stages {}", shares.join(" "));
+        }
         last = Some(sim);
     }
     for (name, kib) in [

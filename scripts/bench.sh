@@ -5,7 +5,9 @@
 # (bytes/part) and the same less the bare program's resident set
 # (sim_bytes/part, what the simulation itself holds at its peak), both from
 # a separate run of one repeat (freed simulations of earlier repeats stay in
-# the allocator's pools and would inflate the peak).
+# the allocator's pools and would inflate the peak). After each row, the
+# share of each stage of the step in one more repeat timed stage by stage
+# (`dem::stage_timer`; the rates above are measured with the timers off).
 #   scripts/bench.sh [REPEATS] [STEPS]     (SCENES="spheres stars" for a subset)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,6 +25,7 @@ for scene in ${SCENES:-spheres stars crosses}; do
   for threads in 1 2; do
     "$bin" "$scene" "$threads" "$repeats" "$steps" > "$out"
     "$bin" "$scene" "$threads" 1 100 | grep '^# ' >> "$out"
+    stages=$("$bin" "$scene" "$threads" 1 "$steps" stages | grep '^# stages' || true)
     python3 - "$scene" "$threads" "$out" <<'PY'
 import sys, statistics
 lines = open(sys.argv[3]).read().splitlines()
@@ -37,6 +40,7 @@ per_particle = kib("peak") * 1024 / n
 sim_per_particle = (kib("peak") - kib("bare")) * 1024 / n
 print(f"{sys.argv[1]:<8} {sys.argv[2]:>7} {n:>6} {statistics.median(rates):>14.0f} {min(rates):>14.0f} {max(rates):>14.0f} {per_particle:>10.0f} {sim_per_particle:>14.0f}")
 PY
+    echo "#   ${stages#\# }"
   done
 done
 echo "# $(uptime)"

@@ -176,3 +176,32 @@ fn one_and_two_threads_give_identical_trajectories() {
     assert!(serial == parallel, "1 thread and 2 threads differ");
     assert!(parallel == again, "two runs on 2 threads differ");
 }
+
+/// The stage timers observe the step and change nothing: the same scene
+/// with them on and off ends in the same bits, and the stages they charge
+/// add up to no more than the time spent stepping.
+#[test]
+fn stage_timers_change_no_bit_and_account_for_the_step() {
+    let scene = SceneSpec::from_json(&dense_scene()).unwrap();
+    let mut off = scene.build(2).unwrap();
+    let mut on = scene.build(2).unwrap();
+    on.enable_stage_timers();
+    assert!(off.stage_seconds().is_none());
+    off.run(scene.steps()).unwrap();
+    let started = std::time::Instant::now();
+    on.run(scene.steps()).unwrap();
+    let stepping = started.elapsed().as_secs_f64();
+    let off_state = bincode::serialize(&off.dynamic_state()).unwrap();
+    let on_state = bincode::serialize(&on.dynamic_state()).unwrap();
+    assert!(off_state == on_state, "timers changed the trajectory");
+    let t = on.stage_seconds().unwrap();
+    eprintln!("stages over {stepping:.4} s: {t:?}");
+    assert!(t.total() <= stepping, "{} > {stepping}", t.total());
+    // A busy scene: the contact pass, the gather and the integration all
+    // take measurable time, and the first step builds the neighbour list.
+    for (name, s) in t.named() {
+        if name != "guards" {
+            assert!(s > 0.0, "{name} not timed: {t:?}");
+        }
+    }
+}

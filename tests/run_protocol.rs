@@ -212,6 +212,22 @@ fn execute_writes_the_files_and_refuses_foreign_or_broken_checkpoints() {
     }
     assert_eq!(result.n_particles, 16);
     assert!(result.top_wall_force_n >= 10.0);
+    // The step's stages are timed (issue 13): inside the attempt's wall
+    // time, and what result.json says is what execute returned.
+    let stages = result.stage_seconds.expect("stage_seconds");
+    assert!(
+        stages.contacts > 0.0 && stages.gather > 0.0 && stages.integration > 0.0,
+        "{stages:?}"
+    );
+    assert!(stages.total() <= result.wall_time_s, "{stages:?}");
+    let written: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(options.out_dir.join("result.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        written["stage_seconds"]["contacts"].as_f64(),
+        Some(stages.contacts)
+    );
     assert!(
         !options.checkpoint_path().exists(),
         "a finished run removes its checkpoint"

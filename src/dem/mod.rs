@@ -12,4 +12,5 @@ pub mod packing;
 pub mod scene;
 pub mod scene_file;
 pub mod shape;
+pub mod stage_timer;
 pub mod walls;

@@ -23,6 +23,7 @@ use crate::dem::checkpoint::{
 use crate::dem::output::{save_contacts_csv, save_contacts_vtp, save_packing_vtu};
 use crate::dem::packing::Packing;
 use crate::dem::scene::SimError;
+use crate::dem::stage_timer::StageSeconds;
 
 /// Largest overlap the paper allows, over the element diameter (5 %).
 pub const PAPER_OVERLAP_BOUND: f64 = 0.05;
@@ -153,6 +154,9 @@ pub fn execute(
     let analysis = analyze(&packing, &analysis_input(&run.spec, run.template.length()));
     let result = run_result(&run, &packing, &hash, previous_wall, rate, analysis);
     write_outputs(&options.out_dir, &packing, &result)?;
+    if let Some(stages) = &result.stage_seconds {
+        tracing::info!("{}", describe_stages(stages, attempt_wall));
+    }
     if checkpoint_path.exists() {
         std::fs::remove_file(&checkpoint_path).map_err(|source| RunError::Output {
             path: checkpoint_path.clone(),
@@ -169,6 +173,22 @@ pub fn execute(
     let _ = done.write(&RunDir::new(&options.out_dir));
     progress.finish("done");
     Ok(RunOutcome::Completed(Box::new(result)))
+}
+
+/// "step stages: contacts 61 %, gather 17 %, …" of the attempt's wall
+/// time, largest first.
+fn describe_stages(stages: &StageSeconds, attempt_wall: f64) -> String {
+    let mut named = stages.named();
+    named.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let shares: Vec<String> = named
+        .iter()
+        .map(|(name, s)| format!("{name} {:.0} %", 100.0 * s / attempt_wall.max(1e-9)))
+        .collect();
+    format!(
+        "step stages ({:.0} % of this attempt's {attempt_wall:.0} s): {}",
+        100.0 * stages.total() / attempt_wall.max(1e-9),
+        shares.join(", ")
+    )
 }
 
 fn create_dir(dir: &Path) -> Result<(), RunError> {
@@ -297,6 +317,7 @@ fn run_result(
         sim_time_s: run.sim.time,
         wall_time_s: wall_time,
         particle_steps_per_s: rate,
+        stage_seconds: run.sim.stage_seconds(),
         threads: run.sim.settings.threads,
         dt_s: dt,
         fill: spec.fill,

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::protocol::MeasureState;
 use super::spec::{Domain, Fill, RunSpec};
 use crate::analysis::Analysis;
+use crate::dem::stage_timer::StageSeconds;
 use crate::geometry::ShapeKind;
 
 /// Steps of each phase of a run.
@@ -50,6 +51,11 @@ pub struct RunResult {
     pub wall_time_s: f64,
     /// Particle-steps per second of the last attempt.
     pub particle_steps_per_s: f64,
+    /// Wall time per stage of the DEM step in the last attempt (the one
+    /// that finished the run; earlier attempts of a resumed run are not
+    /// included) [s]; absent in results of earlier versions.
+    #[serde(default)]
+    pub stage_seconds: Option<StageSeconds>,
     pub threads: usize,
     /// Time step [s].
     #[serde(default)]

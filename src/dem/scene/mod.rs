@@ -28,6 +28,7 @@ use super::neighbors::{
     ElementPair, MIN_PARTICLES_PER_TASK, NeighborList, PARTICLE_I, SearchInput, WallCandidate,
 };
 use super::shape::ShapeTemplate;
+use super::stage_timer::{self, Stage, StageSeconds};
 use super::walls::{Wall, WallRecord};
 
 mod guards;
@@ -239,6 +240,9 @@ pub struct Simulation {
     pub step: u64,
     /// Simulated time [s].
     pub time: f64,
+    /// Seconds per stage of the step, when switched on (observation only:
+    /// neither checkpointed nor hashed).
+    stage_timers: Option<StageSeconds>,
     pool: Arc<rayon::ThreadPool>,
 }
 
@@ -276,6 +280,7 @@ impl Simulation {
             wall_contacts: Vec::new(),
             step: 0,
             time: 0.0,
+            stage_timers: None,
             pool: Arc::new(pool),
         };
         sim.append(&particles);

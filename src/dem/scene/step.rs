@@ -10,17 +10,30 @@ impl Simulation {
     pub fn step(&mut self) -> Result<(), SimError> {
         let pool = self.pool.clone();
         pool.install(|| {
+            let t = stage_timer::start(&self.stage_timers);
             let moved = self.kick_and_drift();
+            stage_timer::stop(&mut self.stage_timers, Stage::Integration, t);
+            let t = stage_timer::start(&self.stage_timers);
             let dt = self.settings.dt;
             self.settings.walls.iter_mut().for_each(|w| w.advance(dt));
             self.refresh_segments();
+            stage_timer::stop(&mut self.stage_timers, Stage::Segments, t);
             if self.neighbors.stale(moved, &self.settings.walls) {
+                let t = stage_timer::start(&self.stage_timers);
                 self.rebuild_neighbors();
+                stage_timer::stop(&mut self.stage_timers, Stage::NeighborSearch, t);
             }
             let suspect = self.evaluate_forces(dt);
             self.step += 1;
             self.time = self.step as f64 * dt;
-            if suspect { self.check_guards() } else { Ok(()) }
+            if suspect {
+                let t = stage_timer::start(&self.stage_timers);
+                let checked = self.check_guards();
+                stage_timer::stop(&mut self.stage_timers, Stage::Guards, t);
+                checked
+            } else {
+                Ok(())
+            }
         })
     }
 
@@ -168,10 +181,28 @@ impl Simulation {
     /// the passes flag every state the guards refuse (non-finite, excessive
     /// overlap, out of bounds), so the full, ordered check runs only then.
     pub(super) fn evaluate_forces(&mut self, history_dt: f64) -> bool {
+        let t = stage_timer::start(&self.stage_timers);
         let pairs = self.pair_contacts(history_dt);
+        stage_timer::stop(&mut self.stage_timers, Stage::Contacts, t);
+        let t = stage_timer::start(&self.stage_timers);
         let walls = self.element_wall_contacts();
+        stage_timer::stop(&mut self.stage_timers, Stage::Walls, t);
+        let t = stage_timer::start(&self.stage_timers);
         let bodies = self.gather_and_kick(history_dt);
+        stage_timer::stop(&mut self.stage_timers, Stage::Gather, t);
         pairs || walls || bodies
+    }
+
+    /// Time each stage of the step from now on (see [`stage_timer`]);
+    /// the counts start at zero.
+    pub fn enable_stage_timers(&mut self) {
+        self.stage_timers = Some(StageSeconds::default());
+    }
+
+    /// Seconds per stage since [`Simulation::enable_stage_timers`], or
+    /// `None` when the timers are off.
+    pub fn stage_seconds(&self) -> Option<StageSeconds> {
+        self.stage_timers
     }
 
     /// Contact of every candidate pair into its slot; returns whether some

@@ -194,7 +194,10 @@ impl PackingRun {
             threads,
         };
         let n = particles.len();
-        let sim = Simulation::new(settings, particles).map_err(|e| SpecRefused(e.0))?;
+        let mut sim = Simulation::new(settings, particles).map_err(|e| SpecRefused(e.0))?;
+        // A packing run's step is hundreds of microseconds: the stage
+        // timers' clock reads cost well under 0.1 % of it.
+        sim.enable_stage_timers();
         let (phase, settle_steps) = match pour {
             Some(_) => (Phase::Fill, u64::MAX),
             None => (Phase::Settle, paper_settle_steps(fill_height, dt)),

@@ -202,6 +202,30 @@ fn show_and_logs_of_a_finished_run_by_key_prefix_and_name() {
     let log = stdout(&mut campaign(&dir, &db, &["logs", &key, "--follow"]));
     assert!(log.contains("done: 16 particles"), "{log}");
 
+    // plot: by name into --out, by run directory into that directory; a
+    // 3D run (cylinder) too. Every figure is a PNG with an SVG twin.
+    let plots = dir.join("plots");
+    for (run, out) in [
+        ("tiny:2d:0.96:1".to_string(), Some(&plots)),
+        (run_dir.display().to_string(), None),
+        ("tiny:3d:0.86:1".to_string(), Some(&plots)),
+    ] {
+        let mut c = campaign(&dir, &db, &["plot", &run]);
+        if let Some(out) = out {
+            c.arg("--out").arg(out);
+        }
+        let printed = stdout(&mut c);
+        let into = out.cloned().unwrap_or_else(|| run_dir.clone());
+        for name in ["plot_pf", "plot_pi", "plot_packing"] {
+            let png = into.join(format!("{name}.png"));
+            assert!(printed.contains(&png.display().to_string()), "{printed}");
+            let bytes = std::fs::read(&png).unwrap();
+            assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", png.display());
+            let svg = std::fs::read_to_string(png.with_extension("svg")).unwrap();
+            assert!(svg.contains("<svg") && svg.len() > 2_000, "{name}");
+        }
+    }
+
     // Unknown runs: what is wrong and what to give.
     let firsts: Vec<char> = c["runs"]
         .as_array()
@@ -257,6 +281,11 @@ fn show_and_logs_of_a_finished_run_by_key_prefix_and_name() {
     let err = refused(&mut campaign(&dir, &db, &["logs", "again:2d:0.96:1"]));
     assert!(
         err.contains("not started yet") && err.contains("--follow"),
+        "{err}"
+    );
+    let err = refused(&mut campaign(&dir, &db, &["plot", "again:2d:0.96:1"]));
+    assert!(
+        err.contains("has not finished") && err.contains("campaign show"),
         "{err}"
     );
 }

@@ -157,7 +157,7 @@ const LISTED: usize = 10;
 
 /// The one run RUN names, or an error (exit 2) that says why not and what
 /// to give instead.
-async fn resolve(store: &Store, text: &str) -> Result<RunRecord> {
+pub(super) async fn resolve(store: &Store, text: &str) -> Result<RunRecord> {
     let selector = parse_selector(text).map_err(usage)?;
     let db = store.location();
     match selector {

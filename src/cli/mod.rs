@@ -4,6 +4,7 @@
 mod inspect;
 mod logging;
 mod plan;
+mod plot;
 mod queue;
 mod report;
 mod results;
@@ -82,6 +83,9 @@ enum Command {
     /// A campaign's runs as a table (CSV or JSON), one row per run: spec and
     /// result fields.
     Results(results::ResultsArgs),
+    /// One run's figures: P(f) with its fits, P(i), and the packing
+    /// coloured by stress (PNG and SVG).
+    Plot(plot::PlotArgs),
     /// Submit a Slurm job array of workers for a campaign.
     Slurm(slurm::SlurmArgs),
     /// Print a shell completion script (e.g. `campaign completions bash >
@@ -182,6 +186,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::List(args) => queue::list(args),
         Command::Report(args) => report::report(args),
         Command::Results(args) => results::results(args),
+        Command::Plot(args) => plot::plot(args),
         Command::Slurm(args) => slurm::slurm(args),
         Command::Completions(args) => {
             let mut command = <Cli as clap::CommandFactory>::command();

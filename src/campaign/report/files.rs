@@ -220,7 +220,11 @@ reads them (its printed 2D slope +0.18 has a sign typo).";
 
 /// `report.md`: the tables, with the figures linked as PNG.
 pub fn markdown(report: &Report, figures: &[FigureFile]) -> String {
-    let mut out = format!("# Campaign report: {}\n\n{METHOD}\n\n", report.campaign);
+    // The details (markdown_tables) open with the run counts.
+    let mut out = format!("# Campaign report: {}\n\n", report.campaign);
+    for (title, table) in super::tables::overview_tables(report) {
+        out.push_str(&format!("## {title}\n\n{}\n", table.to_markdown()));
+    }
     out.push_str("## Figures\n\n");
     for f in figures {
         let file = f
@@ -229,6 +233,7 @@ pub fn markdown(report: &Report, figures: &[FigureFile]) -> String {
             .map_or(String::new(), |n| n.to_string_lossy().into_owned());
         out.push_str(&format!("![{}]({file})\n\n*{}*\n\n", f.title, f.caption));
     }
+    out.push_str(&format!("## Method\n\n{METHOD}\n\n"));
     out.push_str(&super::tables::markdown_tables(report));
     out
 }
@@ -251,10 +256,24 @@ fn inline_svg(svg: &str) -> &str {
 pub fn html(report: &Report, figures: &[FigureFile]) -> String {
     let title = format!("Campaign report: {}", html_escape(&report.campaign));
     let mut out = format!(
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>{title}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n<h1>{title}</h1>\n<p>{}</p>\n<p>{}</p>\n",
-        html_escape(METHOD),
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>{title}</title>\n<style>{STYLE}</style>\n</head>\n<body>\n<h1>{title}</h1>\n<p>{}</p>\n",
         html_escape(&counts_line(report))
     );
+    for (t, table) in super::tables::overview_tables(report) {
+        let _ = write!(out, "<h2>{}</h2>\n{}", html_escape(&t), table.to_html());
+    }
+    out.push_str("<h2>Figures</h2>\n");
+    for f in figures {
+        let _ = write!(
+            out,
+            "<figure id=\"{}\">\n{}\n<figcaption><b>{}.</b> {}</figcaption>\n</figure>\n",
+            html_escape(&f.name),
+            inline_svg(&f.svg_text),
+            html_escape(&f.title),
+            html_escape(&f.caption)
+        );
+    }
+    let _ = writeln!(out, "<h2>Method</h2>\n<p>{}</p>", html_escape(METHOD));
     for d in &report.domains {
         let _ = writeln!(
             out,
@@ -271,17 +290,6 @@ pub fn html(report: &Report, figures: &[FigureFile]) -> String {
     }
     for (t, table) in campaign_tables(report) {
         let _ = write!(out, "<h2>{}</h2>\n{}", html_escape(&t), table.to_html());
-    }
-    out.push_str("<h2>Figures</h2>\n");
-    for f in figures {
-        let _ = write!(
-            out,
-            "<figure id=\"{}\">\n{}\n<figcaption><b>{}.</b> {}</figcaption>\n</figure>\n",
-            html_escape(&f.name),
-            inline_svg(&f.svg_text),
-            html_escape(&f.title),
-            html_escape(&f.caption)
-        );
     }
     out.push_str("</body>\n</html>\n");
     out

@@ -29,6 +29,7 @@ use crate::run::dir::RunDir;
 pub mod aggregate;
 pub mod figures;
 pub mod files;
+pub mod fit_choice;
 pub mod fit_status;
 pub mod fits;
 pub mod paper;
@@ -388,18 +389,33 @@ pub async fn report_campaign_with_runs(
     Ok(report)
 }
 
-/// The first finished 2D run's packing with its per-particle stress
-/// invariants, if its `packing.json` is there.
+/// The run of paper Fig. 4b: the lowest-Ψ run of a front-view domain
+/// (pseudo-2D T = L as in the paper, else 2D, else T = 2L; the lowest seed
+/// among equals) whose packing can be read, with each particle's
+/// normalised first stress invariant.
 fn stress_snapshot(
     runs_dir: &Path,
     campaign: &str,
     results: &[StoredResult],
 ) -> Option<figures::StressSnapshot> {
-    results.iter().find_map(|stored| {
-        let r = stored.result.as_ref().ok()?;
-        if r.domain != Domain::TwoD {
-            return None;
-        }
+    let preference = |d: Domain| match d {
+        Domain::Pseudo2dT1 => Some(0),
+        Domain::TwoD => Some(1),
+        Domain::Pseudo2dT2 => Some(2),
+        Domain::ThreeD => None,
+    };
+    let mut candidates: Vec<(&StoredResult, &crate::run::result::RunResult)> = results
+        .iter()
+        .filter_map(|s| s.result.as_ref().ok().map(|r| (s, r)))
+        .filter(|(_, r)| preference(r.domain).is_some())
+        .collect();
+    candidates.sort_by(|a, b| {
+        preference(a.1.domain)
+            .cmp(&preference(b.1.domain))
+            .then(a.1.spec.psi.total_cmp(&b.1.spec.psi))
+            .then(a.1.seed.cmp(&b.1.seed))
+    });
+    candidates.into_iter().find_map(|(stored, r)| {
         let dir = RunDir::new(crate::campaign::layout::run_dir(
             runs_dir,
             campaign,
@@ -413,11 +429,15 @@ fn stress_snapshot(
         .ok()?;
         (invariant.len() == packing.particles.len()).then(|| figures::StressSnapshot {
             label: format!(
-                "2D {} Ψ = {:.3}, seed {}",
+                "{} {} Ψ = {:.3}, seed {}",
+                r.domain,
                 r.shape.name(),
                 r.spec.psi,
                 r.seed
             ),
+            reference_margin: crate::analysis::rdf::RDF_WALL_MARGIN_OVER_L
+                * r.aspect_ratio
+                * r.spec.material.diameter,
             invariant,
             packing,
         })

@@ -434,7 +434,16 @@ fn check_png(path: &Path) {
     let mut reader = decoder.read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size()];
     let info = reader.next_frame(&mut buf).unwrap();
-    assert_eq!((info.width, info.height), figures::FIGURE_SIZE);
+    // The size the SVG twin declares (each figure has its own size), at
+    // least the default figure's area.
+    let svg = std::fs::read_to_string(path.with_extension("svg")).unwrap();
+    let attr = |name: &str| -> u32 {
+        let at = svg.find(&format!("{name}=\"")).unwrap() + name.len() + 2;
+        svg[at..].split('"').next().unwrap().parse().unwrap()
+    };
+    assert_eq!((info.width, info.height), (attr("width"), attr("height")));
+    let (w, h) = figures::FIGURE_SIZE;
+    assert!(info.width * info.height >= w * h / 2, "{}", path.display());
     // Not blank: some pixels are far from white.
     let dark = buf.chunks(3).filter(|p| p.iter().all(|&c| c < 128)).count();
     assert!(dark > 1000, "{} looks blank", path.display());
@@ -462,7 +471,15 @@ fn every_figure_is_a_valid_png_and_svg() {
         .collect();
     names.sort();
     let expected = [
-        "k_psi", "pf_2d", "pf_3d", "pi_2d", "pi_3d", "rdf_2d", "rdf_3d",
+        "k_psi",
+        "pf_2d",
+        "pf_3d",
+        "pf_fits_2d",
+        "pf_fits_3d",
+        "pi_2d",
+        "pi_3d",
+        "rdf_2d",
+        "rdf_3d",
     ];
     let mut want: Vec<String> = expected
         .iter()
@@ -488,8 +505,14 @@ fn every_figure_is_a_valid_png_and_svg() {
     let html = std::fs::read_to_string(&files.html).unwrap();
     assert_eq!(html.matches("<svg").count(), expected.len());
     assert!(!html.contains("<?xml") && !html.contains("src=\"http"));
+    // The summary first, the figures next, the details after.
+    let at = |s: &str| html.find(s).unwrap_or_else(|| panic!("{s} missing"));
+    assert!(at("Summary: k(Ψ) against the paper") < at("<svg"));
+    assert!(at("Summary: Ψ_crit and the fit drawn") < at("<svg"));
+    assert!(at("<svg") < at("<h2>Method</h2>"));
     let md = std::fs::read_to_string(&files.markdown).unwrap();
     assert!(md.contains("![Tail exponent k(Ψ)](k_psi.png)"));
+    assert!(md.find("## Summary: k(Ψ)").unwrap() < md.find("## Figures").unwrap());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

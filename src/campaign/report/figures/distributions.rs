@@ -6,10 +6,11 @@ use plotters::prelude::*;
 
 use super::{Figure, GRID_BOLD, GRID_LIGHT, RDF_OFFSET, de, font, ramp};
 use crate::analysis::fit::mueth_density;
+use crate::analysis::rdf::{RDF_CYLINDER_MARGIN_OVER_L, RDF_WALL_MARGIN_OVER_L};
 use crate::campaign::report::DomainReport;
 use crate::campaign::report::aggregate::{PooledHistogram, PsiPoint};
 use crate::campaign::report::paper::MUETH_CURVE;
-use crate::geometry::ShapeKind;
+use crate::geometry::{Domain, ShapeKind};
 
 /// One curve of a distribution figure.
 struct Curve {
@@ -104,17 +105,33 @@ impl Distribution {
         }
         ((lo * 0.5).max(1e-7), hi * 2.0)
     }
+
+    /// x range: to the largest bin with a positive density (at least 3),
+    /// rounded up; 10 when there is no data.
+    fn x_max(&self) -> f64 {
+        let x = self
+            .curves
+            .iter()
+            .flat_map(|c| c.points.iter().filter(|p| p.1 > 0.0).map(|p| p.0))
+            .fold(f64::NEG_INFINITY, f64::max);
+        if x.is_finite() {
+            x.max(3.0).ceil() + 0.5
+        } else {
+            10.0
+        }
+    }
 }
 
 impl Figure for Distribution {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         let (y0, y1) = self.y_range();
+        let x1 = self.x_max();
         let mut chart = ChartBuilder::on(root)
             .caption(&self.title, font(26))
             .margin(20)
             .x_label_area_size(60)
             .y_label_area_size(90)
-            .build_cartesian_2d(0f64..10f64, (y0..y1).log_scale())
+            .build_cartesian_2d(0f64..x1, (y0..y1).log_scale())
             .map_err(de)?;
         chart
             .configure_mesh()
@@ -133,7 +150,7 @@ impl Figure for Distribution {
         if self.mueth {
             let (a, b, beta) = MUETH_CURVE;
             let pts: Vec<(f64, f64)> = (1..=500)
-                .map(|i| i as f64 * 0.02)
+                .map(|i| i as f64 * x1 / 500.0)
                 .map(|f| (f, mueth_density(f, a, b, beta)))
                 .filter(|&(_, p)| p >= y0 && p <= y1)
                 .collect();
@@ -222,13 +239,64 @@ pub(super) fn pi_figure(domain: &str, entries: &[&DomainReport]) -> Distribution
     }
 }
 
+/// P(i) of one run (`campaign plot`).
+pub(super) fn single_pi_figure(title: String, hist: &PooledHistogram) -> Distribution {
+    Distribution {
+        title,
+        x_desc: "i = I1 / ⟨I1⟩ (first stress invariant over its mean) [-]".into(),
+        y_desc: "P(i), probability density [-]".into(),
+        curves: histogram_points(&Some(hist.clone()))
+            .map(|points| Curve {
+                label: format!("{} particles", hist.total),
+                colour: ramp(0.3),
+                points,
+                dashed: false,
+            })
+            .into_iter()
+            .collect(),
+        mueth: false,
+        empty_message: "no particle stresses in this run".into(),
+    }
+}
+
 /// G(r) curves offset by [`RDF_OFFSET`], with interlocking distances.
 pub(super) struct RdfFigure {
     title: String,
     curves: Vec<(Curve, Vec<(String, f64)>)>,
+    /// What an empty figure says: which domain would give reference
+    /// particles.
+    empty_hint: [String; 2],
 }
 
-pub(super) fn rdf_figure(domain: &str, entries: &[&DomainReport]) -> RdfFigure {
+/// Why a domain's runs may have no reference particle, and which size
+/// would give some (the margins of paper Eq. 10, `analysis::rdf`).
+pub(super) fn rdf_domain_hint(domain: Domain) -> [String; 2] {
+    let wall = RDF_WALL_MARGIN_OVER_L;
+    if domain == Domain::ThreeD {
+        [
+            format!(
+                "no run with an RDF yet: references lie {wall} L from bottom and top and {} L from the wall,",
+                RDF_CYLINDER_MARGIN_OVER_L
+            ),
+            format!(
+                "so the cylinder needs D > {} L (the paper's 10 L) and a packing over {} L high",
+                2.0 * RDF_CYLINDER_MARGIN_OVER_L,
+                2.0 * wall
+            ),
+        ]
+    } else {
+        [
+            format!("no run with an RDF yet: references lie {wall} L from every wall,"),
+            format!(
+                "so the box needs W > {} L (the paper's 30 L) and a packing over {} L high",
+                2.0 * wall,
+                2.0 * wall
+            ),
+        ]
+    }
+}
+
+pub(super) fn rdf_figure(domain: Domain, entries: &[&DomainReport]) -> RdfFigure {
     let marks = |p: &PsiPoint| -> Vec<(String, f64)> {
         p.interlocking
             .iter()
@@ -270,6 +338,7 @@ pub(super) fn rdf_figure(domain: &str, entries: &[&DomainReport]) -> RdfFigure {
     RdfFigure {
         title: format!("G(r), domain {domain}: curves offset by 5 (cf. paper Fig. 7)"),
         curves,
+        empty_hint: rdf_domain_hint(domain),
     }
 }
 
@@ -327,13 +396,15 @@ impl Figure for RdfFigure {
             }
         }
         if self.curves.is_empty() {
-            chart
-                .draw_series(std::iter::once(Text::new(
-                    "no run with an RDF yet (no reference particle)",
-                    (0.3, 2.5),
-                    font(22),
-                )))
-                .map_err(de)?;
+            for (n, line) in self.empty_hint.iter().enumerate() {
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        line.clone(),
+                        (0.1, 3.5 - 0.6 * n as f64),
+                        font(18),
+                    )))
+                    .map_err(de)?;
+            }
         }
         Ok(())
     }

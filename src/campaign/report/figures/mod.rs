@@ -20,10 +20,14 @@ use crate::geometry::Domain;
 
 mod distributions;
 mod k_psi;
+mod pf_fits;
+mod run_plots;
 mod stress;
 
 use distributions::{pf_figure, pi_figure, rdf_figure};
 use k_psi::KPsiFigure;
+use pf_fits::pf_fits_figure;
+pub use run_plots::write_run_figures;
 use stress::StressFigure;
 pub use stress::StressSnapshot;
 
@@ -66,24 +70,32 @@ fn de<E: std::error::Error + Send + Sync>(e: DrawingAreaErrorKind<E>) -> String 
 
 /// Something that draws itself on any plotters backend.
 trait Figure {
+    /// Size in pixels (PNG) and user units (SVG).
+    fn size(&self) -> (u32, u32) {
+        FIGURE_SIZE
+    }
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
 }
 
-const STRESS_CAPTION: &str = "One 2D packing, each cross drawn as its two arms and coloured by its normalised first stress invariant i = I₁/⟨I₁⟩ (paper Eq. 8; dark: unloaded, ochre: i ≥ 3).";
+const STRESS_CAPTION: &str = "The lowest-Ψ front-view packing of the campaign (pseudo-2D \
+T = L as in the paper, else 2D, else T = 2L) seen along z, each particle drawn as its arms and \
+coloured by its normalised first stress invariant i = I₁/⟨I₁⟩ (paper Eq. 8); grey: the walls, \
+the top wall where the compression ended; dashed: the area of the RDF's reference particles \
+(10 L from every wall, paper Eq. 10).";
 
 /// Draw `fig` to `<dir>/<name>.png` and `.svg`.
 fn render(fig: &impl Figure, dir: &Path, name: &str) -> Result<(PathBuf, PathBuf, String), String> {
     ensure_font()?;
     let png = dir.join(format!("{name}.png"));
     {
-        let root = BitMapBackend::new(&png, FIGURE_SIZE).into_drawing_area();
+        let root = BitMapBackend::new(&png, fig.size()).into_drawing_area();
         root.fill(&WHITE).map_err(de)?;
         fig.draw(&root)?;
         root.present().map_err(de)?;
     }
     let mut svg_text = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg_text, FIGURE_SIZE).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg_text, fig.size()).into_drawing_area();
         root.fill(&WHITE).map_err(de)?;
         fig.draw(&root)?;
         root.present().map_err(de)?;
@@ -173,12 +185,19 @@ fn figure_file(
     })
 }
 
-const K_PSI_CAPTION: &str = "Markers: mean k over seeds with ± one standard deviation \
-(a single run shows its own 95 % interval); dashed: linear fit, solid: paper form, \
-thick: breakpoint fit, shaded: profile-likelihood 95 % band of Ψ_crit, grey dotted: geometric \
-Ψ_crit, grey: the paper's fits.";
+const K_PSI_CAPTION: &str = "Left: 2D crosses, right: stars in the pseudo-2D and 3D \
+domains. Markers: mean k over seeds, error bars ± one standard deviation over seeds (a \
+single-seed point shows its run's own 95 % interval); line: per entry the one fit with the \
+lowest AICc among those the report kept (a fit that failed its checks is not drawn); \
+triangles below the data: Ψ_crit with its profile-likelihood 95 % interval; grey dotted: \
+geometric Ψ_crit; grey: the paper's results (2D line, T = 2L curve, 3D plateau and \
+lowest-Ψ point).";
 const PF_CAPTION: &str = "Contact-force distribution, histogram counts pooled over seeds, \
 log scale; dashed black: Mueth et al.'s Eq. 1 (a = 3, b = 0.75, β = 1.5).";
+const PF_FITS_CAPTION: &str = "One panel per Ψ: the pooled histogram of the element \
+contacts' normal forces with Poisson error bars (± √n per bin), the exponential tail \
+A e^{−k f} for f > 1 with the k of the tables (A fitted at that k, count-weighted), and \
+Mueth et al.'s form (paper Eq. 1) with the runs' mean fitted parameters (dashed).";
 const RDF_CAPTION: &str = "Radial distribution function averaged over seeds, each curve \
 shifted up by 5; dashed ticks: analytic interlocking distances D1–D3 (crosses), J1 and \
 2·J1 (stars).";
@@ -212,7 +231,15 @@ pub fn write_figures(
             format!("P(f), {domain}"),
             PF_CAPTION,
         )?);
-        let rdf = rdf_figure(domain.name(), &entries);
+        let fits = pf_fits_figure(domain.name(), &entries);
+        out.push(figure_file(
+            &fits,
+            dir,
+            format!("pf_fits_{stem}"),
+            format!("P(f) per Ψ with its fits, {domain}"),
+            PF_FITS_CAPTION,
+        )?);
+        let rdf = rdf_figure(domain, &entries);
         out.push(figure_file(
             &rdf,
             dir,
@@ -233,7 +260,7 @@ pub fn write_figures(
         out.push(figure_file(
             &StressFigure { snapshot },
             dir,
-            "packing_stress_2d".into(),
+            "packing_stress".into(),
             format!("Stress invariant, {}", snapshot.label),
             STRESS_CAPTION,
         )?);

@@ -5,11 +5,13 @@
 mod campaign;
 mod entry;
 mod fit_tables;
+mod overview;
 mod summary;
 
 pub use campaign::{depth_gradient_table, missing_table, without_k_table};
 pub use entry::{estimators_table, points_table, rdf_table};
 pub use fit_tables::{comparison_table, fits_table};
+pub use overview::{overview_table, psi_crit_overview_table};
 pub use summary::terminal_summary;
 
 use super::aggregate::PsiPoint;
@@ -222,6 +224,7 @@ pub fn markdown_tables(r: &Report) -> String {
     if r.domains.is_empty() {
         out.push_str("No finished run yet.\n\n");
     }
+
     for d in &r.domains {
         out.push_str(&entry_markdown(d));
     }
@@ -229,4 +232,19 @@ pub fn markdown_tables(r: &Report) -> String {
         out.push_str(&format!("## {title}\n\n{}\n", table.to_markdown()));
     }
     out
+}
+
+/// The summary tables the report opens with (none before the first
+/// result).
+pub fn overview_tables(r: &Report) -> Vec<(String, Table)> {
+    if r.domains.is_empty() {
+        return Vec::new();
+    }
+    vec![
+        ("Summary: k(Ψ) against the paper".into(), overview_table(r)),
+        (
+            "Summary: Ψ_crit and the fit drawn".into(),
+            psi_crit_overview_table(r),
+        ),
+    ]
 }

@@ -2,7 +2,7 @@
 //! panic; a debug-logging `submit` piped into `head` ends when `head` does;
 //! `status` filters, `--watch` ending when nothing is left, `--json` with
 //! each run's directory, wall time and k; `list --json`, `report --json`;
-//! `completions`; `slurm --sbatch-arg`; the scene format's example.
+//! `results` as CSV, JSON and Parquet; `completions`; `slurm --sbatch-arg`; the scene format's example.
 
 use std::io::Read;
 use std::os::unix::process::ExitStatusExt;
@@ -433,6 +433,109 @@ fn status_filters_counts_and_json_fields() {
         .arg(&db)
         .assert()
         .code(2);
+}
+
+/// One 2D run done, then the campaign grown by a second Ψ left queued: the
+/// Parquet export has the CSV's rows and columns, Ψ as a DOUBLE of the
+/// campaign file's value, and nulls for the queued run's results.
+#[test]
+fn results_as_parquet_read_back() {
+    use parquet::basic::{LogicalType, Type as Physical};
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::record::Field;
+
+    let dir = scratch("parquet");
+    let one = TINY.split("[[domain]]").next().unwrap().to_string()
+        + "[[domain]]\ndomain = \"2d\"\nshape = \"cross\"\npsi = [0.96]\n";
+    let (file, db) = tiny_campaign(&dir, &one);
+    campaign(&dir)
+        .args(["-q", "submit", "--db"])
+        .arg(&db)
+        .arg(&file)
+        .assert()
+        .success();
+    let grown = one.replace("psi = [0.96]", "psi = [0.96, 0.754]");
+    let (file, _) = tiny_campaign(&dir, &grown);
+    campaign(&dir)
+        .args(["-q", "submit", "--detach", "--db"])
+        .arg(&db)
+        .arg(&file)
+        .assert()
+        .success();
+
+    let out = campaign(&dir)
+        .args(["results", "tiny", "--db"])
+        .arg(&db)
+        .assert()
+        .success();
+    let csv = String::from_utf8_lossy(&out.get_output().stdout).to_string();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    assert!(header.contains(&"n_particles"), "{csv}");
+
+    let path = dir.join("runs.parquet");
+    campaign(&dir)
+        .args(["results", "tiny", "--format", "parquet", "--out"])
+        .arg(&path)
+        .arg("--db")
+        .arg(&db)
+        .assert()
+        .success();
+    let reader = SerializedFileReader::new(std::fs::File::open(&path).unwrap()).unwrap();
+    let meta = reader.metadata().file_metadata();
+    assert_eq!(meta.num_rows(), 2);
+    let columns = meta.schema_descr().columns();
+    let names: Vec<&str> = columns.iter().map(|c| c.name()).collect();
+    assert_eq!(names, header);
+    let column = |name: &str| columns.iter().find(|c| c.name() == name).unwrap();
+    assert_eq!(column("psi").physical_type(), Physical::DOUBLE);
+    assert_eq!(column("seed").physical_type(), Physical::INT64);
+    assert_eq!(column("n_particles").physical_type(), Physical::INT64);
+    assert_eq!(column("state").physical_type(), Physical::BYTE_ARRAY);
+    assert_eq!(
+        column("state").logical_type_ref(),
+        Some(&LogicalType::String)
+    );
+    assert!(columns.iter().all(|c| c.self_type().is_optional()));
+
+    let rows: Vec<Vec<(String, Field)>> = reader
+        .get_row_iter(None)
+        .unwrap()
+        .map(|r| {
+            r.unwrap()
+                .get_column_iter()
+                .map(|(n, f)| (n.clone(), f.clone()))
+                .collect()
+        })
+        .collect();
+    let get = |row: &[(String, Field)], name: &str| {
+        row.iter().find(|(n, _)| n == name).unwrap().1.clone()
+    };
+    let by_state = |state: &str| {
+        rows.iter()
+            .find(|r| get(r, "state") == Field::Str(state.into()))
+            .unwrap_or_else(|| panic!("no {state} run: {rows:?}"))
+    };
+    let done = by_state("done");
+    let queued = by_state("queued");
+    assert_eq!(get(done, "psi"), Field::Double(0.96));
+    assert_eq!(get(queued, "psi"), Field::Double(0.754));
+    assert_eq!(get(done, "n_particles"), Field::Long(16));
+    assert_eq!(get(queued, "n_particles"), Field::Null);
+    assert!(matches!(get(done, "wall_time_s"), Field::Double(t) if t > 0.0));
+    assert_eq!(get(queued, "wall_time_s"), Field::Null);
+
+    // Into a pipe it goes to standard output, the same table.
+    let out = campaign(&dir)
+        .args(["results", "tiny", "--format", "parquet", "--db"])
+        .arg(&db)
+        .assert()
+        .success();
+    let bytes = &out.get_output().stdout;
+    assert!(bytes.starts_with(b"PAR1") && bytes.ends_with(b"PAR1"));
+    let piped_path = dir.join("piped.parquet");
+    std::fs::write(&piped_path, bytes).unwrap();
+    let piped = SerializedFileReader::new(std::fs::File::open(&piped_path).unwrap()).unwrap();
+    assert_eq!(piped.metadata().file_metadata().num_rows(), 2);
 }
 
 #[test]

@@ -79,8 +79,8 @@ enum Command {
     List(queue::ListArgs),
     /// k(Ψ) per domain with fits, Ψ_crit, figures and tables of a campaign.
     Report(report::ReportArgs),
-    /// A campaign's runs as a table (CSV or JSON), one row per run: spec and
-    /// result fields.
+    /// A campaign's runs as a table (CSV, JSON or Parquet), one row per run:
+    /// spec and result fields.
     Results(results::ResultsArgs),
     /// Submit a Slurm job array of workers for a campaign.
     Slurm(slurm::SlurmArgs),

@@ -1,16 +1,26 @@
-//! `campaign results NAME --format csv|json [--out FILE]`: a campaign's runs
-//! as data, one row per run: its place in the queue (key, state, domain,
-//! shape, Ψ, seed, attempts), the fields of its spec and the scalar fields
-//! of its `result.json`, ready for pandas or polars.
+//! `campaign results NAME --format csv|json|parquet [--out FILE]`: a
+//! campaign's runs as data, one row per run: its place in the queue (key,
+//! state, domain, shape, Ψ, seed, attempts), the fields of its spec and the
+//! scalar fields of its `result.json`, ready for pandas or polars.
 //!
 //! Ψ is the campaign file's value (`psi`), written in Rust's shortest
-//! round-trip form, so `df[df.psi == 0.96]` finds the runs of Ψ = 0.96; the
-//! sphericity of the particle actually built from it is `psi_shape`.
+//! round-trip form (a DOUBLE of exactly that value in Parquet), so
+//! `df[df.psi == 0.96]` finds the runs of Ψ = 0.96; the sphericity of the
+//! particle actually built from it is `psi_shape`.
+//!
+//! Parquet has the CSV's columns, in the same order, each OPTIONAL (null
+//! where a run lacks the value, e.g. a queued run's results) and typed from
+//! its values: all integers INT64, any other number DOUBLE, booleans
+//! BOOLEAN, strings UTF-8 BYTE_ARRAY; a column mixing kinds is a string
+//! column (other values as JSON text), one of nulls only a DOUBLE. Being
+//! binary, it goes to standard output only when that is not a terminal.
+//! `--out` files are written atomically (temporary file, sync, rename).
 
 use std::collections::BTreeMap;
-use std::io::Write;
-use std::path::PathBuf;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
@@ -18,6 +28,7 @@ use serde_json::{Map, Value};
 
 use super::queue::{DbArgs, runtime, store_error};
 use super::{quiet, usage};
+use crate::atomic_file::write_bytes_atomically;
 use crate::campaign::store::Store;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -26,6 +37,9 @@ pub enum Format {
     Csv,
     /// A JSON array of one object per run.
     Json,
+    /// Apache Parquet (binary; typed, nullable columns): needs --out FILE
+    /// or a pipe.
+    Parquet,
 }
 
 #[derive(Debug, Args)]
@@ -34,7 +48,8 @@ pub struct ResultsArgs {
     pub name: String,
     #[command(flatten)]
     pub db: DbArgs,
-    /// Table format.
+    /// Table format (parquet is binary: give --out FILE, or pipe standard
+    /// output).
     #[arg(long, value_enum, default_value_t = Format::Csv)]
     pub format: Format,
     /// Write the table to FILE (default: standard output).
@@ -52,6 +67,11 @@ const QUEUE_COLUMNS: [&str; 8] = [
 const SKIPPED: [&str; 6] = ["spec", "domain", "shape", "seed", "run_key", "psi"];
 
 pub fn results(args: ResultsArgs) -> Result<ExitCode> {
+    check_destination(
+        args.format,
+        args.out.as_deref(),
+        std::io::stdout().is_terminal(),
+    )?;
     let rt = runtime()?;
     let rows = rt.block_on(async {
         let store = Store::open_existing(&args.db.db)
@@ -96,8 +116,8 @@ pub fn results(args: ResultsArgs) -> Result<ExitCode> {
         )
     })?;
     let columns = columns(&rows);
-    let text = match args.format {
-        Format::Csv => csv(&columns, &rows),
+    let bytes = match args.format {
+        Format::Csv => csv(&columns, &rows).into_bytes(),
         Format::Json => {
             let full: Vec<Value> = rows
                 .iter()
@@ -110,12 +130,13 @@ pub fn results(args: ResultsArgs) -> Result<ExitCode> {
                     )
                 })
                 .collect();
-            serde_json::to_string_pretty(&full).context("results as JSON")? + "\n"
+            (serde_json::to_string_pretty(&full).context("results as JSON")? + "\n").into_bytes()
         }
+        Format::Parquet => parquet(&columns, &rows).context("results as Parquet")?,
     };
     match &args.out {
         Some(path) => {
-            std::fs::write(path, &text).map_err(|e| {
+            write_out(path, &bytes).map_err(|e| {
                 usage(format!(
                     "cannot write {}: {e} (give --out a writable file)",
                     path.display()
@@ -132,12 +153,146 @@ pub fn results(args: ResultsArgs) -> Result<ExitCode> {
         }
         None => {
             let mut out = std::io::stdout().lock();
-            out.write_all(text.as_bytes())
+            out.write_all(&bytes)
                 .and_then(|()| out.flush())
                 .context("cannot write to standard output")?;
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Binary Parquet goes to a file, or to standard output only when that is
+/// not a terminal (a pipe or a redirection).
+fn check_destination(format: Format, out: Option<&Path>, stdout_is_terminal: bool) -> Result<()> {
+    if format == Format::Parquet && out.is_none() && stdout_is_terminal {
+        return Err(usage(
+            "--format parquet writes binary data, not for a terminal: give --out FILE, \
+             or send standard output to a file or pipe (`> runs.parquet`)",
+        ));
+    }
+    Ok(())
+}
+
+/// `bytes` into `path` atomically (a reader never sees half a table); a
+/// path that exists and is no regular file (`/dev/stdout`, a FIFO) is
+/// written in place, as a rename would replace it.
+fn write_out(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    match std::fs::metadata(path) {
+        Ok(m) if !m.is_file() => std::fs::write(path, bytes),
+        _ => write_bytes_atomically(path, bytes),
+    }
+}
+
+/// The Parquet type of a column, from the values of all rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Int,
+    Double,
+    Bool,
+    Text,
+}
+
+fn kind(column: &str, rows: &[Map<String, Value>]) -> Kind {
+    let mut kind: Option<Kind> = None;
+    for value in rows.iter().filter_map(|r| r.get(column)) {
+        let this = match value {
+            Value::Null => continue,
+            Value::Number(n) if n.is_i64() => Kind::Int,
+            Value::Number(_) => Kind::Double,
+            Value::Bool(_) => Kind::Bool,
+            Value::String(_) | Value::Array(_) | Value::Object(_) => Kind::Text,
+        };
+        kind = Some(match (kind, this) {
+            (None, k) => k,
+            (Some(a), b) if a == b => a,
+            (Some(Kind::Int | Kind::Double), Kind::Int | Kind::Double) => Kind::Double,
+            _ => Kind::Text,
+        });
+    }
+    // A column of nulls only: DOUBLE, as result fields (k) are.
+    kind.unwrap_or(Kind::Double)
+}
+
+/// The table as one Parquet file (one row group, uncompressed): every
+/// column OPTIONAL, typed by [`kind`].
+fn parquet(columns: &[String], rows: &[Map<String, Value>]) -> parquet::errors::Result<Vec<u8>> {
+    use parquet::basic::{LogicalType, Repetition, Type as Physical};
+    use parquet::data_type::{BoolType, ByteArray, ByteArrayType, DoubleType, Int64Type};
+    use parquet::file::properties::WriterProperties;
+    use parquet::file::writer::SerializedFileWriter;
+    use parquet::schema::types::Type;
+
+    let kinds: Vec<Kind> = columns.iter().map(|c| kind(c, rows)).collect();
+    let fields = columns
+        .iter()
+        .zip(&kinds)
+        .map(|(name, kind)| {
+            let (physical, logical) = match kind {
+                Kind::Int => (Physical::INT64, None),
+                Kind::Double => (Physical::DOUBLE, None),
+                Kind::Bool => (Physical::BOOLEAN, None),
+                Kind::Text => (Physical::BYTE_ARRAY, Some(LogicalType::String)),
+            };
+            Type::primitive_type_builder(name, physical)
+                .with_repetition(Repetition::OPTIONAL)
+                .with_logical_type(logical)
+                .build()
+                .map(Arc::new)
+        })
+        .collect::<parquet::errors::Result<Vec<_>>>()?;
+    let schema = Type::group_type_builder("runs")
+        .with_fields(fields)
+        .build()?;
+    let mut bytes = Vec::new();
+    let mut writer = SerializedFileWriter::new(
+        &mut bytes,
+        Arc::new(schema),
+        Arc::new(WriterProperties::builder().build()),
+    )?;
+    let mut group = writer.next_row_group()?;
+    for (column, kind) in columns.iter().zip(&kinds) {
+        let values: Vec<Option<&Value>> = rows
+            .iter()
+            .map(|r| r.get(column).filter(|v| !v.is_null()))
+            .collect();
+        // Definition level 1: the value is there; 0: null.
+        let levels: Vec<i16> = values.iter().map(|v| i16::from(v.is_some())).collect();
+        let present = values.iter().flatten();
+        let mut col = group.next_column()?.ok_or_else(|| {
+            parquet::errors::ParquetError::General(format!("no column writer for {column}"))
+        })?;
+        match kind {
+            Kind::Int => {
+                let v: Vec<i64> = present.filter_map(|v| v.as_i64()).collect();
+                col.typed::<Int64Type>()
+                    .write_batch(&v, Some(&levels), None)?;
+            }
+            Kind::Double => {
+                let v: Vec<f64> = present.filter_map(|v| v.as_f64()).collect();
+                col.typed::<DoubleType>()
+                    .write_batch(&v, Some(&levels), None)?;
+            }
+            Kind::Bool => {
+                let v: Vec<bool> = present.filter_map(|v| v.as_bool()).collect();
+                col.typed::<BoolType>()
+                    .write_batch(&v, Some(&levels), None)?;
+            }
+            Kind::Text => {
+                let v: Vec<ByteArray> = present
+                    .map(|v| match v {
+                        Value::String(s) => ByteArray::from(s.as_str()),
+                        other => ByteArray::from(other.to_string().into_bytes()),
+                    })
+                    .collect();
+                col.typed::<ByteArrayType>()
+                    .write_batch(&v, Some(&levels), None)?;
+            }
+        }
+        col.close()?;
+    }
+    group.close()?;
+    writer.close()?;
+    Ok(bytes)
 }
 
 /// The spec's fields (flattened: `material.kn` → `spec_material_kn`) and
@@ -269,5 +424,38 @@ mod tests {
         add_result(&mut row, &json!({"k": null, "k_ci95": null}));
         assert_eq!(row["k_ci95_lo"], Value::Null);
         assert!(row.contains_key("k_ci95_hi") && !row.contains_key("k_ci95"));
+    }
+
+    #[test]
+    fn parquet_column_kinds_follow_the_values() {
+        let rows: Vec<Map<String, Value>> = [
+            json!({"i": 1, "f": 0.5, "m": 2, "b": true, "s": "x", "x": 1, "n": null}),
+            json!({"i": -3, "f": 2.0, "m": 0.25, "b": null, "s": "y", "x": "z", "a": [1]}),
+            json!({}),
+        ]
+        .into_iter()
+        .map(|v| v.as_object().unwrap().clone())
+        .collect();
+        let of = |c: &str| kind(c, &rows);
+        assert_eq!(of("i"), Kind::Int);
+        assert_eq!(of("f"), Kind::Double);
+        assert_eq!(of("m"), Kind::Double);
+        assert_eq!(of("b"), Kind::Bool);
+        assert_eq!(of("s"), Kind::Text);
+        assert_eq!(of("x"), Kind::Text);
+        assert_eq!(of("a"), Kind::Text);
+        assert_eq!(of("n"), Kind::Double);
+        assert_eq!(of("absent"), Kind::Double);
+    }
+
+    #[test]
+    fn parquet_is_refused_only_for_a_terminal() {
+        let file = Path::new("runs.parquet");
+        let err = check_destination(Format::Parquet, None, true).unwrap_err();
+        assert!(err.to_string().contains("--out FILE"), "{err}");
+        assert!(err.downcast_ref::<super::super::UsageError>().is_some());
+        assert!(check_destination(Format::Parquet, None, false).is_ok());
+        assert!(check_destination(Format::Parquet, Some(file), true).is_ok());
+        assert!(check_destination(Format::Csv, None, true).is_ok());
     }
 }

@@ -80,8 +80,8 @@ enum Command {
     List(queue::ListArgs),
     /// k(Ψ) per domain with fits, Ψ_crit, figures and tables of a campaign.
     Report(report::ReportArgs),
-    /// A campaign's runs as a table (CSV or JSON), one row per run: spec and
-    /// result fields.
+    /// A campaign's runs as a table (CSV, JSON or Parquet), one row per run:
+    /// spec and result fields.
     Results(results::ResultsArgs),
     /// One run's figures: P(f) with its fits, P(i), and the packing
     /// coloured by stress (PNG and SVG).

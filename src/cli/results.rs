@@ -319,7 +319,12 @@ fn add_result(row: &mut Map<String, Value>, result: &Value) {
                 row.insert("k_ci95_lo".into(), end(0));
                 row.insert("k_ci95_hi".into(), end(1));
             }
-            Value::Object(inner) if key == "mueth" => flatten("mueth", inner, row),
+            Value::Object(inner)
+                if ["mueth", "mueth_pairs", "phase_steps", "stage_seconds"]
+                    .contains(&key.as_str()) =>
+            {
+                flatten(key, inner, row)
+            }
             Value::Array(_) | Value::Object(_) => {}
             scalar => {
                 row.insert(key.clone(), scalar.clone());
@@ -411,9 +416,13 @@ mod tests {
                 "spec": {"psi": 0.96, "n": 16, "material": {"kn": 1e5}},
                 "psi": 0.9600000000000116,
                 "k": 1.3, "k_ci95": [1.2, 1.4], "pf_hist": {"x": [1]},
-                "mueth": {"a": 1.0, "b": 0.5, "beta": 1.2}, "rdf_peaks_over_l": [0.5]
+                "mueth": {"a": 1.0, "b": 0.5, "beta": 1.2}, "rdf_peaks_over_l": [0.5],
+                "stage_seconds": {"contacts": 2.5, "gather": 0.5},
+                "phase_steps": {"fill": 10, "settle": 20}
             }),
         );
+        assert_eq!(row["stage_seconds_contacts"], 2.5);
+        assert_eq!(row["phase_steps_settle"], 20);
         assert_eq!(row["spec_psi"], 0.96);
         assert_eq!(row["spec_material_kn"], 1e5);
         assert_eq!(row["psi_shape"], 0.9600000000000116);

@@ -516,6 +516,47 @@ fn every_figure_is_a_valid_png_and_svg() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A campaign shaped like campaigns/paper.toml: 3 seeds, the paper's Ψ
+/// grids, 2D crosses on the paper's line and the stars of the three other
+/// domains on a hinge; every figure renders, is not blank, and the summary
+/// table has a row per entry and Ψ.
+#[test]
+fn paper_shaped_campaign_renders_every_figure() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut results: Vec<StoredResult> = [0.995, 0.96, 0.754, 0.585, 0.518, 0.473]
+        .iter()
+        .flat_map(|&psi| (1..=3).map(move |s| (psi, s)))
+        .map(|(psi, s)| {
+            let k = -0.19 * (1.0 - psi) + 1.42 + gauss(&mut rng, 0.04);
+            result("2d", "cross", psi, s, Some(k), 2.0)
+        })
+        .collect();
+    for (i, domain) in ["pseudo2d-T1", "pseudo2d-T2", "3d"].iter().enumerate() {
+        results.extend(star_campaign(domain, 3, 0.04, 20 + i as u64, |psi| {
+            hinge(psi, 0.7, 1.38, 1.8)
+        }));
+    }
+    let report = build_report("paper-shaped", &results, &[]);
+    assert_eq!(report.domains.len(), 4);
+    let dir = temp_dir("paper-shaped");
+    let files = write_report(&report, &results, &dir).unwrap();
+    // k_psi, and pf, pf_fits, rdf, pi for each of the four domains.
+    assert_eq!(files.figures.len(), 2 * (1 + 4 * 4));
+    for path in files
+        .figures
+        .iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+    {
+        check_png(path);
+    }
+    let rows: usize = report.domains.iter().map(|d| d.points.len()).sum();
+    let table = crate::campaign::report::tables::overview_table(&report);
+    assert_eq!(table.rows.len(), rows);
+    assert!(table.rows.iter().any(|r| r[5].contains("T = 2L curve")));
+    assert!(table.rows.iter().any(|r| r[5].contains("2D line")));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn summary_json_and_csv_files_have_their_contract_shape() {
     let (results, runs) = small_campaign();

@@ -54,6 +54,7 @@ struct LegendItem {
 #[derive(Clone, Copy)]
 enum Glyph {
     Marker,
+    MarkerLine,
     Line,
     Dashed,
     Triangle,
@@ -196,18 +197,28 @@ fn draw_panel<DB: DrawingBackend>(
                         .map(|&(x, _, k, _, _)| Circle::new((x, k), 5, colour.filled())),
                 )
                 .map_err(de)?;
-            legend.push(LegendItem {
-                glyph: Glyph::Marker,
-                colour,
-                text: format!("{name}: k"),
-            });
         }
         let (f0, f1) = markers
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), m| {
                 (a.min(m.0), b.max(m.0))
             });
-        if let Some(fit) = chosen_fit(d).filter(|_| f0 < f1) {
+        let fit = chosen_fit(d).filter(|_| f0 < f1);
+        if !markers.is_empty() {
+            legend.push(LegendItem {
+                glyph: if fit.is_some() {
+                    Glyph::MarkerLine
+                } else {
+                    Glyph::Marker
+                },
+                colour,
+                text: match fit {
+                    Some(f) => format!("{name}: k, {}", f.label()),
+                    None => format!("{name}: k"),
+                },
+            });
+        }
+        if let Some(fit) = fit {
             let pts = match fit {
                 ChosenFit::Linear => {
                     let f = d.linear_fit.as_ref().expect("chosen");
@@ -227,11 +238,6 @@ fn draw_panel<DB: DrawingBackend>(
             chart
                 .draw_series(LineSeries::new(clip(pts), colour.stroke_width(2)))
                 .map_err(de)?;
-            legend.push(LegendItem {
-                glyph: Glyph::Line,
-                colour,
-                text: format!("{name}: {} (lowest AICc)", fit.label()),
-            });
         }
         // Ψ_crit: a triangle with its 95 % interval below the data.
         let y_mark = y0 + (y1 - y0) * (0.05 + 0.045 * slot as f64);
@@ -257,7 +263,7 @@ fn draw_panel<DB: DrawingBackend>(
                 legend.push(LegendItem {
                     glyph: Glyph::Triangle,
                     colour,
-                    text: format!("{name}: Ψ_crit = {v:.3} [{lo:.3}, {hi:.3}] (95 %, profile)"),
+                    text: format!("{name}: Ψ_crit = {v:.3} [{lo:.3}, {hi:.3}]"),
                 });
             }
             _ => {
@@ -274,7 +280,11 @@ fn draw_panel<DB: DrawingBackend>(
                 }
             }
         }
-        if let Some(g) = d.psi_crit_geometric.filter(|g| *g > x0 && *g < x1) {
+        let first_of_shape = entries[..slot].iter().all(|(_, e)| e.shape != d.shape);
+        if let Some(g) = d
+            .psi_crit_geometric
+            .filter(|g| *g > x0 && *g < x1 && first_of_shape)
+        {
             let grey = RGBColor(120, 120, 120).stroke_width(1);
             chart
                 .draw_series(DashedLineSeries::new(vec![(g, y0), (g, y1)], 2, 6, grey))
@@ -448,6 +458,12 @@ fn draw_legend<DB: DrawingBackend>(
         let c = item.colour;
         match item.glyph {
             Glyph::Marker => area.draw(&Circle::new((x + 12, y), 5, c.filled())),
+            Glyph::MarkerLine => area
+                .draw(&PathElement::new(
+                    vec![(x, y), (x + 24, y)],
+                    c.stroke_width(2),
+                ))
+                .and_then(|_| area.draw(&Circle::new((x + 12, y), 5, c.filled()))),
             Glyph::Line => area.draw(&PathElement::new(
                 vec![(x, y), (x + 24, y)],
                 c.stroke_width(2),

@@ -189,7 +189,8 @@ const K_PSI_CAPTION: &str = "Left: 2D crosses, right: stars in the pseudo-2D and
 domains. Markers: mean k over seeds, error bars ± one standard deviation over seeds (a \
 single-seed point shows its run's own 95 % interval); line: per entry the one fit with the \
 lowest AICc among those the report kept (a fit that failed its checks is not drawn); \
-triangles below the data: Ψ_crit with its profile-likelihood 95 % interval; grey dotted: \
+triangles below the data: Ψ_crit of the breakpoint fit with its profile-likelihood 95 % \
+interval; grey dotted: \
 geometric Ψ_crit; grey: the paper's results (2D line, T = 2L curve, 3D plateau and \
 lowest-Ψ point).";
 const PF_CAPTION: &str = "Contact-force distribution, histogram counts pooled over seeds, \

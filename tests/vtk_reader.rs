@@ -266,3 +266,75 @@ fn vtk_reads_every_point_cell_and_array_of_2d_and_3d_runs() {
     check_run("2d", "0.754");
     check_run("3d", "0.75");
 }
+
+/// `--dump-every`: frames in series/ listed with increasing times in
+/// packing.pvd, the final packing.vtu last; VTK reads every frame.
+#[test]
+fn vtk_reads_every_frame_of_a_time_series() {
+    let dir = scratch("series");
+    Command::cargo_bin("campaign")
+        .unwrap()
+        .args([
+            "run",
+            "--domain",
+            "2d",
+            "--psi",
+            "0.754",
+            "--n",
+            "16",
+            "--width-over-length",
+            "3",
+            "--target-force",
+            "10",
+            "--dt",
+            "2.5e-6",
+            "--settle",
+            "early-stop",
+            "--settle-tolerance",
+            "1e-8",
+            "--threads",
+            "1",
+            "--dump-every",
+            "0.02",
+            "--out",
+        ])
+        .arg(&dir)
+        .assert()
+        .success();
+    let pvd = std::fs::read_to_string(dir.join("packing.pvd")).unwrap();
+    let entries: Vec<(f64, String)> = pvd
+        .lines()
+        .filter(|l| l.contains("<DataSet"))
+        .map(|l| {
+            let attr = |name: &str| -> String {
+                let at = l.find(&format!("{name}=\"")).unwrap() + name.len() + 2;
+                l[at..].split('"').next().unwrap().to_string()
+            };
+            (attr("timestep").parse().unwrap(), attr("file"))
+        })
+        .collect();
+    assert!(entries.len() >= 4, "{pvd}");
+    assert_eq!(entries[0].0, 0.0, "the initial state is frame 0: {pvd}");
+    assert!(
+        entries.windows(2).all(|w| w[0].0 < w[1].0),
+        "times increase: {pvd}"
+    );
+    assert_eq!(entries.last().unwrap().1, "packing.vtu");
+    let frames = std::fs::read_dir(dir.join("series")).unwrap().count();
+    assert_eq!(frames, entries.len() - 1, "every frame is listed once");
+    // Frames land within a chunk (200 steps of 2.5e-6 s) after their time.
+    for (n, (t, _)) in entries[..entries.len() - 1].iter().enumerate() {
+        let due = 0.02 * n as f64;
+        assert!(
+            *t >= due - 1e-9 && *t < due + 200.0 * 2.5e-6 + 1e-9,
+            "{n}: {t}"
+        );
+    }
+    if vtk_available() {
+        for (_, file) in &entries {
+            let seen = read_with_vtk(&dir.join(file));
+            assert_eq!(seen["cells"], 32, "{file}: 16 crosses of two arms");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -135,6 +135,11 @@ pub(super) struct RunArgs {
     /// Ignore an existing checkpoint and start over.
     #[arg(long)]
     fresh: bool,
+    /// Also write the packing every SECONDS of simulated time into
+    /// OUT/series/ and list the frames (and the final packing) in
+    /// OUT/packing.pvd, for ParaView (default: no series).
+    #[arg(long, value_name = "SECONDS")]
+    dump_every: Option<f64>,
     /// Checkpoint and stop when the parent process dies (used by workers).
     #[arg(long, hide = true)]
     exit_with_parent: bool,
@@ -205,6 +210,9 @@ pub(super) fn run(args: RunArgs) -> Result<ExitCode> {
             "--checkpoint-every must be a positive number of seconds",
         ));
     }
+    if let Some(every) = args.dump_every {
+        crate::run::series::FrameSeries::new(every, 0.0).map_err(usage)?;
+    }
     let spec = run_spec(&args)?;
     // Too large to allocate: refused with the numbers (issue 17 (3)).
     if spec.problems().is_empty() {
@@ -221,6 +229,7 @@ pub(super) fn run(args: RunArgs) -> Result<ExitCode> {
         parent_pid: args
             .exit_with_parent
             .then(std::os::unix::process::parent_id),
+        dump_every_s: args.dump_every,
         ..RunOptions::new(&args.out)
     };
     match execute(&spec, &options, &interrupt) {

@@ -63,4 +63,14 @@ impl RunDir {
     pub fn contacts_csv(&self) -> PathBuf {
         self.0.join("contacts.csv")
     }
+
+    /// Frames of the packing during the run (`--dump-every`, VTK).
+    pub fn series(&self) -> PathBuf {
+        self.0.join("series")
+    }
+
+    /// The frames and the final packing as one ParaView collection.
+    pub fn pvd(&self) -> PathBuf {
+        self.0.join("packing.pvd")
+    }
 }

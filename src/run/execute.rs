@@ -15,6 +15,7 @@ use super::dir::RunDir;
 use super::progress::RunProgress;
 use super::protocol::{HEIGHT_RULE, MeasureState, PackingRun, Phase, RunCheckpoint, SpecRefused};
 use super::result::{PhaseSteps, RunResult};
+use super::series::{FrameSeries, write_collection};
 use super::spec::RunSpec;
 use crate::analysis::{Analysis, AnalysisInput, analyze};
 use crate::dem::checkpoint::{
@@ -52,6 +53,9 @@ pub struct RunOptions {
     /// Treat the death of this parent process like SIGTERM (checkpoint and
     /// stop): a run started by a worker must not outlive it.
     pub parent_pid: Option<u32>,
+    /// Write a frame of the packing every so many simulated seconds, and
+    /// `packing.pvd` listing them ([`super::series`]).
+    pub dump_every_s: Option<f64>,
 }
 
 impl RunOptions {
@@ -73,6 +77,7 @@ impl RunOptions {
             fresh: false,
             progress_bar: std::io::stderr().is_terminal(),
             parent_pid: None,
+            dump_every_s: None,
         }
     }
 }
@@ -121,8 +126,25 @@ pub fn execute(
     let start_particle_steps = run.state.particle_steps;
     let mut last_checkpoint = Instant::now();
     let mut progress = Progress::new(options.progress_bar);
+    let mut series = match options.dump_every_s {
+        Some(every) => Some(
+            FrameSeries::new(every, run.sim.time).map_err(|problem| SpecRefused(vec![problem]))?,
+        ),
+        None => None,
+    };
+    let output_error = |path: PathBuf| move |source| RunError::Output { path, source };
+    if let Some(series) = series.as_mut() {
+        series
+            .after_chunk(&run, &options.out_dir)
+            .map_err(output_error(RunDir::new(&options.out_dir).series()))?;
+    }
     loop {
         let phase = run.advance(CHUNK)?;
+        if let Some(series) = series.as_mut() {
+            series
+                .after_chunk(&run, &options.out_dir)
+                .map_err(output_error(RunDir::new(&options.out_dir).series()))?;
+        }
         progress.show(&run, started);
         if phase == Phase::Done {
             break;
@@ -154,6 +176,10 @@ pub fn execute(
     let analysis = analyze(&packing, &analysis_input(&run.spec, run.template.length()));
     let result = run_result(&run, &packing, &hash, previous_wall, rate, analysis);
     write_outputs(&options.out_dir, &packing, &result)?;
+    if series.is_some() {
+        write_collection(&options.out_dir, run.dt, run.sim.time)
+            .map_err(output_error(RunDir::new(&options.out_dir).pvd()))?;
+    }
     if let Some(stages) = &result.stage_seconds {
         tracing::info!("{}", describe_stages(stages, attempt_wall));
     }

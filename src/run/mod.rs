@@ -10,4 +10,5 @@ pub mod pour;
 pub mod progress;
 pub mod protocol;
 pub mod result;
+pub mod series;
 pub mod spec;

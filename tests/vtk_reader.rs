@@ -140,8 +140,9 @@ fn assert_close(got: &[f64], want: &[f64], what: &str) {
     }
 }
 
-fn check_run(domain: &str, psi: &str) {
-    let dir = scratch(domain);
+/// A tiny run (16 particles, W = 3 L, 10 N) into `dir`, with `extra`
+/// flags.
+fn tiny_run(domain: &str, psi: &str, dir: &Path, extra: &[&str]) {
     Command::cargo_bin("campaign")
         .unwrap()
         .args([
@@ -164,11 +165,17 @@ fn check_run(domain: &str, psi: &str) {
             "1e-8",
             "--threads",
             "1",
-            "--out",
         ])
-        .arg(&dir)
+        .args(extra)
+        .arg("--out")
+        .arg(dir)
         .assert()
         .success();
+}
+
+fn check_run(domain: &str, psi: &str) {
+    let dir = scratch(domain);
+    tiny_run(domain, psi, &dir, &[]);
     let packing: Value =
         serde_json::from_slice(&std::fs::read(dir.join("packing.json")).unwrap()).unwrap();
     let particles = packing["particles"].as_array().unwrap();
@@ -272,35 +279,7 @@ fn vtk_reads_every_point_cell_and_array_of_2d_and_3d_runs() {
 #[test]
 fn vtk_reads_every_frame_of_a_time_series() {
     let dir = scratch("series");
-    Command::cargo_bin("campaign")
-        .unwrap()
-        .args([
-            "run",
-            "--domain",
-            "2d",
-            "--psi",
-            "0.754",
-            "--n",
-            "16",
-            "--width-over-length",
-            "3",
-            "--target-force",
-            "10",
-            "--dt",
-            "2.5e-6",
-            "--settle",
-            "early-stop",
-            "--settle-tolerance",
-            "1e-8",
-            "--threads",
-            "1",
-            "--dump-every",
-            "0.02",
-            "--out",
-        ])
-        .arg(&dir)
-        .assert()
-        .success();
+    tiny_run("2d", "0.754", &dir, &["--dump-every", "0.02"]);
     let pvd = std::fs::read_to_string(dir.join("packing.pvd")).unwrap();
     let entries: Vec<(f64, String)> = pvd
         .lines()

@@ -16,7 +16,7 @@ impl Simulation {
             let t = stage_timer::start(&self.stage_timers);
             let dt = self.settings.dt;
             self.settings.walls.iter_mut().for_each(|w| w.advance(dt));
-            self.refresh_segments();
+            self.refresh_free_segments();
             stage_timer::stop(&mut self.stage_timers, Stage::Segments, t);
             if self.neighbors.stale(moved, &self.settings.walls) {
                 let t = stage_timer::start(&self.stage_timers);
@@ -85,6 +85,28 @@ impl Simulation {
             .enumerate()
             .for_each(|(e, seg)| {
                 *seg = world_segment(&bodies[owner[e] as usize], &elements[e]);
+            });
+    }
+
+    /// World-frame segments of the free particles' elements. A fixed
+    /// particle keeps its pose ([`Simulation::set_fixed`]), so its segments
+    /// are those of the last refresh: while the pour holds the deep bed,
+    /// most elements are skipped, with bit-identical results.
+    fn refresh_free_segments(&mut self) {
+        let (bodies, props, owner, elements) = (
+            &self.bodies,
+            &self.properties,
+            &self.element_owner,
+            &self.elements_body,
+        );
+        self.segments
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(e, seg)| {
+                let p = owner[e] as usize;
+                if !props[p].fixed {
+                    *seg = world_segment(&bodies[p], &elements[e]);
+                }
             });
     }
 

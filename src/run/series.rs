@@ -70,10 +70,15 @@ fn frame_path(dir: &Path, step: u64) -> PathBuf {
         .join(format!("packing_{step:0STEP_DIGITS$}.vtu"))
 }
 
-/// The frames in `dir/series/`, by step.
+/// The frames in `dir/series/`, by step (none when there is no such
+/// folder: a run resumed with `--dump-every` near its end may have had no
+/// frame due).
 fn frames(dir: &Path) -> io::Result<Vec<(u64, String)>> {
     let series = RunDir::new(dir).series();
     let mut out = Vec::new();
+    if !series.is_dir() {
+        return Ok(out);
+    }
     for entry in std::fs::read_dir(series)? {
         let name = entry?.file_name().to_string_lossy().into_owned();
         let step = name
@@ -120,6 +125,19 @@ pub fn write_collection(dir: &Path, dt_s: f64, final_time_s: f64) -> io::Result<
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_collection_without_frames_lists_the_final_packing_only() {
+        let dir = std::env::temp_dir().join(format!("gc-series-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(RunDir::new(&dir).packing_vtu(), "<VTKFile/>").unwrap();
+        write_collection(&dir, 1e-5, 0.5).unwrap();
+        let pvd = std::fs::read_to_string(RunDir::new(&dir).pvd()).unwrap();
+        assert_eq!(pvd.matches("<DataSet").count(), 1, "{pvd}");
+        assert!(pvd.contains("timestep=\"5e-1\"") && pvd.contains("file=\"packing.vtu\""));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn the_next_frame_follows_the_time_and_bad_intervals_are_refused() {

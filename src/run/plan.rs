@@ -69,10 +69,16 @@ const REST_SETTLE_TIME: f64 = 0.3;
 
 /// Settling after a fill that held the deep bed, per metre of fill
 /// height [s/m]: released, the deep bed compacts under the weight poured
-/// onto it while it was held (measured 2.07 s for a 3.77 m fill, 2D
-/// crosses Ψ = 0.473, W = 30 L; 0.44 s for 1.36 m, 3D stars Ψ = 0.419,
-/// D = 10 L).
-const RELEASED_SETTLE_TIME_PER_METRE: f64 = 0.55;
+/// onto it while it was held. Measured: 2D crosses Ψ = 0.473, W = 30 L,
+/// 2.07 s for a 3.77 m fill (0.55 s/m); stars Ψ = 0.419, 3D D = 10 L,
+/// 0.44 s for 1.36 m (0.32 s/m), pseudo-2D T = 2L, 0.92 s for 3.74 m
+/// (0.25 s/m): stars take the mean of their two, 0.28 s/m.
+fn released_settle_time_per_metre(shape: ShapeKind) -> f64 {
+    match shape {
+        ShapeKind::Star => 0.28,
+        ShapeKind::Cross | ShapeKind::Sphere => 0.55,
+    }
+}
 
 /// Rate of the pour's fill over the dense rate, per free particle-step:
 /// the falling batches rebuild the neighbour list every few steps, and the
@@ -221,7 +227,7 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
         SettleRule::Rest | SettleRule::EarlyStop => {
             let released = match spec.fill {
                 Fill::Pour if spec.freeze_depth > 0.0 => {
-                    RELEASED_SETTLE_TIME_PER_METRE * fill_height
+                    released_settle_time_per_metre(spec.shape()) * fill_height
                 }
                 _ => 0.0,
             };

@@ -39,27 +39,31 @@ pub fn write_run_figures(
         .pf_pairs_hist
         .as_ref()
         .and_then(|h| pool_histograms(std::iter::once(h)));
-    let mut panels = Vec::new();
-    if let Some(h) = &elements {
-        panels.push(PanelData {
-            label: format!("element contacts ({})", h.total),
-            colour: ramp(0.15),
-            hist: h,
-            k: a.k,
-            k_ci95: a.k_ci95,
-            mueth: params(&a.mueth),
-        });
-    }
-    if let Some(h) = &pairs {
-        panels.push(PanelData {
-            label: format!("particle pairs ({})", h.total),
-            colour: ramp(0.6),
-            hist: h,
-            k: a.k_pairs,
-            k_ci95: a.k_pairs_ci95,
-            mueth: params(&a.mueth_pairs),
-        });
-    }
+    // (what, colour, histogram, k, its interval, Mueth fit) per contact kind.
+    let kinds = [
+        ("element contacts", 0.15, &elements, a.k, a.k_ci95, &a.mueth),
+        (
+            "particle pairs",
+            0.6,
+            &pairs,
+            a.k_pairs,
+            a.k_pairs_ci95,
+            &a.mueth_pairs,
+        ),
+    ];
+    let panels = kinds
+        .into_iter()
+        .filter_map(|(what, tint, hist, k, k_ci95, mueth)| {
+            hist.as_ref().map(|h| PanelData {
+                label: format!("{what} ({})", h.total),
+                colour: ramp(tint),
+                hist: h,
+                k,
+                k_ci95,
+                mueth: params(mueth),
+            })
+        })
+        .collect();
     let pf = pf_panels_figure(format!("P(f), {name}"), panels);
     let mut out = vec![figure_file(
         &pf,

@@ -205,3 +205,34 @@ fn stage_timers_change_no_bit_and_account_for_the_step() {
         }
     }
 }
+
+/// The Verlet skin decides only which pairs are tested each step, never a
+/// force: the dense scene ends in the same bits with skins of d/10 (the
+/// default), d/4 (the pour fill's) and 0.6 d, although the lists are
+/// rebuilt at different steps.
+#[test]
+fn results_do_not_depend_on_the_skin() {
+    let base: serde_json::Value = serde_json::from_str(&dense_scene()).unwrap();
+    let end = |skin: Option<f64>| {
+        let mut spec = base.clone();
+        if let Some(skin) = skin {
+            spec["skin"] = json!(skin);
+        }
+        let scene = SceneSpec::from_json(&spec.to_string()).unwrap();
+        let mut sim = scene.build(2).unwrap();
+        sim.run(scene.steps()).unwrap();
+        (
+            bincode::serialize(&sim.dynamic_state()).unwrap(),
+            sim.neighbor_builds(),
+        )
+    };
+    let (default, builds_default) = end(None);
+    let (fill, builds_fill) = end(Some(0.25 * D));
+    let (wide, builds_wide) = end(Some(0.6 * D));
+    eprintln!(
+        "neighbour-list builds: d/10 {builds_default}, d/4 {builds_fill}, 0.6 d {builds_wide}"
+    );
+    assert!(builds_default > builds_fill && builds_fill > builds_wide);
+    assert!(default == fill, "skin d/4 changed the trajectory");
+    assert!(default == wide, "skin 0.6 d changed the trajectory");
+}

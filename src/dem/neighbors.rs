@@ -14,6 +14,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use super::body::BodyState;
+use super::contact::lines_may_touch;
 use super::walls::Wall;
 
 /// Smallest share of particles one rayon task takes: below it the cost of
@@ -59,6 +60,9 @@ pub struct SearchInput<'a> {
     /// Particles that never move (pairs of two fixed particles are skipped).
     pub fixed: &'a [bool],
     pub walls: &'a [Wall],
+    /// Every segment lies in the plane z = 0 (2D packings): coplanar lines
+    /// always meet, so the line-distance rejection is skipped.
+    pub planar: bool,
 }
 
 /// The candidate lists and the state they were built from.
@@ -280,7 +284,11 @@ fn pairs_of_particle(
 }
 
 /// Push the element pairs of particles i and j whose surfaces are closer
-/// than the skin.
+/// than the skin. In 3D, element pairs whose lines (the segments extended
+/// without end) are already farther apart than the limit are rejected
+/// before the segment kernel: the line distance is a lower bound of the
+/// segment distance, and [`lines_may_touch`] keeps a relative margin of
+/// 1e-6, so the list is the same pair for pair.
 fn close_elements(
     i: usize,
     j: usize,
@@ -298,6 +306,9 @@ fn close_elements(
         for b in elements(j) {
             let [b0, b1] = &input.segments[b as usize];
             let limit = input.radii[a as usize] + input.radii[b as usize] + skin;
+            if !input.planar && !lines_may_touch(a0, a1, b0, b1, limit) {
+                continue;
+            }
             if closest_points_segment_segment(a0, a1, b0, b1).distance_squared < limit * limit {
                 out.push(ElementPair {
                     element_a: a,
@@ -367,4 +378,135 @@ fn wall_candidates(input: &SearchInput<'_>, skin: f64) -> (Vec<WallCandidate>, V
         offsets[p + 1] = candidates.len() as u32;
     }
     (candidates, offsets)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Stars of three crossing arms (half-length `h`, radius `r`) at random
+    /// centres in a cube of edge `edge`, random orientations; every fifth
+    /// one fixed. In the plane z = 0 (arms in the plane) when `planar`.
+    struct Scene {
+        positions: Vec<Vector3<f64>>,
+        radii: Vec<f64>,
+        bounding: Vec<f64>,
+        offsets: Vec<u32>,
+        segments: Vec<[Vector3<f64>; 2]>,
+        fixed: Vec<bool>,
+    }
+
+    fn stars(n: usize, edge: f64, h: f64, r: f64, planar: bool, seed: u64) -> Scene {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let unit = |rng: &mut ChaCha8Rng| loop {
+            let mut v = Vector3::new(
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+            );
+            if planar {
+                v.z = 0.0;
+            }
+            if let Some(u) = v.try_normalize(1e-3) {
+                return u;
+            }
+        };
+        let mut scene = Scene {
+            positions: Vec::new(),
+            radii: Vec::new(),
+            bounding: Vec::new(),
+            offsets: vec![0],
+            segments: Vec::new(),
+            fixed: Vec::new(),
+        };
+        for p in 0..n {
+            let mut x = Vector3::from_fn(|_, _| rng.gen_range(0.0..edge));
+            if planar {
+                x.z = 0.0;
+            }
+            let arms = if planar { 2 } else { 3 };
+            for _ in 0..arms {
+                let u = unit(&mut rng);
+                scene.segments.push([x - u * h, x + u * h]);
+                scene.radii.push(r);
+            }
+            scene.offsets.push(scene.segments.len() as u32);
+            scene.positions.push(x);
+            scene.bounding.push(h + r);
+            scene.fixed.push(p % 5 == 0);
+        }
+        scene
+    }
+
+    /// Every element pair of different particles, not both fixed, whose
+    /// segments are closer than the two radii and the skin, by testing all
+    /// of them.
+    fn brute_force(scene: &Scene, skin: f64) -> Vec<ElementPair> {
+        let n = scene.positions.len();
+        let mut pairs = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                if scene.fixed[i] && scene.fixed[j] {
+                    continue;
+                }
+                for a in scene.offsets[i]..scene.offsets[i + 1] {
+                    for b in scene.offsets[j]..scene.offsets[j + 1] {
+                        let ([a0, a1], [b0, b1]) =
+                            (&scene.segments[a as usize], &scene.segments[b as usize]);
+                        let limit = scene.radii[a as usize] + scene.radii[b as usize] + skin;
+                        let d2 = closest_points_segment_segment(a0, a1, b0, b1).distance_squared;
+                        if d2 < limit * limit {
+                            pairs.push(ElementPair {
+                                element_a: a,
+                                element_b: b,
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        pairs.sort_unstable();
+        pairs
+    }
+
+    fn listed(scene: &Scene, skin: f64, planar: bool) -> Vec<ElementPair> {
+        let input = SearchInput {
+            positions: &scene.positions,
+            bounding_radii: &scene.bounding,
+            element_offsets: &scene.offsets,
+            segments: &scene.segments,
+            radii: &scene.radii,
+            fixed: &scene.fixed,
+            walls: &[],
+            planar,
+        };
+        element_pairs(&input, skin)
+    }
+
+    /// The cell search with the line-distance rejection lists exactly the
+    /// pairs that testing every element pair finds, in 3D (where the
+    /// rejection works) and in the plane (where it is skipped), for skins
+    /// of d/10 and d/4. The scenes are dense enough that hundreds of pairs
+    /// are listed and many more are rejected by their lines.
+    #[test]
+    fn element_pairs_are_exactly_those_within_the_skin() {
+        let (h, r) = (0.0125, 0.0025);
+        for (planar, edge) in [(false, 0.12), (true, 0.25)] {
+            for skin in [0.0005, 0.00125] {
+                let scene = stars(400, edge, h, r, planar, 7);
+                let expected = brute_force(&scene, skin);
+                let got = listed(&scene, skin, planar);
+                assert!(expected.len() > 300, "{} pairs", expected.len());
+                let first_difference = got.iter().zip(&expected).position(|(g, e)| g != e);
+                assert!(
+                    got == expected,
+                    "planar {planar}, skin {skin}: {} pairs listed, {} within the limit, first difference at {first_difference:?}",
+                    got.len(),
+                    expected.len()
+                );
+            }
+        }
+    }
 }

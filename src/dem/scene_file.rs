@@ -39,7 +39,7 @@ pub struct SceneSpec {
     /// Optional region the particle centres must stay in.
     #[serde(default)]
     pub bounds: Option<Bounds>,
-    /// Verlet skin [m] (default d/4).
+    /// Verlet skin [m] (default d/10).
     #[serde(default)]
     pub skin: Option<f64>,
     pub particles: Vec<ParticleSpec>,

@@ -125,6 +125,7 @@ impl Simulation {
             radii: &self.element_radii,
             fixed: &fixed,
             walls: &self.settings.walls,
+            planar: self.settings.planar,
         };
         let skin = self.skin();
         let fresh = NeighborList::build(&input, &orientations, skin, self.neighbors.builds);

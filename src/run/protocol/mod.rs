@@ -11,6 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::domain::{BOTTOM, DomainGeometry, InitialDraw, TOP, auto_particle_count, draw_particle};
+use super::fill::fill_skin;
 use super::pour::{PourState, Slab, pour_batch};
 use super::spec::{
     Compression, Fill, GRAVITY, Measure, ParticleCount, REST_KINETIC_ENERGY, REST_UNBALANCED_FORCE,
@@ -190,7 +191,7 @@ impl PackingRun {
             planar,
             bounds: Some(bounds(&geometry, fill_height)),
             walls,
-            skin: None,
+            skin: pour.is_some().then(|| fill_skin(&spec.material)),
             threads,
         };
         let n = particles.len();
@@ -326,6 +327,9 @@ impl PackingRun {
             .restore(checkpoint.simulation)
             .map_err(|e| SpecRefused(e.0))?;
         run.state = checkpoint.protocol;
+        if run.state.phase != Phase::Fill {
+            run.sim.settings.skin = None;
+        }
         Ok(run)
     }
 

@@ -8,7 +8,14 @@
 //!   steps, then timed;
 //! - `stars`: 2,000 stars of Ψ = 0.53 poured into a cylinder of 10 L and
 //!   settled (the packing protocol with the early-stop rule);
-//! - `crosses`: 2,000 crosses of Ψ = 0.585 settled in a 2D box of 30 L.
+//! - `crosses`: 2,000 crosses of Ψ = 0.585 settled in a 2D box of 30 L;
+//! - `pour-stars`, `pour-crosses`: the pour fill of the default protocol
+//!   (`campaign run`'s defaults: batches just above the bed, `dt = auto`,
+//!   the deep bed held) of 2,000 stars of Ψ = 0.419 into the pseudo-2D box
+//!   T = 2L of 15 L, or of 2,000 crosses of Ψ = 0.473 into the 2D box of
+//!   30 L, timed from the first batch until the bed is released (STEPS is
+//!   ignored). Their rate counts free particles only, as `campaign plan`
+//!   counts the fill's particle-steps.
 //!
 //! (The cost of a whole campaign is `campaign plan CAMPAIGN.toml`.)
 //!
@@ -34,7 +41,7 @@ use granular_campaign::dem::scene::{DynamicState, ParticleInit, Settings, Simula
 use granular_campaign::dem::shape::{PAPER_DIAMETER, ShapeTemplate};
 use granular_campaign::dem::walls::Wall;
 use granular_campaign::geometry::ShapeKind;
-use granular_campaign::run::protocol::PackingRun;
+use granular_campaign::run::protocol::{PackingRun, Phase};
 use granular_campaign::run::spec::{Domain, ParticleCount, RunSpec, SettleRule};
 
 fn sphere_box(threads: usize) -> Simulation {
@@ -89,6 +96,47 @@ fn sphere_box(threads: usize) -> Simulation {
         threads,
     };
     Simulation::new(settings, particles).unwrap()
+}
+
+/// The default protocol's pour of a `pour-*` scene.
+fn pour_spec(scene: &str) -> RunSpec {
+    let mut spec = match scene {
+        "pour-stars" => {
+            let mut spec = RunSpec::paper(Domain::Pseudo2dT2, 0.419, 1);
+            spec.width_over_length = Some(15.0);
+            spec
+        }
+        _ => RunSpec::paper(Domain::TwoD, 0.473, 1),
+    };
+    spec.n = ParticleCount::Count(2000);
+    spec
+}
+
+/// Time one pour fill: (particles, fill steps, seconds, free particle-steps).
+fn time_pour(scene: &str, threads: usize, stages: bool) -> (usize, u64, f64, u64) {
+    let mut run = PackingRun::new(&pour_spec(scene), threads).unwrap();
+    if !stages {
+        run.sim.disable_stage_timers();
+    }
+    let start = Instant::now();
+    while run.state.phase == Phase::Fill {
+        run.advance(50).unwrap();
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    if let Some(t) = run.sim.stage_seconds() {
+        let shares: Vec<String> = t
+            .named()
+            .iter()
+            .map(|(name, s)| format!("{name} {:.1}%", 100.0 * s / seconds))
+            .collect();
+        println!("# stages {}", shares.join(" "));
+    }
+    (
+        run.sim.len(),
+        run.sim.step,
+        seconds,
+        run.state.particle_steps,
+    )
 }
 
 fn packing_spec(scene: &str) -> RunSpec {
@@ -152,6 +200,19 @@ fn main() {
     let steps: u64 = args.get(3).and_then(|a| a.parse().ok()).unwrap_or(10_000);
     let stages = args.get(4).is_some_and(|a| a == "stages");
     let bare = status_kib("VmRSS:");
+    if scene.starts_with("pour-") {
+        for _ in 0..repeats {
+            let (n, steps, seconds, particle_steps) = time_pour(scene, threads, stages);
+            let rate = particle_steps as f64 / seconds;
+            println!("{scene} {threads} {n} {steps} {seconds:.4} {rate:.0}");
+        }
+        for (name, kib) in [("bare", bare), ("peak", status_kib("VmHWM:"))] {
+            if let Some(kib) = kib {
+                println!("# {name} RSS {kib} KiB");
+            }
+        }
+        return;
+    }
     let mut last = None;
     for _ in 0..repeats {
         drop(last.take());

@@ -222,6 +222,11 @@ impl Simulation {
         self.stage_timers = Some(StageSeconds::default());
     }
 
+    /// Stop timing the stages (the default of a new simulation).
+    pub fn disable_stage_timers(&mut self) {
+        self.stage_timers = None;
+    }
+
     /// Seconds per stage since [`Simulation::enable_stage_timers`], or
     /// `None` when the timers are off.
     pub fn stage_seconds(&self) -> Option<StageSeconds> {

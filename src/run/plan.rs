@@ -81,15 +81,19 @@ fn released_settle_time_per_metre(shape: ShapeKind) -> f64 {
 }
 
 /// Rate of the pour's fill over the dense rate, per free particle-step:
-/// the falling batches rebuild the neighbour list every few steps, and the
-/// held particles still pass through the rebuild and the segment refresh
-/// (measured 1.96 against 4.5 M/s for 2D crosses Ψ = 0.473, W = 30 L, on
-/// an idle machine; stars at 3D D = 10 L, Ψ = 0.419, 0.38 against 2.2 M/s
-/// with other builds on the cores part of the time, so 0.3 is an estimate).
+/// falling batches rebuild the neighbour list often, and the held particles
+/// still pass through the rebuild, the integration and the gather.
+/// Measured within one run each (2026-12-16, 2 threads, machine otherwise
+/// quiet, commit 3d5efb5: the fill's skin of d/4 and the rebuild's line
+/// test): 3D stars Ψ = 0.419, D = 10 L, the fill's 7.0 × 10⁸ free
+/// particle-steps in 568 s (1.24 M/s) against 1.46 M/s for the rest of the
+/// run, 0.85; 2D crosses Ψ = 0.473, W = 30 L, 1.79 against 3.38 M/s, 0.53.
+/// (Both runs' dense rates were 66–75 % of [`rate_two_threads`] that day:
+/// the VM's second core was slow; the ratio is what carries over.)
 fn fill_rate_factor(shape: ShapeKind) -> f64 {
     match shape {
-        ShapeKind::Star => 0.3,
-        ShapeKind::Cross | ShapeKind::Sphere => 0.44,
+        ShapeKind::Star => 0.85,
+        ShapeKind::Cross | ShapeKind::Sphere => 0.53,
     }
 }
 
@@ -98,10 +102,19 @@ fn fill_rate_factor(shape: ShapeKind) -> f64 {
 const COMPACTION: f64 = 0.036;
 
 /// Particles stepped during the fill over the mean of the free fraction's
-/// model: without freezing, `(B + 1)/(2B)` ≈ 0.5 of the final N against a
-/// measured 0.57 (a batch also waits on the bed's settling; 2D crosses,
-/// Ψ = 0.473, W = 30 L).
-const PRESENT_OVER_MEAN: f64 = 1.14;
+/// model. Crosses: without freezing, `(B + 1)/(2B)` ≈ 0.5 of the final N
+/// against a measured 0.57 (a batch also waits on the bed's settling; 2D,
+/// Ψ = 0.473, W = 30 L), so 1.14. Stars, from the two paper-size pours
+/// with the deep bed held (Ψ = 0.419): the model at 1.14 gave free
+/// fractions of 0.191 (3D D = 10 L) and 0.066 (pseudo-2D T = 2L) against
+/// measured 0.154 and 0.048, i.e. 0.92 and 0.82: their mean, 0.87 (why
+/// stars differ from crosses here was not looked into).
+fn present_over_mean(shape: ShapeKind) -> f64 {
+    match shape {
+        ShapeKind::Star => 0.87,
+        ShapeKind::Cross | ShapeKind::Sphere => 1.14,
+    }
+}
 
 /// Mean over the `batches` of the fraction of the final N that moves while
 /// a batch lands: batch `k` lands on `k − 1` batches, of which those within
@@ -191,7 +204,7 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
             let fill_steps = steps(batches * batch_period(slab));
             // The bed grows batch by batch; with the deep bed held fixed,
             // only the batches within the freeze depth of the top move.
-            let fill_ps = PRESENT_OVER_MEAN
+            let fill_ps = present_over_mean(shape)
                 * free_fraction(batches, bed, spec.freeze_depth * largest)
                 * n as f64
                 * fill_steps as f64;

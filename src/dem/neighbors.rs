@@ -246,12 +246,24 @@ fn element_pairs(input: &SearchInput<'_>, skin: f64) -> Vec<ElementPair> {
     let r_max = input.bounding_radii.iter().cloned().fold(0.0, f64::max);
     let grid = Grid::covering(input.positions, 2.0 * r_max + skin);
     let (start, members) = bin_particles(&grid, input.positions);
+    // Only free particles search: a pair of two held particles is never
+    // listed, so a held particle's pairs are all found from the free side.
     let per_particle: Vec<Vec<ElementPair>> = (0..n)
         .into_par_iter()
         .with_min_len(MIN_PARTICLES_PER_TASK)
-        .map(|i| pairs_of_particle(i, input, &grid, &start, &members, skin))
+        .map(|i| {
+            if input.fixed[i] {
+                Vec::new()
+            } else {
+                pairs_of_particle(i, input, &grid, &start, &members, skin)
+            }
+        })
         .collect();
-    per_particle.concat()
+    let mut pairs = per_particle.concat();
+    // A free particle lists its pairs with lower-numbered held particles
+    // too, so the concatenation is not in order by the first particle.
+    pairs.par_sort_unstable();
+    pairs
 }
 
 fn pairs_of_particle(
@@ -272,8 +284,10 @@ fn pairs_of_particle(
                 let cell = grid.index([cx, cy, cz]);
                 for &j in &members[start[cell] as usize..start[cell + 1] as usize] {
                     let j = j as usize;
-                    if j > i && !(input.fixed[i] && input.fixed[j]) {
-                        close_elements(i, j, input, skin, &mut out);
+                    // Each pair once: two free particles from the lower
+                    // one, a free and a held one from the free one.
+                    if j > i || (j < i && input.fixed[j]) {
+                        close_elements(i.min(j), i.max(j), input, skin, &mut out);
                     }
                 }
             }

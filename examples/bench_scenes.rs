@@ -39,6 +39,7 @@ use granular_campaign::dem::checkpoint::{read_checkpoint, spec_hash, write_check
 use granular_campaign::dem::material::Material;
 use granular_campaign::dem::scene::{DynamicState, ParticleInit, Settings, Simulation};
 use granular_campaign::dem::shape::{PAPER_DIAMETER, ShapeTemplate};
+use granular_campaign::dem::stage_timer::StageSeconds;
 use granular_campaign::dem::walls::Wall;
 use granular_campaign::geometry::ShapeKind;
 use granular_campaign::run::protocol::{PackingRun, Phase};
@@ -98,6 +99,16 @@ fn sphere_box(threads: usize) -> Simulation {
     Simulation::new(settings, particles).unwrap()
 }
 
+/// `# stages integration 9.8% …`: each stage's share of `seconds`.
+fn print_stage_shares(t: &StageSeconds, seconds: f64) {
+    let shares: Vec<String> = t
+        .named()
+        .iter()
+        .map(|(name, s)| format!("{name} {:.1}%", 100.0 * s / seconds))
+        .collect();
+    println!("# stages {}", shares.join(" "));
+}
+
 /// The default protocol's pour of a `pour-*` scene.
 fn pour_spec(scene: &str) -> RunSpec {
     let mut spec = match scene {
@@ -124,12 +135,7 @@ fn time_pour(scene: &str, threads: usize, stages: bool) -> (usize, u64, f64, u64
     }
     let seconds = start.elapsed().as_secs_f64();
     if let Some(t) = run.sim.stage_seconds() {
-        let shares: Vec<String> = t
-            .named()
-            .iter()
-            .map(|(name, s)| format!("{name} {:.1}%", 100.0 * s / seconds))
-            .collect();
-        println!("# stages {}", shares.join(" "));
+        print_stage_shares(&t, seconds);
     }
     (
         run.sim.len(),
@@ -229,12 +235,7 @@ fn main() {
             sim.len()
         );
         if let Some(t) = sim.stage_seconds() {
-            let shares: Vec<String> = t
-                .named()
-                .iter()
-                .map(|(name, s)| format!("{name} {:.1}%", 100.0 * s / seconds))
-                .collect();
-            println!("# stages {}", shares.join(" "));
+            print_stage_shares(&t, seconds);
         }
         last = Some(sim);
     }

@@ -172,6 +172,9 @@ fn settled(scene: &str, threads: usize) -> Simulation {
         }
     };
     let mut sim = build(threads);
+    // The packing protocol switches the stage timers on; the rates are
+    // measured with them off (`stages` switches them back on).
+    sim.disable_stage_timers();
     if let Ok(state) = read_checkpoint::<DynamicState>(&path, &key) {
         sim.restore(state).unwrap();
         return sim;
@@ -237,6 +240,12 @@ fn main() {
         if let Some(t) = sim.stage_seconds() {
             print_stage_shares(&t, seconds);
         }
+        let n = sim.len() as f64;
+        println!(
+            "# element pairs per particle: {:.2} candidates, {:.2} open",
+            sim.candidate_pair_count() as f64 / n,
+            sim.pair_contacts_active().count() as f64 / n
+        );
         last = Some(sim);
     }
     for (name, kib) in [

@@ -31,14 +31,14 @@ impl Simulation {
             });
         }
         let radii = &self.element_radii;
-        if let Some((pair, c)) = self
+        if let Some((pair, (_, detail))) = self
             .neighbors
             .pairs
             .par_iter()
-            .zip(self.contacts.par_iter())
-            .find_first(|(pair, c)| {
-                c.active
-                    && c.overlap
+            .zip(self.pair_active.par_iter().zip(self.pair_detail.par_iter()))
+            .find_first(|(pair, (active, detail))| {
+                **active
+                    && detail.overlap
                         > radii[pair.element_a as usize].min(radii[pair.element_b as usize])
             })
         {
@@ -47,7 +47,7 @@ impl Simulation {
                 i: self.element_owner[ea] as usize,
                 j: self.element_owner[eb] as usize,
                 step,
-                overlap: c.overlap,
+                overlap: detail.overlap,
                 limit: radii[ea].min(radii[eb]),
             });
         }

@@ -8,7 +8,11 @@
 //!
 //! Forces are *gathered*: each pair's contact is computed once (in parallel,
 //! into its own slot), then every particle sums the slots of its own
-//! contacts in the fixed order of the neighbour list. No atomics, no
+//! contacts in the fixed order of the neighbour list. A candidate pair's
+//! slot is split by who reads it: the tangential history (the only state
+//! that outlives a step), the force record the gather reads, and the
+//! overlap and force components (guards, energies, reports); the contact normal is
+//! recomputed from the segments when a contact is reported. No atomics, no
 //! scheduling-dependent sums: the same input gives bit-identical results on
 //! any number of threads.
 
@@ -19,8 +23,8 @@ use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use super::contact::{
-    contact_element_element, contact_point_point, lines_may_touch, normal_damping, normal_force,
-    normal_force_damped, tangential_damping, tangential_force_damped,
+    ContactGeometry, contact_element_element, contact_point_point, lines_may_touch, normal_damping,
+    normal_force, normal_force_damped, tangential_damping, tangential_force_damped,
 };
 use super::integrate::{PrincipalFrame, angular_momentum, angular_velocity};
 use super::material::Material;
@@ -142,8 +146,10 @@ pub struct ParticleInit {
     pub fixed: bool,
 }
 
-/// One element–element contact slot of the neighbour list, rewritten every
-/// step; `history` (δ_t) persists while the contact is closed.
+/// One open element–element contact as reported and as saved in a
+/// checkpoint (the simulation itself keeps its parts in separate arrays:
+/// see [`Simulation`]). `history` (δ_t) is what carries over from step to
+/// step.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PairContact {
     pub active: bool,
@@ -162,6 +168,46 @@ impl PairContact {
     /// Total force on particle j [N].
     pub fn force_on_j(&self) -> Vector3<f64> {
         self.normal * self.normal_force + self.tangential_force
+    }
+}
+
+/// What an open element–element contact reports besides its force record
+/// (the total force on j and the point) and its normal (recomputed from the
+/// segments, see [`pair_geometry`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct PairDetail {
+    /// Overlap δ_n [m].
+    overlap: f64,
+    /// Normal force F_n of paper Eq. 3 [N].
+    normal_force: f64,
+    /// Tangential force on j of paper Eq. 5 [N].
+    tangential_force: Vector3<f64>,
+}
+
+/// Contact geometry of the candidate pair of elements `ea`, `eb` from the
+/// world segments `segs` with radii `radii`: the point–point contact for
+/// two spheres (`points`), else the segment contact, rejected first by the
+/// line test in 3D. The pair pass and the contact reports both call it, so
+/// a reported normal is the one the force was computed with, bit for bit.
+/// Inlined into the pair pass: as a call it cost spheres 10 % more
+/// instructions per step (callgrind).
+#[inline(always)]
+fn pair_geometry(
+    segs: &[[Vector3<f64>; 2]],
+    radii: &[f64],
+    points: &[bool],
+    planar: bool,
+    ea: usize,
+    eb: usize,
+) -> Option<ContactGeometry> {
+    let [a0, a1] = &segs[ea];
+    let [b0, b1] = &segs[eb];
+    if points[ea] && points[eb] {
+        contact_point_point(a0, radii[ea], b0, radii[eb])
+    } else if !planar && !lines_may_touch(a0, a1, b0, b1, radii[ea] + radii[eb]) {
+        None
+    } else {
+        contact_element_element(a0, a1, radii[ea], b0, b1, radii[eb])
     }
 }
 
@@ -222,10 +268,15 @@ pub struct Simulation {
     segment_reach: Vec<f64>,
     segments: Vec<[Vector3<f64>; 2]>,
     neighbors: NeighborList,
-    contacts: Vec<PairContact>,
-    /// `contacts[k].active`, packed: the gather and the closing test read
-    /// one byte per candidate instead of its slot.
+    /// Per candidate pair: whether it was in contact at the last force
+    /// evaluation.
     pair_active: Vec<bool>,
+    /// Per candidate pair: the accumulated tangential displacement δ_t [m]
+    /// (paper Eq. 5), zero while the pair is apart.
+    pair_history: Vec<Vector3<f64>>,
+    /// Per candidate pair, written for open contacts: what the contact
+    /// reports beyond its force record.
+    pair_detail: Vec<PairDetail>,
     /// Per candidate pair: the normal and tangential damping coefficients
     /// of [`normal_damping`] and [`tangential_damping`] (constant per pair).
     pair_damping: Vec<[f64; 2]>,
@@ -272,8 +323,9 @@ impl Simulation {
             bounding_radii: Vec::new(),
             segment_reach: Vec::new(),
             neighbors: NeighborList::default(),
-            contacts: Vec::new(),
             pair_active: Vec::new(),
+            pair_history: Vec::new(),
+            pair_detail: Vec::new(),
             pair_damping: Vec::new(),
             pair_force: Vec::new(),
             point_elements: Vec::new(),

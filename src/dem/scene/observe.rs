@@ -5,7 +5,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::super::integrate::rotational_energy;
-use super::{ContactRecord, PairContact, Simulation};
+use super::{ContactRecord, PairContact, Simulation, pair_geometry};
 
 impl Simulation {
     /// Number of particles.
@@ -58,8 +58,8 @@ impl Simulation {
             }
         }
         let (mut contact, mut contacts) = (0.0, 0usize);
-        for c in self.contacts.iter().filter(|c| c.active) {
-            contact += (c.normal * c.normal_force + c.tangential_force).norm();
+        for k in self.open_pair_indices() {
+            contact += self.pair_force[k][0].norm();
             contacts += 1;
         }
         for c in self.wall_contacts.iter().filter(|c| c.active) {
@@ -87,10 +87,11 @@ impl Simulation {
     pub fn elastic_energy(&self) -> f64 {
         let k = 0.25 * self.settings.material.kn;
         let pairs: f64 = self
-            .contacts
-            .iter()
-            .filter(|c| c.active)
-            .map(|c| k * c.overlap * c.overlap)
+            .open_pair_indices()
+            .map(|p| {
+                let overlap = self.pair_detail[p].overlap;
+                k * overlap * overlap
+            })
             .sum();
         let walls: f64 = self
             .wall_contacts
@@ -129,15 +130,55 @@ impl Simulation {
         out
     }
 
-    /// Active element–element contacts (with their slots) in canonical order.
+    /// Number of candidate element pairs in the neighbour list (open or not).
+    pub fn candidate_pair_count(&self) -> usize {
+        self.neighbors.pairs.len()
+    }
+
+    /// Indices of the candidate pairs in contact, in canonical order.
+    pub(super) fn open_pair_indices(&self) -> impl Iterator<Item = usize> + '_ {
+        self.pair_active
+            .iter()
+            .enumerate()
+            .filter(|(_, active)| **active)
+            .map(|(k, _)| k)
+    }
+
+    /// The open contact of candidate pair `k`, with the normal recomputed
+    /// from the segments (the same function and inputs as the force
+    /// evaluation, so the same bits).
+    pub(super) fn open_pair_contact(&self, k: usize) -> PairContact {
+        let pair = self.neighbors.pairs[k];
+        let (ea, eb) = (pair.element_a as usize, pair.element_b as usize);
+        let point = self.pair_force[k][1];
+        let detail = self.pair_detail[k];
+        let normal = pair_geometry(
+            &self.segments,
+            &self.element_radii,
+            &self.point_elements,
+            self.settings.planar,
+            ea,
+            eb,
+        )
+        .map_or(Vector3::zeros(), |g| g.normal);
+        PairContact {
+            active: true,
+            point,
+            normal,
+            overlap: detail.overlap,
+            normal_force: detail.normal_force,
+            tangential_force: detail.tangential_force,
+            history: self.pair_history[k],
+        }
+    }
+
+    /// Active element–element contacts in canonical order: particle i,
+    /// its element, particle j, its element, the contact.
     pub fn pair_contacts_active(
         &self,
-    ) -> impl Iterator<Item = (usize, usize, usize, usize, &PairContact)> + '_ {
-        self.neighbors
-            .pairs
-            .iter()
-            .zip(&self.contacts)
-            .filter(|(_, c)| c.active)
+    ) -> impl Iterator<Item = (usize, usize, usize, usize, PairContact)> + '_ {
+        self.open_pair_indices()
+            .map(|k| (self.neighbors.pairs[k], self.open_pair_contact(k)))
             .map(|(pair, c)| {
                 let (ea, eb) = (pair.element_a as usize, pair.element_b as usize);
                 let (i, j) = (

@@ -12,12 +12,8 @@ impl Simulation {
             bodies: self.bodies.clone(),
             walls: self.settings.walls.iter().map(WallRecord::from).collect(),
             open_pairs: self
-                .neighbors
-                .pairs
-                .iter()
-                .zip(&self.contacts)
-                .filter(|(_, c)| c.active)
-                .map(|(p, c)| (*p, *c))
+                .open_pair_indices()
+                .map(|k| (self.neighbors.pairs[k], self.open_pair_contact(k)))
                 .collect(),
             open_wall_contacts: self
                 .neighbors
@@ -51,11 +47,18 @@ impl Simulation {
         pool.install(|| {
             self.refresh_segments();
             self.neighbors = NeighborList::default();
-            self.contacts.clear();
             self.rebuild_neighbors();
         });
-        fill_by_key(&self.neighbors.pairs, &mut self.contacts, &state.open_pairs);
-        self.sync_pair_active();
+        let pairs = std::mem::take(&mut self.neighbors.pairs);
+        self.set_open_pairs(&pairs, &state.open_pairs, |c| {
+            let detail = PairDetail {
+                overlap: c.overlap,
+                normal_force: c.normal_force,
+                tangential_force: c.tangential_force,
+            };
+            (c.history, detail, [c.force_on_j(), c.point])
+        });
+        self.neighbors.pairs = pairs;
         fill_by_key(
             &self.neighbors.wall_candidates,
             &mut self.wall_contacts,

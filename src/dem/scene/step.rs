@@ -129,20 +129,19 @@ impl Simulation {
         };
         let skin = self.skin();
         let fresh = NeighborList::build(&input, &orientations, skin, self.neighbors.builds);
-        // Closed slots hold the default, so carrying the open ones is enough.
-        let carried: Vec<(ElementPair, PairContact)> = self
+        // Closed pairs hold no history, so carrying the open ones is enough.
+        let carried: Vec<(ElementPair, Vector3<f64>)> = self
             .neighbors
             .pairs
             .iter()
-            .zip(&self.contacts)
-            .filter(|(_, c)| c.active)
-            .map(|(p, c)| (*p, *c))
+            .zip(&self.pair_active)
+            .zip(&self.pair_history)
+            .filter(|((_, active), _)| **active)
+            .map(|((p, _), h)| (*p, *h))
             .collect();
-        self.contacts.clear();
-        self.contacts
-            .resize(fresh.pairs.len(), PairContact::default());
-        fill_by_key(&fresh.pairs, &mut self.contacts, &carried);
-        self.sync_pair_active();
+        self.set_open_pairs(&fresh.pairs, &carried, |h| {
+            (*h, PairDetail::default(), [Vector3::zeros(); 2])
+        });
         let (material, props, owner) = (
             &self.settings.material,
             &self.properties,
@@ -158,18 +157,45 @@ impl Simulation {
                 tangential_damping(material, m_ij),
             ]
         }));
-        self.pair_force.clear();
-        self.pair_force
-            .resize(fresh.pairs.len(), [Vector3::zeros(); 2]);
         self.wall_contacts = vec![WallContact::default(); fresh.wall_candidates.len()];
         self.neighbors = fresh;
     }
 
-    /// `pair_active` from the slots.
-    pub(super) fn sync_pair_active(&mut self) {
+    /// Size the per-pair arrays for the sorted candidate list `pairs` and
+    /// open the pairs of `open` (sorted by key, a subset of `pairs` or not):
+    /// `parts` gives an open pair's history, detail and force record; every
+    /// other pair starts closed and zero.
+    pub(super) fn set_open_pairs<V>(
+        &mut self,
+        pairs: &[ElementPair],
+        open: &[(ElementPair, V)],
+        parts: impl Fn(&V) -> (Vector3<f64>, PairDetail, [Vector3<f64>; 2]),
+    ) {
+        let n = pairs.len();
         self.pair_active.clear();
-        self.pair_active
-            .extend(self.contacts.iter().map(|c| c.active));
+        self.pair_active.resize(n, false);
+        self.pair_history.clear();
+        self.pair_history.resize(n, Vector3::zeros());
+        self.pair_detail.clear();
+        self.pair_detail.resize(n, PairDetail::default());
+        self.pair_force.clear();
+        self.pair_force.resize(n, [Vector3::zeros(); 2]);
+        let indexed: Vec<(ElementPair, Option<usize>)> = open
+            .iter()
+            .enumerate()
+            .map(|(k, (p, _))| (*p, Some(k)))
+            .collect();
+        let mut slot_of = vec![None; n];
+        fill_by_key(pairs, &mut slot_of, &indexed);
+        for (k, found) in slot_of.into_iter().enumerate() {
+            if let Some(o) = found {
+                let (history, detail, force) = parts(&open[o].1);
+                self.pair_active[k] = true;
+                self.pair_history[k] = history;
+                self.pair_detail[k] = detail;
+                self.pair_force[k] = force;
+            }
+        }
     }
 
     /// Re-evaluate all contact forces at the current state without advancing
@@ -246,67 +272,55 @@ impl Simulation {
             &self.element_radii,
             &self.point_elements,
         );
-        self.contacts
+        self.pair_history
             .par_iter_mut()
             .with_min_len(MIN_PARTICLES_PER_TASK)
             .zip(self.pair_active.par_iter_mut())
-            .zip(self.pair_force.par_iter_mut())
+            .zip(
+                self.pair_force
+                    .par_iter_mut()
+                    .zip(self.pair_detail.par_iter_mut()),
+            )
             .zip(
                 self.neighbors
                     .pairs
                     .par_iter()
                     .zip(self.pair_damping.par_iter()),
             )
-            .for_each(|(((slot, active), force), (pair, &[gamma_n, gamma_t]))| {
-                let (ea, eb) = (pair.element_a as usize, pair.element_b as usize);
-                let [a0, a1] = &segs[ea];
-                let [b0, b1] = &segs[eb];
-                let geometry = if points[ea] && points[eb] {
-                    contact_point_point(a0, radii[ea], b0, radii[eb])
-                } else if !planar && !lines_may_touch(a0, a1, b0, b1, radii[ea] + radii[eb]) {
-                    None
-                } else {
-                    contact_element_element(a0, a1, radii[ea], b0, b1, radii[eb])
-                };
-                let Some(g) = geometry else {
-                    // Closed slots are always the default: most candidates
-                    // stay closed, so skip rewriting them.
-                    if *active {
-                        *slot = PairContact::default();
-                        *active = false;
+            .for_each(
+                |(((history, active), (force, detail)), (pair, &[gamma_n, gamma_t]))| {
+                    let (ea, eb) = (pair.element_a as usize, pair.element_b as usize);
+                    let Some(g) = pair_geometry(segs, radii, points, planar, ea, eb) else {
+                        // A closed pair holds no history; most candidates stay
+                        // closed, so skip rewriting them.
+                        if *active {
+                            *history = Vector3::zeros();
+                            *active = false;
+                        }
+                        return;
+                    };
+                    *active = true;
+                    if g.overlap > radii[ea].min(radii[eb]) {
+                        deep.store(true, Ordering::Relaxed);
                     }
-                    return;
-                };
-                *active = true;
-                if g.overlap > radii[ea].min(radii[eb]) {
-                    deep.store(true, Ordering::Relaxed);
-                }
-                let (i, j) = (owner[ea] as usize, owner[eb] as usize);
-                let (bi, bj) = (&bodies[i], &bodies[j]);
-                let velocity = surface_velocity(bj, &g.point) - surface_velocity(bi, &g.point);
-                let vn = velocity.dot(&g.normal);
-                let vt = velocity - g.normal * vn;
-                let fn_ = normal_force_damped(&material, g.overlap, vn, gamma_n);
-                let t = tangential_force_damped(
-                    &material,
-                    &slot.history,
-                    &g.normal,
-                    &vt,
-                    g.overlap,
-                    gamma_t,
-                    dt,
-                );
-                *force = [g.normal * fn_ + t.force, g.point];
-                *slot = PairContact {
-                    active: true,
-                    point: g.point,
-                    normal: g.normal,
-                    overlap: g.overlap,
-                    normal_force: fn_,
-                    tangential_force: t.force,
-                    history: t.displacement,
-                };
-            });
+                    let (i, j) = (owner[ea] as usize, owner[eb] as usize);
+                    let (bi, bj) = (&bodies[i], &bodies[j]);
+                    let velocity = surface_velocity(bj, &g.point) - surface_velocity(bi, &g.point);
+                    let vn = velocity.dot(&g.normal);
+                    let vt = velocity - g.normal * vn;
+                    let fn_ = normal_force_damped(&material, g.overlap, vn, gamma_n);
+                    let t = tangential_force_damped(
+                        &material, history, &g.normal, &vt, g.overlap, gamma_t, dt,
+                    );
+                    *force = [g.normal * fn_ + t.force, g.point];
+                    *detail = PairDetail {
+                        overlap: g.overlap,
+                        normal_force: fn_,
+                        tangential_force: t.force,
+                    };
+                    *history = t.displacement;
+                },
+            );
         deep.into_inner()
     }
 

@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 
 use super::material::Material;
-use crate::geometry::segment::{closest_points_segment_segment, projection_overlap};
+use crate::geometry::segment::{SegmentPairSetup, closest_points_of, projection_overlap};
 
 /// Below this angle between two axes [rad] a contact acts at the middle of
 /// the overlapping stretch of the segments (docs/spec.md §3: 2°).
@@ -40,7 +40,30 @@ pub fn contact_element_element(
     b1: &Vector3<f64>,
     rb: f64,
 ) -> Option<ContactGeometry> {
-    let closest = closest_points_segment_segment(a0, a1, b0, b1);
+    contact_of(
+        a0,
+        a1,
+        ra,
+        b0,
+        b1,
+        rb,
+        &SegmentPairSetup::new(a0, a1, b0, b1),
+    )
+}
+
+/// [`contact_element_element`] from the pair's [`SegmentPairSetup`]
+/// (shared with [`lines_may_touch_of`] in the contact pass).
+#[inline]
+pub fn contact_of(
+    a0: &Vector3<f64>,
+    a1: &Vector3<f64>,
+    ra: f64,
+    b0: &Vector3<f64>,
+    b1: &Vector3<f64>,
+    rb: f64,
+    setup: &SegmentPairSetup,
+) -> Option<ContactGeometry> {
+    let closest = closest_points_of(a0, b0, setup);
     let reach = ra + rb;
     if closest.distance_squared >= reach * reach {
         return None;
@@ -50,10 +73,9 @@ pub fn contact_element_element(
     // A zero-length segment (a sphere) never takes the 2° rule: its axis
     // angle is 0 but `projection_overlap` refuses it. Testing the lengths
     // first saves spheres the angle.
-    let (da, db) = (a1 - a0, b1 - b0);
-    if da.norm_squared() > 0.0
-        && db.norm_squared() > 0.0
-        && within_parallel_angle(&da, &db)
+    if setup.a > 0.0
+        && setup.e > 0.0
+        && parallel_within_angle(setup.cross_squared, setup.b.abs())
         && let Some((lo, hi)) = projection_overlap(a0, a1, b0, b1)
         && let Some(geometry) = parallel_contact(a0, a1, b0, b1, lo, hi, overlap)
     {
@@ -87,8 +109,12 @@ const PARALLEL_MARGIN: f64 = 1e-9;
 /// `tan² 2°` (or the magnitudes are extreme).
 #[inline]
 pub fn within_parallel_angle(da: &Vector3<f64>, db: &Vector3<f64>) -> bool {
-    let cross_squared = da.cross(db).norm_squared();
-    let dot = da.dot(db).abs();
+    parallel_within_angle(da.cross(db).norm_squared(), da.dot(db).abs())
+}
+
+/// [`within_parallel_angle`] from `|da × db|²` and `|da · db|`.
+#[inline]
+fn parallel_within_angle(cross_squared: f64, dot: f64) -> bool {
     if dot > 1e-100 && dot < 1e100 {
         let bound = TAN_SQUARED_PARALLEL_ANGLE * (dot * dot);
         if cross_squared > bound * (1.0 + PARALLEL_MARGIN) {
@@ -116,11 +142,15 @@ pub fn lines_may_touch(
     b1: &Vector3<f64>,
     reach: f64,
 ) -> bool {
-    let (da, db) = (a1 - a0, b1 - b0);
-    let n = da.cross(&db);
-    let n2 = n.norm_squared();
-    if n2 > 1e-6 * da.norm_squared() * db.norm_squared() {
-        let along = (a0 - b0).dot(&n);
+    lines_may_touch_of(&SegmentPairSetup::new(a0, a1, b0, b1), reach)
+}
+
+/// [`lines_may_touch`] from the pair's [`SegmentPairSetup`].
+#[inline]
+pub fn lines_may_touch_of(setup: &SegmentPairSetup, reach: f64) -> bool {
+    let n2 = setup.cross_squared;
+    if n2 > 1e-6 * setup.a * setup.e {
+        let along = setup.r.dot(&setup.cross);
         return along * along <= reach * reach * n2 * (1.0 + 1e-6);
     }
     true

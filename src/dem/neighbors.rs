@@ -14,13 +14,13 @@ use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use super::body::BodyState;
-use super::contact::lines_may_touch;
+use super::contact::lines_may_touch_of;
 use super::walls::Wall;
 
 /// Smallest share of particles one rayon task takes: below it the cost of
 /// splitting work exceeds the work.
 pub const MIN_PARTICLES_PER_TASK: usize = 64;
-use crate::geometry::segment::closest_points_segment_segment;
+use crate::geometry::segment::{SegmentPairSetup, closest_points_of};
 
 /// Flag bit of [`NeighborList::pair_index`] entries: the particle is the
 /// pair's particle i (the force on it is minus the slot's force on j).
@@ -320,10 +320,11 @@ fn close_elements(
         for b in elements(j) {
             let [b0, b1] = &input.segments[b as usize];
             let limit = input.radii[a as usize] + input.radii[b as usize] + skin;
-            if !input.planar && !lines_may_touch(a0, a1, b0, b1, limit) {
+            let setup = SegmentPairSetup::new(a0, a1, b0, b1);
+            if !input.planar && !lines_may_touch_of(&setup, limit) {
                 continue;
             }
-            if closest_points_segment_segment(a0, a1, b0, b1).distance_squared < limit * limit {
+            if closest_points_of(a0, b0, &setup).distance_squared < limit * limit {
                 out.push(ElementPair {
                     element_a: a,
                     element_b: b,
@@ -397,6 +398,7 @@ fn wall_candidates(input: &SearchInput<'_>, skin: f64) -> (Vec<WallCandidate>, V
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::segment::closest_points_segment_segment;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 

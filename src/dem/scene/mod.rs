@@ -23,7 +23,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use super::contact::{
-    ContactGeometry, contact_element_element, contact_point_point, lines_may_touch, normal_damping,
+    ContactGeometry, contact_of, contact_point_point, lines_may_touch_of, normal_damping,
     normal_force, normal_force_damped, tangential_damping, tangential_force_damped,
 };
 use super::integrate::{PrincipalFrame, angular_momentum, angular_velocity};
@@ -34,6 +34,7 @@ use super::neighbors::{
 use super::shape::ShapeTemplate;
 use super::stage_timer::{self, Stage, StageSeconds};
 use super::walls::{Wall, WallRecord};
+use crate::geometry::segment::SegmentPairSetup;
 
 mod guards;
 mod observe;
@@ -204,10 +205,12 @@ fn pair_geometry(
     let [b0, b1] = &segs[eb];
     if points[ea] && points[eb] {
         contact_point_point(a0, radii[ea], b0, radii[eb])
-    } else if !planar && !lines_may_touch(a0, a1, b0, b1, radii[ea] + radii[eb]) {
-        None
     } else {
-        contact_element_element(a0, a1, radii[ea], b0, b1, radii[eb])
+        let setup = SegmentPairSetup::new(a0, a1, b0, b1);
+        if !planar && !lines_may_touch_of(&setup, radii[ea] + radii[eb]) {
+            return None;
+        }
+        contact_of(a0, a1, radii[ea], b0, b1, radii[eb], &setup)
     }
 }
 

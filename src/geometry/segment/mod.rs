@@ -75,13 +75,72 @@ pub fn closest_points_segment_segment(
     q0: &Vector3<f64>,
     q1: &Vector3<f64>,
 ) -> SegmentPair {
-    let d1 = p1 - p0;
-    let d2 = q1 - q0;
-    let r = p0 - q0;
-    let a = d1.norm_squared();
-    let e = d2.norm_squared();
-    let c = d1.dot(&r);
-    let f = d2.dot(&r);
+    closest_points_of(p0, q0, &SegmentPairSetup::new(p0, p1, q0, q1))
+}
+
+/// The products of two segments `p0–p1`, `q0–q1` that the queries on the
+/// pair start from, computed once when several queries share them (the
+/// contact pass's line test, closest points and 2° rule).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SegmentPairSetup {
+    /// `d1 = p1 − p0` [m].
+    pub d1: Vector3<f64>,
+    /// `d2 = q1 − q0` [m].
+    pub d2: Vector3<f64>,
+    /// `r = p0 − q0` [m].
+    pub r: Vector3<f64>,
+    /// `a = |d1|²`, `e = |d2|²`, `b = d1·d2`, `c = d1·r`, `f = d2·r` [m²].
+    pub a: f64,
+    pub e: f64,
+    pub b: f64,
+    pub c: f64,
+    pub f: f64,
+    /// `d1 × d2` [m²] and its square `|d1 × d2|²` [m⁴].
+    pub cross: Vector3<f64>,
+    pub cross_squared: f64,
+}
+
+impl SegmentPairSetup {
+    #[inline]
+    pub fn new(p0: &Vector3<f64>, p1: &Vector3<f64>, q0: &Vector3<f64>, q1: &Vector3<f64>) -> Self {
+        let d1 = p1 - p0;
+        let d2 = q1 - q0;
+        let r = p0 - q0;
+        let cross = d1.cross(&d2);
+        SegmentPairSetup {
+            d1,
+            d2,
+            r,
+            a: d1.norm_squared(),
+            e: d2.norm_squared(),
+            b: d1.dot(&d2),
+            c: d1.dot(&r),
+            f: d2.dot(&r),
+            cross,
+            cross_squared: cross.norm_squared(),
+        }
+    }
+}
+
+/// [`closest_points_segment_segment`] of the segments that start at `p0`
+/// and `q0`, from their [`SegmentPairSetup`].
+#[inline]
+pub fn closest_points_of(
+    p0: &Vector3<f64>,
+    q0: &Vector3<f64>,
+    setup: &SegmentPairSetup,
+) -> SegmentPair {
+    let SegmentPairSetup {
+        d1,
+        d2,
+        a,
+        e,
+        b,
+        c,
+        f,
+        cross_squared,
+        ..
+    } = *setup;
     let (s, t) = if a <= 0.0 && e <= 0.0 {
         (0.0, 0.0)
     } else if a <= 0.0 {
@@ -89,8 +148,6 @@ pub fn closest_points_segment_segment(
     } else if e <= 0.0 {
         (clamp01(-c / a), 0.0)
     } else {
-        let b = d1.dot(&d2);
-        let cross_squared = d1.cross(&d2).norm_squared();
         let s = initial_s(a, b, c, e, f, cross_squared);
         refine_t_then_s(a, b, c, e, f, s)
     };

@@ -246,6 +246,12 @@ fn main() {
             sim.candidate_pair_count() as f64 / n,
             sim.pair_contacts_active().count() as f64 / n
         );
+        let held: Vec<String> = sim
+            .heap_bytes()
+            .iter()
+            .map(|(name, bytes)| format!("{name} {:.0}", *bytes as f64 / n))
+            .collect();
+        println!("# heap bytes per particle: {}", held.join(", "));
         last = Some(sim);
     }
     for (name, kib) in [

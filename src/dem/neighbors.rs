@@ -22,6 +22,11 @@ use super::walls::Wall;
 pub const MIN_PARTICLES_PER_TASK: usize = 64;
 use crate::geometry::segment::{SegmentPairSetup, closest_points_of};
 
+/// Heap bytes of a vector's buffer (its capacity).
+pub fn vec_bytes<T>(v: &Vec<T>) -> usize {
+    v.capacity() * std::mem::size_of::<T>()
+}
+
 /// Flag bit of [`NeighborList::pair_index`] entries: the particle is the
 /// pair's particle i (the force on it is minus the slot's force on j).
 pub const PARTICLE_I: u32 = 1 << 31;
@@ -90,6 +95,18 @@ pub struct NeighborList {
 }
 
 impl NeighborList {
+    /// Heap bytes of the lists and their reference state (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        vec_bytes(&self.pairs)
+            + vec_bytes(&self.pair_offsets)
+            + vec_bytes(&self.pair_index)
+            + vec_bytes(&self.wall_candidates)
+            + vec_bytes(&self.wall_offsets)
+            + vec_bytes(&self.reference_positions)
+            + vec_bytes(&self.reference_orientations)
+            + vec_bytes(&self.reference_walls)
+    }
+
     /// Build the lists for the current state.
     pub fn build(
         input: &SearchInput<'_>,

@@ -5,6 +5,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::super::integrate::rotational_energy;
+use super::super::neighbors::vec_bytes;
 use super::{ContactRecord, PairContact, Simulation, pair_geometry};
 
 impl Simulation {
@@ -128,6 +129,34 @@ impl Simulation {
             }
         }
         out
+    }
+
+    /// Heap bytes the simulation holds, by kind of array (capacity ×
+    /// element size; the shape templates, shared, are not counted): per
+    /// particle, per element, per candidate pair, the neighbour list.
+    pub fn heap_bytes(&self) -> [(&'static str, usize); 4] {
+        let particles = vec_bytes(&self.bodies)
+            + vec_bytes(&self.properties)
+            + vec_bytes(&self.element_offsets)
+            + vec_bytes(&self.bounding_radii)
+            + vec_bytes(&self.segment_reach);
+        let elements = vec_bytes(&self.element_owner)
+            + vec_bytes(&self.elements_body)
+            + vec_bytes(&self.element_radii)
+            + vec_bytes(&self.segments)
+            + vec_bytes(&self.point_elements)
+            + vec_bytes(&self.wall_contacts);
+        let pairs = vec_bytes(&self.pair_active)
+            + vec_bytes(&self.pair_history)
+            + vec_bytes(&self.pair_detail)
+            + vec_bytes(&self.pair_damping)
+            + vec_bytes(&self.pair_force);
+        [
+            ("particles", particles),
+            ("elements", elements),
+            ("pairs", pairs),
+            ("neighbour_list", self.neighbors.heap_bytes()),
+        ]
     }
 
     /// Number of candidate element pairs in the neighbour list (open or not).

@@ -260,6 +260,14 @@ pub struct Simulation {
     pub settings: Settings,
     pub bodies: Vec<BodyState>,
     pub properties: Vec<BodyProperties>,
+    /// `properties[p].fixed`, packed: the passes skip a held particle
+    /// reading one byte, not its properties and state (most of the bed is
+    /// held during a deep pour).
+    held: Vec<bool>,
+    /// Whether some held particle has not yet been through the guards since
+    /// it was held, added or restored: a held particle's state never
+    /// changes, so it is checked once, at the next force evaluation.
+    unchecked_held: bool,
     element_offsets: Vec<u32>,
     element_owner: Vec<u32>,
     elements_body: Vec<ElementBody>,
@@ -319,6 +327,8 @@ impl Simulation {
             settings,
             bodies: Vec::with_capacity(particles.len()),
             properties: Vec::with_capacity(particles.len()),
+            held: Vec::with_capacity(particles.len()),
+            unchecked_held: true,
             element_offsets: vec![0u32],
             element_owner: Vec::new(),
             elements_body: Vec::new(),
@@ -397,6 +407,8 @@ impl Simulation {
             self.segment_reach.push(reach);
             let bounding_radius = p.template.bounding_radius() * p.scale;
             self.bounding_radii.push(bounding_radius);
+            self.held.push(p.fixed);
+            self.unchecked_held |= p.fixed;
             self.properties.push(BodyProperties {
                 mass,
                 inverse_mass: if p.fixed { 0.0 } else { 1.0 / mass },
@@ -467,6 +479,8 @@ impl Simulation {
                 continue;
             }
             props.fixed = fixed;
+            self.held[p as usize] = fixed;
+            self.unchecked_held |= fixed;
             props.inverse_mass = if fixed { 0.0 } else { 1.0 / props.mass };
             b.velocity = Vector3::zeros();
             b.angular_momentum = Vector3::zeros();

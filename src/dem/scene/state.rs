@@ -42,6 +42,7 @@ impl Simulation {
         self.step = state.step;
         self.time = state.time;
         self.bodies = state.bodies;
+        self.unchecked_held = true;
         self.settings.walls = state.walls.iter().map(Wall::from).collect();
         let pool = self.pool.clone();
         pool.install(|| {

@@ -60,10 +60,11 @@ impl Simulation {
             .par_iter_mut()
             .with_min_len(MIN_PARTICLES_PER_TASK)
             .zip(self.properties.par_iter())
+            .zip(self.held.par_iter())
             .zip(self.segment_reach.par_iter())
             .enumerate()
-            .map(|(k, ((b, p), &reach))| {
-                if p.fixed {
+            .map(|(k, (((b, p), &held), &reach))| {
+                if held {
                     return 0.0;
                 }
                 kick_drift_body(b, p, dt, planar);
@@ -93,9 +94,9 @@ impl Simulation {
     /// are those of the last refresh: while the pour holds the deep bed,
     /// most elements are skipped, with bit-identical results.
     fn refresh_free_segments(&mut self) {
-        let (bodies, props, owner, elements) = (
+        let (bodies, held, owner, elements) = (
             &self.bodies,
-            &self.properties,
+            &self.held,
             &self.element_owner,
             &self.elements_body,
         );
@@ -104,7 +105,7 @@ impl Simulation {
             .enumerate()
             .for_each(|(e, seg)| {
                 let p = owner[e] as usize;
-                if !props[p].fixed {
+                if !held[p] {
                     *seg = world_segment(&bodies[p], &elements[e]);
                 }
             });
@@ -116,14 +117,13 @@ impl Simulation {
         let positions: Vec<_> = self.bodies.iter().map(|b| b.position).collect();
         let orientations: Vec<_> = self.bodies.iter().map(|b| b.orientation).collect();
         let radii = &self.bounding_radii;
-        let fixed: Vec<_> = self.properties.iter().map(|p| p.fixed).collect();
         let input = SearchInput {
             positions: &positions,
             bounding_radii: radii,
             element_offsets: &self.element_offsets,
             segments: &self.segments,
             radii: &self.element_radii,
-            fixed: &fixed,
+            fixed: &self.held,
             walls: &self.settings.walls,
             planar: self.settings.planar,
         };
@@ -383,14 +383,16 @@ impl Simulation {
             &self.wall_contacts,
         );
         let bad = AtomicBool::new(false);
+        let check_held = std::mem::take(&mut self.unchecked_held);
         self.bodies
             .par_iter_mut()
             .with_min_len(MIN_PARTICLES_PER_TASK)
             .zip(self.properties.par_iter())
+            .zip(self.held.par_iter())
             .enumerate()
-            .for_each(|(p, (b, props))| {
-                if props.fixed {
-                    if non_finite(b).is_some() || out_of_bounds(&bounds, b) {
+            .for_each(|(p, ((b, props), &held))| {
+                if held {
+                    if check_held && (non_finite(b).is_some() || out_of_bounds(&bounds, b)) {
                         bad.store(true, Ordering::Relaxed);
                     }
                     return;

@@ -5,7 +5,9 @@
 # (bytes/part) and the same less the bare program's resident set
 # (sim_bytes/part, what the simulation itself holds at its peak), both from
 # a separate run of one repeat (freed simulations of earlier repeats stay in
-# the allocator's pools and would inflate the peak). After each row, the
+# the allocator's pools and would inflate the peak), and the heap the
+# simulation's arrays hold (heap/part, `Simulation::heap_bytes`: no loading
+# transients, no allocator slack). After each row, the
 # share of each stage of the step in one more repeat timed stage by stage
 # (`dem::stage_timer`; the rates above are measured with the timers off).
 #   scripts/bench.sh [REPEATS] [STEPS]     (SCENES="spheres stars" for a subset)
@@ -19,7 +21,7 @@ out=$(mktemp)
 trap 'rm -f "$out"' EXIT
 echo "# $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), $(nproc) cores"
 echo "# $(uptime)"
-printf "%-8s %7s %6s %14s %14s %14s %10s %14s\n" scene threads N median_rate min_rate max_rate bytes/part sim_bytes/part
+printf "%-8s %7s %6s %14s %14s %14s %10s %14s %10s\n" scene threads N median_rate min_rate max_rate bytes/part sim_bytes/part heap/part
 for scene in ${SCENES:-spheres stars crosses}; do
   "$bin" "$scene" 1 1 100 > /dev/null   # settle once, cached
   for threads in 1 2; do
@@ -38,7 +40,10 @@ rates = [float(r[5]) for r in rows]
 n = int(rows[0][2])
 per_particle = kib("peak") * 1024 / n
 sim_per_particle = (kib("peak") - kib("bare")) * 1024 / n
-print(f"{sys.argv[1]:<8} {sys.argv[2]:>7} {n:>6} {statistics.median(rates):>14.0f} {min(rates):>14.0f} {max(rates):>14.0f} {per_particle:>10.0f} {sim_per_particle:>14.0f}")
+heap = [l for l in lines if l.startswith("# heap bytes per particle:")]
+# "# heap bytes per particle: particles 300, elements 508, ..."
+heap_per_particle = sum(float(part.split()[-1]) for part in heap[-1].split(":", 1)[1].split(",")) if heap else float("nan")
+print(f"{sys.argv[1]:<8} {sys.argv[2]:>7} {n:>6} {statistics.median(rates):>14.0f} {min(rates):>14.0f} {max(rates):>14.0f} {per_particle:>10.0f} {sim_per_particle:>14.0f} {heap_per_particle:>10.0f}")
 PY
     echo "#   ${stages#\# }"
   done

@@ -53,7 +53,7 @@ pub fn contact_element_element(
 
 /// [`contact_element_element`] from the pair's [`SegmentPairSetup`]
 /// (shared with [`lines_may_touch_of`] in the contact pass).
-#[inline]
+#[inline(always)]
 pub fn contact_of(
     a0: &Vector3<f64>,
     a1: &Vector3<f64>,

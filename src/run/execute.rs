@@ -2,7 +2,7 @@
 //! display, and the files of a finished run (`result.json`, `packing.json`,
 //! `packing.vtu`, `contacts.vtp`, `contacts.csv`).
 
-use crate::atomic_file::write_bytes_atomically;
+use crate::atomic_file::{write_atomically, write_bytes_atomically};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -386,10 +386,16 @@ pub fn analysis_input(spec: &RunSpec, nominal_length: f64) -> AnalysisInput {
     }
 }
 
+/// `packing.json`, then the analysis outputs. The packing is serialized
+/// straight into the file: built as a `serde_json::Value` first, a
+/// paper-size packing (14,811 stars, a 55 MB file) took some 190 MB of
+/// memory at the end of the run, eleven times what the simulation holds.
 fn write_outputs(dir: &Path, packing: &Packing, result: &RunResult) -> Result<(), RunError> {
     let path = RunDir::new(dir).packing();
-    let value = serde_json::to_value(packing).unwrap_or(Value::Null);
-    write_json(&path, &value).map_err(|source| RunError::Output { path, source })?;
+    write_atomically(&path, |w| {
+        serde_json::to_writer_pretty(w, packing).map_err(std::io::Error::other)
+    })
+    .map_err(|source| RunError::Output { path, source })?;
     write_analysis_outputs(dir, packing, result)
 }
 

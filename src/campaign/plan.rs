@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use super::spec::Campaign;
 use crate::geometry::ShapeKind;
-use crate::run::plan::{RunPlan, plan};
+use crate::run::plan::{RunPlan, plan, rate_two_threads};
 use crate::run::spec::Domain;
 
 /// One run of the plan.
@@ -88,7 +88,12 @@ pub fn plan_campaign(campaign: &Campaign, max_hours: Option<f64>) -> Result<Camp
         total_particle_steps,
         total_hours,
         warnings,
-        basis: "hours = predicted particle-steps / measured rate (2 threads of this project's 2-core VM: crosses 4.5, stars 2.2, spheres 15 M particle-steps/s); N, fill, settling and measurement times from models calibrated on measured runs (docs/performance.md, \"Predicting a run\")".into(),
+        basis: format!(
+            "hours = predicted particle-steps / measured rate (2 threads of this project's 2-core VM: crosses {:.1}, stars {:.1}, spheres {:.0} M particle-steps/s); N, fill, settling and measurement times from models calibrated on measured runs (docs/performance.md, \"Predicting a run\")",
+            rate_two_threads(ShapeKind::Cross) / 1e6,
+            rate_two_threads(ShapeKind::Star) / 1e6,
+            rate_two_threads(ShapeKind::Sphere) / 1e6
+        ),
     })
 }
 

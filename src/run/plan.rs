@@ -13,14 +13,17 @@ use crate::dem::shape::ShapeTemplate;
 use crate::geometry::ShapeKind;
 
 /// Particle-steps per second of one run on two threads of this project's
-/// 2-core VM, by shape (docs/performance.md, whole runs of the demo
-/// campaign: crosses 4.6–5.4 M/s, stars 2.0–3.2 M/s; spheres from the
-/// sphere scene, 22.4 M/s dense, less where contacts are many).
+/// 2-core VM, by shape, after the pour (docs/performance.md, "Predicting a
+/// run"): the paper-size runs of 2026-12-16 with the second performance
+/// round's code, machine otherwise quiet: 3D stars Ψ = 0.419, D = 10 L,
+/// 14,811 stars, 1.99 M/s; 2D crosses Ψ = 0.473, W = 30 L, 4,585 crosses,
+/// 3.96 M/s. Spheres from the sphere scene (22.4 M/s dense on 2026-12-14,
+/// less where contacts are many; not re-measured in a whole run).
 pub fn rate_two_threads(shape: ShapeKind) -> f64 {
     match shape {
         ShapeKind::Sphere => 15e6,
-        ShapeKind::Cross => 4.5e6,
-        ShapeKind::Star => 2.2e6,
+        ShapeKind::Cross => 4.0e6,
+        ShapeKind::Star => 2.0e6,
     }
 }
 
@@ -82,18 +85,15 @@ fn released_settle_time_per_metre(shape: ShapeKind) -> f64 {
 
 /// Rate of the pour's fill over the dense rate, per free particle-step:
 /// falling batches rebuild the neighbour list often, and the held particles
-/// still pass through the rebuild, the integration and the gather.
-/// Measured within one run each (2026-12-16, 2 threads, machine otherwise
-/// quiet, commit 3d5efb5: the fill's skin of d/4 and the rebuild's line
-/// test): 3D stars Ψ = 0.419, D = 10 L, the fill's 7.0 × 10⁸ free
-/// particle-steps in 568 s (1.24 M/s) against 1.46 M/s for the rest of the
-/// run, 0.85; 2D crosses Ψ = 0.473, W = 30 L, 1.79 against 3.38 M/s, 0.53.
-/// (Both runs' dense rates were 66–75 % of [`rate_two_threads`] that day:
-/// the VM's second core was slow; the ratio is what carries over.)
+/// still cost a byte each in the passes. Measured within the runs of
+/// [`rate_two_threads`]: 3D stars, the fill's 7.0 × 10⁸ free
+/// particle-steps in 416 s (1.69 M/s) against 1.99 M/s for the rest of
+/// the run, 0.85; 2D crosses, 3.15 against 3.96 M/s, 0.79 (0.53 before the
+/// packed held flags: the 2D bed is deep, most of it held).
 fn fill_rate_factor(shape: ShapeKind) -> f64 {
     match shape {
         ShapeKind::Star => 0.85,
-        ShapeKind::Cross | ShapeKind::Sphere => 0.53,
+        ShapeKind::Cross | ShapeKind::Sphere => 0.79,
     }
 }
 

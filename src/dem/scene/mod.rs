@@ -47,7 +47,7 @@ use super::body::{
     ElementBody, kick_drift_body, maybe_non_finite, non_finite, surface_velocity, world_segment,
 };
 use guards::out_of_bounds;
-use state::fill_by_key;
+use state::for_matching_keys;
 use validate::{check_settings, particle_problems, time_step_problem};
 
 /// Smallest share of wall candidates one rayon task takes.

@@ -70,16 +70,26 @@ impl Simulation {
 }
 
 /// Copy saved slots into the slots of the same keys (both lists sorted).
-pub(super) fn fill_by_key<K: Ord + Copy, V: Copy>(keys: &[K], slots: &mut [V], saved: &[(K, V)]) {
+fn fill_by_key<K: Ord + Copy, V: Copy>(keys: &[K], slots: &mut [V], saved: &[(K, V)]) {
+    for_matching_keys(keys, saved, |k, v| slots[k] = *v);
+}
+
+/// Call `found(k, v)` for every saved `(key, v)` whose key is `keys[k]`
+/// (both lists sorted; a saved key not in `keys` is skipped).
+pub(super) fn for_matching_keys<K: Ord, V>(
+    keys: &[K],
+    saved: &[(K, V)],
+    mut found: impl FnMut(usize, &V),
+) {
     let mut saved = saved.iter().peekable();
-    for (key, slot) in keys.iter().zip(slots.iter_mut()) {
+    for (index, key) in keys.iter().enumerate() {
         while saved.peek().is_some_and(|(k, _)| k < key) {
             saved.next();
         }
         if let Some((k, v)) = saved.peek()
             && k == key
         {
-            *slot = *v;
+            found(index, v);
         }
     }
 }

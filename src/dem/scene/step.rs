@@ -180,22 +180,13 @@ impl Simulation {
         self.pair_detail.resize(n, PairDetail::default());
         self.pair_force.clear();
         self.pair_force.resize(n, [Vector3::zeros(); 2]);
-        let indexed: Vec<(ElementPair, Option<usize>)> = open
-            .iter()
-            .enumerate()
-            .map(|(k, (p, _))| (*p, Some(k)))
-            .collect();
-        let mut slot_of = vec![None; n];
-        fill_by_key(pairs, &mut slot_of, &indexed);
-        for (k, found) in slot_of.into_iter().enumerate() {
-            if let Some(o) = found {
-                let (history, detail, force) = parts(&open[o].1);
-                self.pair_active[k] = true;
-                self.pair_history[k] = history;
-                self.pair_detail[k] = detail;
-                self.pair_force[k] = force;
-            }
-        }
+        for_matching_keys(pairs, open, |k, v| {
+            let (history, detail, force) = parts(v);
+            self.pair_active[k] = true;
+            self.pair_history[k] = history;
+            self.pair_detail[k] = detail;
+            self.pair_force[k] = force;
+        });
     }
 
     /// Re-evaluate all contact forces at the current state without advancing

@@ -120,38 +120,22 @@ pub async fn inspect_sqlite(path: &Path) -> Result<(), String> {
     if meta.len() == 0 {
         return Ok(());
     }
-    let mut header = [0u8; 100];
-    {
-        use std::io::Read;
-        let mut f = std::fs::File::open(path).map_err(|e| format!("cannot read it: {e}"))?;
-        let mut got = 0;
-        while got < header.len() {
-            match f.read(&mut header[got..]) {
-                Ok(0) => break,
-                Ok(n) => got += n,
-                Err(e) => return Err(format!("cannot read it: {e}")),
-            }
+    // A writer in another process (a first submission, a WAL checkpoint)
+    // writes page 1 with the new page count before the pages that extend
+    // the file, so a healthy database can look truncated for a few
+    // milliseconds. Only a shortfall that lasts is a truncated file.
+    let mut looks = read_header_and_length(path)?;
+    for _ in 0..TRUNCATION_RECHECKS {
+        if looks.missing_bytes().is_none() {
+            break;
         }
-        if got < header.len() || &header[..16] != b"SQLite format 3\0" {
-            return Err(format!(
-                "it is not a SQLite database (its first {got} bytes are not SQLite's header): pass the campaign database with --db"
-            ));
-        }
+        tokio::time::sleep(TRUNCATION_RECHECK_INTERVAL).await;
+        looks = read_header_and_length(path)?;
     }
-    // Page size (1 means 65536) × page count, valid when the header's
-    // "version valid for" equals its change counter.
-    let page_size = match u16::from_be_bytes([header[16], header[17]]) {
-        1 => 65_536,
-        n => n as u64,
-    };
-    let pages = u32::from_be_bytes([header[28], header[29], header[30], header[31]]) as u64;
-    let valid = header[92..96] == header[24..28];
-    if valid && pages > 0 && meta.len() < page_size * pages {
+    if let Some(expected) = looks.missing_bytes() {
         return Err(format!(
-            "it is truncated: the file has {} bytes, its header says {} pages of {page_size} bytes ({} bytes); restore it from a copy",
-            meta.len(),
-            pages,
-            page_size * pages
+            "it is truncated: the file has {} bytes, its header says {} pages of {} bytes ({expected} bytes); restore it from a copy",
+            looks.length, looks.pages, looks.page_size
         ));
     }
     let options = SqliteConnectOptions::new()
@@ -196,6 +180,68 @@ pub async fn inspect_sqlite(path: &Path) -> Result<(), String> {
         ));
     }
     Ok(())
+}
+
+/// How often, and how far apart, a file that looks shorter than its header
+/// says is read again before it is called truncated: 6 × 50 ms outlasts any
+/// write of a campaign database by far, and stays well inside the 2 s the
+/// inspection may take.
+const TRUNCATION_RECHECKS: usize = 6;
+const TRUNCATION_RECHECK_INTERVAL: Duration = Duration::from_millis(50);
+
+/// What the first 100 bytes of a SQLite file and its length say about its size.
+struct HeaderAndLength {
+    /// Bytes of the file, from its metadata.
+    length: u64,
+    /// Bytes per page (the header's 1 means 65,536).
+    page_size: u64,
+    /// Pages the header counts.
+    pages: u64,
+    /// Whether the page count is valid: the header's "version valid for"
+    /// equals its change counter (older writers leave it stale).
+    count_valid: bool,
+}
+
+impl HeaderAndLength {
+    /// The length the header asks for, when the file is shorter.
+    fn missing_bytes(&self) -> Option<u64> {
+        let expected = self.page_size * self.pages;
+        (self.count_valid && self.pages > 0 && self.length < expected).then_some(expected)
+    }
+}
+
+/// Read a SQLite file's header and length; an error says the file is not
+/// SQLite or cannot be read.
+fn read_header_and_length(path: &Path) -> Result<HeaderAndLength, String> {
+    use std::io::Read;
+    let mut header = [0u8; 100];
+    let mut f = std::fs::File::open(path).map_err(|e| format!("cannot read it: {e}"))?;
+    let mut got = 0;
+    while got < header.len() {
+        match f.read(&mut header[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) => return Err(format!("cannot read it: {e}")),
+        }
+    }
+    if got < header.len() || &header[..16] != b"SQLite format 3\0" {
+        return Err(format!(
+            "it is not a SQLite database (its first {got} bytes are not SQLite's header): pass the campaign database with --db"
+        ));
+    }
+    let length = f
+        .metadata()
+        .map_err(|e| format!("cannot read it: {e}"))?
+        .len();
+    Ok(HeaderAndLength {
+        length,
+        page_size: match u16::from_be_bytes([header[16], header[17]]) {
+            1 => 65_536,
+            n => n as u64,
+        },
+        pages: u32::from_be_bytes([header[28], header[29], header[30], header[31]]) as u64,
+        count_valid: header[92..96] == header[24..28],
+    })
 }
 
 /// Why SQLite may be unable to open a file: it (or its folder, where the

@@ -108,3 +108,60 @@ fn literal_protocol_warns_about_impacts_and_dry_run_writes_nothing() {
     let left: Vec<_> = std::fs::read_dir(&cwd).unwrap().collect();
     assert!(left.is_empty(), "dry run wrote {left:?}");
 }
+
+/// `--jobs` and `--threads-per-run` plan the pool `submit` would start:
+/// the wall time lies between the longest run and the sum of all runs,
+/// one thread per run is counted at the one-thread rate, and a pool that
+/// cannot exist is refused with the flag named.
+#[test]
+fn the_plan_counts_runs_at_once() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cwd = scratch("pool");
+    let plan_of = |args: &[&str]| -> Value {
+        let out = Command::cargo_bin("campaign")
+            .unwrap()
+            .current_dir(&cwd)
+            .args(["plan", "--json"])
+            .args(args)
+            .arg(root.join("campaigns/paper.toml"))
+            .assert()
+            .success();
+        serde_json::from_slice(&out.get_output().stdout).unwrap()
+    };
+    let serial = plan_of(&["--jobs", "1", "--threads-per-run", "2"]);
+    assert_eq!(serial["jobs"], 1);
+    assert_eq!(serial["threads_per_run"], 2);
+    let total = serial["total_hours"].as_f64().unwrap();
+    assert!((serial["wall_hours"].as_f64().unwrap() - total).abs() <= 1e-9 * total);
+    let pair = plan_of(&["--jobs", "2", "--threads-per-run", "1"]);
+    let runs = pair["runs"].as_array().unwrap();
+    let longest = runs
+        .iter()
+        .map(|r| r["hours"].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    let wall = pair["wall_hours"].as_f64().unwrap();
+    let sum = pair["total_hours"].as_f64().unwrap();
+    assert!(
+        wall >= longest && wall >= 0.5 * sum && wall < sum,
+        "{wall} {longest} {sum}"
+    );
+    // One thread is slower than two, but by less than half.
+    assert!(sum > total && sum < 2.0 * total, "{sum} {total}");
+    for (flags, named) in [
+        (vec!["--jobs", "0"], "--jobs"),
+        (vec!["--threads-per-run", "0"], "--threads-per-run"),
+    ] {
+        let out = Command::cargo_bin("campaign")
+            .unwrap()
+            .current_dir(&cwd)
+            .arg("plan")
+            .args(&flags)
+            .arg(root.join("campaigns/paper.toml"))
+            .assert()
+            .code(2);
+        let err = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+        assert!(err.contains(named), "{flags:?}: {err}");
+    }
+    let left: Vec<_> = std::fs::read_dir(&cwd).unwrap().collect();
+    assert!(left.is_empty(), "plan wrote {left:?}");
+}

@@ -150,7 +150,8 @@ pub fn check_threads(what: &str, threads: usize) -> Result<(), String> {
     Ok(())
 }
 
-fn cores() -> usize {
+/// Cores this machine offers the program (1 when the system cannot say).
+pub fn cores() -> usize {
     std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1)

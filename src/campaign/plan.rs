@@ -4,9 +4,10 @@
 
 use serde::Serialize;
 
+use super::guard::cores;
 use super::spec::Campaign;
 use crate::geometry::ShapeKind;
-use crate::run::plan::{RunPlan, plan, rate_two_threads};
+use crate::run::plan::{RunPlan, plan, rate, rate_two_threads};
 use crate::run::spec::Domain;
 
 /// One run of the plan.
@@ -21,26 +22,91 @@ pub struct PlannedRunCost {
     pub plan: RunPlan,
 }
 
+/// How the runs will be worked off: `jobs` runs at once, each on
+/// `threads_per_run` threads (`submit`'s and `worker`'s `--jobs` and
+/// `--threads-per-run`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlanPool {
+    pub threads_per_run: usize,
+    pub jobs: usize,
+}
+
+impl PlanPool {
+    /// The pool `submit` starts on this machine: the campaign's threads per
+    /// run unless `threads_per_run` is given, and as many runs at once as
+    /// the cores hold unless `jobs` is given.
+    pub fn for_this_machine(
+        campaign: &Campaign,
+        threads_per_run: Option<usize>,
+        jobs: Option<usize>,
+    ) -> Self {
+        let threads_per_run = threads_per_run.unwrap_or(campaign.threads_per_run).max(1);
+        let jobs = jobs.unwrap_or(cores() / threads_per_run).max(1);
+        PlanPool {
+            threads_per_run,
+            jobs,
+        }
+    }
+}
+
 /// The whole campaign's plan.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CampaignPlan {
     pub campaign: String,
     pub threads_per_run: usize,
+    /// Runs at once.
+    pub jobs: usize,
+    /// Cores of the machine that made the plan.
+    pub cores: usize,
     pub runs: Vec<PlannedRunCost>,
     pub total_particle_steps: f64,
-    /// Sum of the runs' hours (one run at a time on `threads_per_run`
-    /// threads).
+    /// Sum of the runs' hours, each on `threads_per_run` threads.
     pub total_hours: f64,
+    /// Hours until the last run ends with `jobs` runs at once, each run
+    /// taken in the queue's order by the first free slot [h].
+    pub wall_hours: f64,
+    /// The same campaign with one thread per run and a run per core, when
+    /// that differs from this pool: (jobs, wall hours).
+    pub one_thread_per_run: Option<OneThreadPerRun>,
     /// Warnings about the campaign as a whole (e.g. runs over --max-hours).
     pub warnings: Vec<String>,
     /// Where the rates and models come from.
     pub basis: String,
 }
 
-/// Plan every run of `campaign`; runs longer than `max_hours` are named in
-/// the warnings.
-pub fn plan_campaign(campaign: &Campaign, max_hours: Option<f64>) -> Result<CampaignPlan, String> {
-    let threads = campaign.threads_per_run;
+/// The wall time of the campaign worked off with one thread per run and as
+/// many runs at once as the machine has cores.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OneThreadPerRun {
+    pub jobs: usize,
+    pub wall_hours: f64,
+}
+
+/// Hours until the last of the runs (`hours` each, in queue order) ends
+/// when `jobs` of them go at once: workers claim runs by queue position,
+/// so each run goes to the slot that frees first.
+pub fn wall_hours(hours: &[f64], jobs: usize) -> f64 {
+    let mut free_at = vec![0.0f64; jobs.max(1)];
+    for &h in hours {
+        let slot = free_at
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(k, _)| k)
+            .unwrap_or(0);
+        free_at[slot] += h;
+    }
+    free_at.into_iter().fold(0.0, f64::max)
+}
+
+/// Plan every run of `campaign` for `pool`; runs longer than `max_hours`
+/// are named in the warnings.
+pub fn plan_campaign(
+    campaign: &Campaign,
+    max_hours: Option<f64>,
+    pool: PlanPool,
+) -> Result<CampaignPlan, String> {
+    let threads = pool.threads_per_run;
     let mut runs = Vec::with_capacity(campaign.runs.len());
     for r in &campaign.runs {
         let p = plan(&r.spec, threads).map_err(|e| {
@@ -60,7 +126,31 @@ pub fn plan_campaign(campaign: &Campaign, max_hours: Option<f64>) -> Result<Camp
     }
     let total_particle_steps = runs.iter().map(|r| r.plan.particle_steps).sum();
     let total_hours = runs.iter().map(|r| r.plan.hours).sum();
+    let hours: Vec<f64> = runs.iter().map(|r| r.plan.hours).collect();
+    let wall = wall_hours(&hours, pool.jobs);
+    let cores = cores();
+    // One thread per run scales by runs, not by threads: on a machine with
+    // spare cores per run the same campaign may end sooner that way.
+    let one_thread_per_run = (threads > 1 || pool.jobs != cores).then(|| {
+        let one: Vec<f64> = runs
+            .iter()
+            .zip(&hours)
+            .map(|(r, h)| h * rate(r.shape, threads) / rate(r.shape, 1))
+            .collect();
+        OneThreadPerRun {
+            jobs: cores,
+            wall_hours: wall_hours(&one, cores),
+        }
+    });
     let mut warnings = Vec::new();
+    if pool.jobs * threads > cores {
+        warnings.push(format!(
+            "{} runs at once × {threads} threads = {} threads on {cores} cores: the runs would share cores, and the wall time assumes they do not; give --jobs {}",
+            pool.jobs,
+            pool.jobs * threads,
+            (cores / threads).max(1)
+        ));
+    }
     if let Some(limit) = max_hours {
         let long: Vec<String> = runs
             .iter()
@@ -84,15 +174,22 @@ pub fn plan_campaign(campaign: &Campaign, max_hours: Option<f64>) -> Result<Camp
     Ok(CampaignPlan {
         campaign: campaign.name.clone(),
         threads_per_run: threads,
+        jobs: pool.jobs,
+        cores,
         runs,
         total_particle_steps,
         total_hours,
+        wall_hours: wall,
+        one_thread_per_run,
         warnings,
         basis: format!(
-            "hours = predicted particle-steps / measured rate (2 threads of this project's 2-core VM: crosses {:.1}, stars {:.1}, spheres {:.0} M particle-steps/s); N, fill, settling and measurement times from models calibrated on measured runs (docs/performance.md, \"Predicting a run\")",
+            "hours = predicted particle-steps / measured rate (this project's 2-core VM, 2 threads: crosses {:.1}, stars {:.1}, spheres {:.0} M particle-steps/s; 1 thread beside another run: {:.1}, {:.1}, {:.0}); N, fill, settling and measurement times from models calibrated on measured runs (docs/performance.md, \"Predicting a run\")",
             rate_two_threads(ShapeKind::Cross) / 1e6,
             rate_two_threads(ShapeKind::Star) / 1e6,
-            rate_two_threads(ShapeKind::Sphere) / 1e6
+            rate_two_threads(ShapeKind::Sphere) / 1e6,
+            rate(ShapeKind::Cross, 1) / 1e6,
+            rate(ShapeKind::Star, 1) / 1e6,
+            rate(ShapeKind::Sphere, 1) / 1e6
         ),
     })
 }
@@ -141,11 +238,31 @@ pub fn render_plan(p: &CampaignPlan) -> String {
         ));
     }
     out.push_str(&format!(
-        "\ntotal: {:.3e} particle-steps, {:.1} h one run at a time ({:.1} days)\n",
+        "\ntotal: {:.3e} particle-steps, {:.1} h of runs on {} thread{} each\n",
         p.total_particle_steps,
         p.total_hours,
-        p.total_hours / 24.0
+        p.threads_per_run,
+        if p.threads_per_run == 1 { "" } else { "s" }
     ));
+    out.push_str(&format!(
+        "wall time: {:.1} h ({:.1} days) with {} run{} at once (--jobs {} --threads-per-run {})\n",
+        p.wall_hours,
+        p.wall_hours / 24.0,
+        p.jobs,
+        if p.jobs == 1 { "" } else { "s" },
+        p.jobs,
+        p.threads_per_run
+    ));
+    if let Some(one) = p.one_thread_per_run
+        && one.wall_hours < 0.95 * p.wall_hours
+    {
+        out.push_str(&format!(
+            "tip: one thread per run and a run per core (--jobs {} --threads-per-run 1) ends in {:.1} h ({:.1} days): runs scale better than threads\n",
+            one.jobs,
+            one.wall_hours,
+            one.wall_hours / 24.0
+        ));
+    }
     let mut seen = std::collections::BTreeSet::new();
     for r in &p.runs {
         for w in &r.plan.warnings {
@@ -160,4 +277,20 @@ pub fn render_plan(p: &CampaignPlan) -> String {
     }
     out.push_str(&format!("basis: {}\n", p.basis));
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wall_hours;
+
+    /// Runs go to the slot that frees first, in queue order: a long run
+    /// queued last ends last; queued first, it runs beside the short ones.
+    #[test]
+    fn wall_time_follows_the_queue_order() {
+        assert_eq!(wall_hours(&[1.0, 1.0, 1.0, 3.0], 2), 4.0);
+        assert_eq!(wall_hours(&[3.0, 1.0, 1.0, 1.0], 2), 3.0);
+        assert_eq!(wall_hours(&[1.0, 2.0, 3.0], 1), 6.0);
+        assert_eq!(wall_hours(&[1.0, 2.0, 3.0], 8), 3.0);
+        assert_eq!(wall_hours(&[], 2), 0.0);
+    }
 }

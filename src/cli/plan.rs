@@ -8,7 +8,7 @@ use anyhow::Result;
 use clap::Args;
 
 use super::usage;
-use crate::campaign::plan::{plan_campaign, render_plan};
+use crate::campaign::plan::{PlanPool, plan_campaign, render_plan};
 use crate::campaign::spec::load_campaign;
 
 #[derive(Debug, Args)]
@@ -22,6 +22,13 @@ pub struct PlanArgs {
     /// limit, no such warning).
     #[arg(long)]
     pub max_hours: Option<f64>,
+    /// Runs at once, as `submit --jobs` (default: cores / threads per run).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Threads per run, as `submit --threads-per-run` (default: the
+    /// campaign's threads_per_run).
+    #[arg(long)]
+    pub threads_per_run: Option<usize>,
 }
 
 /// Print the plan of a campaign file; touches no database.
@@ -33,12 +40,36 @@ pub fn plan(args: PlanArgs) -> Result<ExitCode> {
             "--max-hours {h} must be a positive number of hours"
         )));
     }
+    check_pool_flags(args.jobs, args.threads_per_run).map_err(usage)?;
     let campaign = load_campaign(&args.file).map_err(usage)?;
-    let plan = plan_campaign(&campaign, args.max_hours).map_err(usage)?;
+    let pool = PlanPool::for_this_machine(&campaign, args.threads_per_run, args.jobs);
+    let plan = plan_campaign(&campaign, args.max_hours, pool).map_err(usage)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&plan)?);
     } else {
         print!("{}", render_plan(&plan));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The checks `submit` makes of `--jobs` and `--threads-per-run`.
+pub(super) fn check_pool_flags(
+    jobs: Option<usize>,
+    threads_per_run: Option<usize>,
+) -> Result<(), String> {
+    if let Some(t) = threads_per_run {
+        crate::campaign::guard::check_threads("--threads-per-run", t)?;
+    }
+    if let Some(j) = jobs {
+        if j == 0 {
+            return Err("--jobs must be at least 1".into());
+        }
+        if j > crate::campaign::guard::MAX_THREADS {
+            return Err(format!(
+                "--jobs {j} is more than {} runs at once: give fewer",
+                crate::campaign::guard::MAX_THREADS
+            ));
+        }
+    }
+    Ok(())
 }

@@ -160,23 +160,11 @@ fn worker_config(pool: &PoolArgs, db: &DbLocation) -> Result<WorkerConfig> {
     let mut config = WorkerConfig::new(runs_dir, binary);
     config.verbose = !quiet();
     config.threads_per_run = pool.threads_per_run;
+    super::plan::check_pool_flags(pool.jobs, pool.threads_per_run).map_err(usage)?;
     if let Some(t) = pool.threads_per_run {
-        crate::campaign::guard::check_threads("--threads-per-run", t).map_err(usage)?;
-        let cores = std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(2);
-        config.jobs = (cores / t).max(1);
+        config.jobs = (crate::campaign::guard::cores() / t).max(1);
     }
     if let Some(j) = pool.jobs {
-        if j == 0 {
-            return Err(usage("--jobs must be at least 1"));
-        }
-        if j > crate::campaign::guard::MAX_THREADS {
-            return Err(usage(format!(
-                "--jobs {j} is more than {} runs at once: give fewer",
-                crate::campaign::guard::MAX_THREADS
-            )));
-        }
         config.jobs = j;
     }
     config.lease_ms = (pool.lease_seconds * 1000.0) as i64;
@@ -192,7 +180,13 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
     }
     let campaign = load_campaign(&args.file).map_err(usage)?;
     if args.dry_run {
-        let plan = crate::campaign::plan::plan_campaign(&campaign, None).map_err(usage)?;
+        super::plan::check_pool_flags(args.pool.jobs, args.pool.threads_per_run).map_err(usage)?;
+        let pool = crate::campaign::plan::PlanPool::for_this_machine(
+            &campaign,
+            args.pool.threads_per_run,
+            args.pool.jobs,
+        );
+        let plan = crate::campaign::plan::plan_campaign(&campaign, None, pool).map_err(usage)?;
         print!("{}", crate::campaign::plan::render_plan(&plan));
         return Ok(ExitCode::SUCCESS);
     }
@@ -221,10 +215,7 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
             return Ok(ExitCode::SUCCESS);
         }
         if args.pool.threads_per_run.is_none() && args.pool.jobs.is_none() {
-            let cores = std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(2);
-            config.jobs = (cores / campaign.threads_per_run).max(1);
+            config.jobs = (crate::campaign::guard::cores() / campaign.threads_per_run).max(1);
         }
         config.exit_when_empty = true;
         config.campaign = Some(name.clone());

@@ -27,6 +27,33 @@ pub fn rate_two_threads(shape: ShapeKind) -> f64 {
     }
 }
 
+/// How much faster one run goes on two threads than on one thread while
+/// another run takes the other core (the way one-thread runs share a
+/// machine), in wall time, on this project's 2-core VM (docs/performance.md,
+/// "Two threads or two runs"): 3D stars Ψ = 0.419, D = 10 L, 14,811 stars,
+/// 744 s on 2 threads, two at once on 1 thread each 1,154 and 1,167 s
+/// (1.57); 2D crosses Ψ = 0.473, W = 30 L, 4,585 crosses, 272 s against
+/// 384 and 386 s (1.42). Spheres from the sphere scene's one-thread and
+/// two-thread rates (1.32, not measured in whole runs).
+fn two_thread_speedup(shape: ShapeKind) -> f64 {
+    match shape {
+        ShapeKind::Sphere => 1.32,
+        ShapeKind::Cross => 1.42,
+        ShapeKind::Star => 1.57,
+    }
+}
+
+/// Particle-steps per second of one run on `threads` threads of this
+/// project's VM, after the pour; more than two threads were never
+/// measured there and count as two.
+pub fn rate(shape: ShapeKind, threads: usize) -> f64 {
+    if threads >= 2 {
+        rate_two_threads(shape)
+    } else {
+        rate_two_threads(shape) / two_thread_speedup(shape)
+    }
+}
+
 /// Packing fraction of the poured bed, counted up to its highest point
 /// (what the height rule and the pour's stop see), measured on pours
 /// (docs/performance.md, "Predicting a run"): 3D stars 0.169 at Ψ = 0.419
@@ -255,7 +282,7 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
     };
     let particle_steps =
         fill_particle_steps + n as f64 * (settle_steps + compress_steps + measure_steps) as f64;
-    let rate = rate_two_threads(shape) * threads.clamp(1, 2) as f64 / 2.0;
+    let rate = rate(shape, threads);
     let weight = n as f64 * t.mass(spec.material.density, 1.0) * mean_scale * GRAVITY;
     let weight_over_load = weight / spec.target_force;
     let overlap = impact_overlap(spec, &t, impact) / d;

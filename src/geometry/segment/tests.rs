@@ -226,11 +226,25 @@ proptest! {
         // s, t are compared where the minimiser is unique and well
         // conditioned (clearly skew axes), and where the conventions fix
         // it (zero length: parameter 0; exactly parallel: middle of the
-        // overlap, a frame-independent choice).
+        // overlap, a frame-independent choice). A parameter on a segment
+        // of length ℓ is the foot of a point at distance up to D + ℓ (D the
+        // segments' distance) divided by ℓ²; moving the points rounds them
+        // by ε·|x| (|x| the largest moved coordinate), which shifts that
+        // parameter by about ε·|x|·(D + ℓ)/ℓ². It is compared only where
+        // that is below 1e-10 (proptest found a 1e-4 m segment 1.6 m from
+        // its partner, shifted by 9 m: t moved by 1.3e-7, as this predicts).
         let sin2 = sin_squared(&seg);
+        let extent = moved.iter().map(|p| p.norm()).fold(1.0, f64::max);
+        let conditioned = |length: f64| {
+            length == 0.0 || f64::EPSILON * extent * (d + length) <= 1e-10 * length * length
+        };
         if !(1e-24..=1e-6).contains(&sin2) {
-            prop_assert!((pair.s - pair_moved.s).abs() <= 1e-8, "{} vs {}", pair.s, pair_moved.s);
-            prop_assert!((pair.t - pair_moved.t).abs() <= 1e-8, "{} vs {}", pair.t, pair_moved.t);
+            if conditioned((seg[1] - seg[0]).norm()) {
+                prop_assert!((pair.s - pair_moved.s).abs() <= 1e-8, "{} vs {}", pair.s, pair_moved.s);
+            }
+            if conditioned((seg[3] - seg[2]).norm()) {
+                prop_assert!((pair.t - pair_moved.t).abs() <= 1e-8, "{} vs {}", pair.t, pair_moved.t);
+            }
         }
     }
 

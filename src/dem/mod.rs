@@ -13,4 +13,5 @@ pub mod scene;
 pub mod scene_file;
 pub mod shape;
 pub mod stage_timer;
+pub mod team;
 pub mod walls;

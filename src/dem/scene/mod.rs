@@ -17,7 +17,6 @@
 //! any number of threads.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
@@ -28,16 +27,16 @@ use super::contact::{
 };
 use super::integrate::{PrincipalFrame, angular_momentum, angular_velocity};
 use super::material::Material;
-use super::neighbors::{
-    ElementPair, MIN_PARTICLES_PER_TASK, NeighborList, PARTICLE_I, SearchInput, WallCandidate,
-};
+use super::neighbors::{ElementPair, NeighborList, PARTICLE_I, SearchInput, WallCandidate};
 use super::shape::ShapeTemplate;
 use super::stage_timer::{self, Stage, StageSeconds};
+use super::team::{Team, split, split_mut};
 use super::walls::{Wall, WallRecord};
 use crate::geometry::segment::SegmentPairSetup;
 
 mod guards;
 mod observe;
+mod shares;
 mod state;
 mod step;
 mod validate;
@@ -47,6 +46,7 @@ use super::body::{
     ElementBody, kick_drift_body, maybe_non_finite, non_finite, surface_velocity, world_segment,
 };
 use guards::out_of_bounds;
+use shares::StepShares;
 use state::for_matching_keys;
 use validate::{check_settings, particle_problems, time_step_problem};
 
@@ -125,7 +125,7 @@ pub struct Settings {
     /// (measured in `docs/performance.md`: fewer candidate pairs outweigh
     /// the more frequent rebuilds).
     pub skin: Option<f64>,
-    /// Worker threads of the simulation's own rayon pool.
+    /// Threads of the step's team and of the simulation's own rayon pool.
     pub threads: usize,
 }
 
@@ -305,7 +305,16 @@ pub struct Simulation {
     /// Seconds per stage of the step, when switched on (observation only:
     /// neither checkpointed nor hashed).
     stage_timers: Option<StageSeconds>,
+    /// The rayon pool of the rare parallel work (neighbour rebuilds,
+    /// guards, reports).
     pool: Arc<rayon::ThreadPool>,
+    /// The threads of the step's passes ([`crate::dem::team`]).
+    team: Arc<Team>,
+    /// How the step's passes are cut among `team`.
+    shares: StepShares,
+    /// Least work of a share ([`shares::MIN_SHARE_WEIGHT`]; the tests lower
+    /// it to split small scenes).
+    min_share_weight: u64,
 }
 
 impl Simulation {
@@ -322,6 +331,12 @@ impl Simulation {
                     settings.threads
                 )])
             })?;
+        let team = Team::new(settings.threads).map_err(|e| {
+            ConfigError(vec![format!(
+                "cannot start {} threads: {e}",
+                settings.threads
+            )])
+        })?;
         let mut sim = Simulation {
             segments: Vec::new(),
             settings,
@@ -347,6 +362,9 @@ impl Simulation {
             time: 0.0,
             stage_timers: None,
             pool: Arc::new(pool),
+            team: Arc::new(team),
+            shares: StepShares::default(),
+            min_share_weight: shares::MIN_SHARE_WEIGHT,
         };
         sim.append(&particles);
         let pool = sim.pool.clone();
@@ -458,6 +476,7 @@ impl Simulation {
         for e in first_element..elements.len() {
             self.segments[e] = world_segment(&bodies[owner[e] as usize], &elements[e]);
         }
+        self.refresh_shares();
         Ok(())
     }
 
@@ -497,5 +516,6 @@ impl Simulation {
             };
         }
         self.neighbors.invalidate();
+        self.refresh_shares();
     }
 }

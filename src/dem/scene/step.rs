@@ -55,26 +55,32 @@ impl Simulation {
         let (dt, planar) = (self.settings.dt, self.settings.planar);
         let nl = &self.neighbors;
         let covered = nl.covers(self.bodies.len());
+        let shares = &self.shares.particles;
+        let parts: Vec<_> = split_mut(&mut self.bodies, shares)
+            .into_iter()
+            .zip(split(&self.properties, shares))
+            .zip(split(&self.held, shares))
+            .zip(split(&self.segment_reach, shares))
+            .zip(shares.iter().copied())
+            .collect();
         let moved = self
-            .bodies
-            .par_iter_mut()
-            .with_min_len(MIN_PARTICLES_PER_TASK)
-            .zip(self.properties.par_iter())
-            .zip(self.held.par_iter())
-            .zip(self.segment_reach.par_iter())
-            .enumerate()
-            .map(|(k, (((b, p), &held), &reach))| {
-                if held {
-                    return 0.0;
+            .team
+            .map_parts(parts, |((((bodies, props), held), reach), first)| {
+                let mut moved: f64 = 0.0;
+                let items = bodies.iter_mut().zip(props).zip(held.iter().zip(reach));
+                for (k, ((b, p), (&held, &reach))) in items.enumerate() {
+                    if held {
+                        continue;
+                    }
+                    kick_drift_body(b, p, dt, planar);
+                    if covered {
+                        moved = moved.max(nl.displacement_bound(first + k, b, reach));
+                    }
                 }
-                kick_drift_body(b, p, dt, planar);
-                if covered {
-                    nl.displacement_bound(k, b, reach)
-                } else {
-                    0.0
-                }
+                moved
             })
-            .reduce(|| 0.0, f64::max);
+            .into_iter()
+            .fold(0.0, f64::max);
         if covered { moved } else { f64::INFINITY }
     }
 
@@ -100,15 +106,20 @@ impl Simulation {
             &self.element_owner,
             &self.elements_body,
         );
-        self.segments
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(e, seg)| {
+        let shares = &self.shares.elements;
+        let parts: Vec<_> = split_mut(&mut self.segments, shares)
+            .into_iter()
+            .zip(shares.iter().copied())
+            .collect();
+        self.team.map_parts(parts, |(segments, first)| {
+            for (k, seg) in segments.iter_mut().enumerate() {
+                let e = first + k;
                 let p = owner[e] as usize;
                 if !held[p] {
                     *seg = world_segment(&bodies[p], &elements[e]);
                 }
-            });
+            }
+        });
     }
 
     /// Rebuild the neighbour list, carrying each surviving pair's tangential
@@ -159,6 +170,7 @@ impl Simulation {
         }));
         self.wall_contacts = vec![WallContact::default(); fresh.wall_candidates.len()];
         self.neighbors = fresh;
+        self.refresh_shares();
     }
 
     /// Size the per-pair arrays for the sorted candidate list `pairs` and
@@ -253,7 +265,6 @@ impl Simulation {
     /// Contact of every candidate pair into its slot; returns whether some
     /// overlap exceeds the smaller element radius.
     fn pair_contacts(&mut self, dt: f64) -> bool {
-        let deep = AtomicBool::new(false);
         let material = self.settings.material;
         let planar = self.settings.planar;
         let (bodies, owner, segs, radii, points) = (
@@ -263,23 +274,31 @@ impl Simulation {
             &self.element_radii,
             &self.point_elements,
         );
-        self.pair_history
-            .par_iter_mut()
-            .with_min_len(MIN_PARTICLES_PER_TASK)
-            .zip(self.pair_active.par_iter_mut())
+        let shares = &self.shares.pairs;
+        let parts: Vec<_> = split_mut(&mut self.pair_history, shares)
+            .into_iter()
+            .zip(split_mut(&mut self.pair_active, shares))
             .zip(
-                self.pair_force
-                    .par_iter_mut()
-                    .zip(self.pair_detail.par_iter_mut()),
+                split_mut(&mut self.pair_force, shares)
+                    .into_iter()
+                    .zip(split_mut(&mut self.pair_detail, shares)),
             )
             .zip(
-                self.neighbors
-                    .pairs
-                    .par_iter()
-                    .zip(self.pair_damping.par_iter()),
+                split(&self.neighbors.pairs, shares)
+                    .into_iter()
+                    .zip(split(&self.pair_damping, shares)),
             )
-            .for_each(
-                |(((history, active), (force, detail)), (pair, &[gamma_n, gamma_t]))| {
+            .collect();
+        let deep = self.team.map_parts(
+            parts,
+            |(((history, active), (force, detail)), (pairs, damping))| {
+                let mut deep = false;
+                let slots = history
+                    .iter_mut()
+                    .zip(active.iter_mut())
+                    .zip(force.iter_mut().zip(detail.iter_mut()))
+                    .zip(pairs.iter().zip(damping));
+                for (((history, active), (force, detail)), (pair, &[gamma_n, gamma_t])) in slots {
                     let (ea, eb) = (pair.element_a as usize, pair.element_b as usize);
                     let Some(g) = pair_geometry(segs, radii, points, planar, ea, eb) else {
                         // A closed pair holds no history; most candidates stay
@@ -288,12 +307,10 @@ impl Simulation {
                             *history = Vector3::zeros();
                             *active = false;
                         }
-                        return;
+                        continue;
                     };
                     *active = true;
-                    if g.overlap > radii[ea].min(radii[eb]) {
-                        deep.store(true, Ordering::Relaxed);
-                    }
+                    deep |= g.overlap > radii[ea].min(radii[eb]);
                     let (i, j) = (owner[ea] as usize, owner[eb] as usize);
                     let (bi, bj) = (&bodies[i], &bodies[j]);
                     let velocity = surface_velocity(bj, &g.point) - surface_velocity(bi, &g.point);
@@ -310,15 +327,16 @@ impl Simulation {
                         tangential_force: t.force,
                     };
                     *history = t.displacement;
-                },
-            );
-        deep.into_inner()
+                }
+                deep
+            },
+        );
+        deep.into_iter().any(|d| d)
     }
 
     /// Element–wall contacts into their slots; returns whether some overlap
     /// exceeds the element radius.
     fn element_wall_contacts(&mut self) -> bool {
-        let deep = AtomicBool::new(false);
         let material = self.settings.material;
         let (bodies, props, owner, segs, radii, walls) = (
             &self.bodies,
@@ -328,13 +346,16 @@ impl Simulation {
             &self.element_radii,
             &self.settings.walls,
         );
-        // Wall candidates are few (the particles along the walls): split
-        // them only when there are thousands, fork-joins cost more.
-        self.wall_contacts
-            .par_iter_mut()
-            .with_min_len(MIN_WALL_CANDIDATES_PER_TASK)
-            .zip(self.neighbors.wall_candidates.par_iter())
-            .for_each(|(slot, cand)| {
+        // Wall candidates are few (the particles along the walls): their
+        // shares split them only when there are thousands.
+        let shares = &self.shares.walls;
+        let parts: Vec<_> = split_mut(&mut self.wall_contacts, shares)
+            .into_iter()
+            .zip(split(&self.neighbors.wall_candidates, shares))
+            .collect();
+        let deep = self.team.map_parts(parts, |(slots, candidates)| {
+            let mut deep = false;
+            for (slot, cand) in slots.iter_mut().zip(candidates) {
                 let e = cand.element as usize;
                 let wall = &walls[cand.wall as usize];
                 let [s0, s1] = &segs[e];
@@ -342,11 +363,9 @@ impl Simulation {
                     if slot.active {
                         *slot = WallContact::default();
                     }
-                    return;
+                    continue;
                 };
-                if g.overlap > radii[e] {
-                    deep.store(true, Ordering::Relaxed);
-                }
+                deep |= g.overlap > radii[e];
                 let p = owner[e] as usize;
                 let velocity = surface_velocity(&bodies[p], &g.point) - wall.velocity();
                 let vn = velocity.dot(&g.normal);
@@ -357,8 +376,10 @@ impl Simulation {
                     overlap: g.overlap,
                     normal_force: normal_force(&material, g.overlap, vn, props[p].mass),
                 };
-            });
-        deep.into_inner()
+            }
+            deep
+        });
+        deep.into_iter().any(|d| d)
     }
 
     /// Each particle sums its own contacts in neighbour-list order, adds
@@ -373,61 +394,69 @@ impl Simulation {
             &self.pair_active,
             &self.wall_contacts,
         );
-        let bad = AtomicBool::new(false);
         let check_held = std::mem::take(&mut self.unchecked_held);
-        self.bodies
-            .par_iter_mut()
-            .with_min_len(MIN_PARTICLES_PER_TASK)
-            .zip(self.properties.par_iter())
-            .zip(self.held.par_iter())
-            .enumerate()
-            .for_each(|(p, ((b, props), &held))| {
-                if held {
-                    if check_held && (non_finite(b).is_some() || out_of_bounds(&bounds, b)) {
-                        bad.store(true, Ordering::Relaxed);
-                    }
-                    return;
-                }
-                let mut force = gravity * props.mass;
-                let mut torque = Vector3::zeros();
-                let pairs =
-                    &nl.pair_index[nl.pair_offsets[p] as usize..nl.pair_offsets[p + 1] as usize];
-                for &entry in pairs {
-                    let k = (entry & !PARTICLE_I) as usize;
-                    if !active[k] {
+        let shares = &self.shares.particles;
+        let parts: Vec<_> = split_mut(&mut self.bodies, shares)
+            .into_iter()
+            .zip(split(&self.properties, shares))
+            .zip(split(&self.held, shares))
+            .zip(shares.iter().copied())
+            .collect();
+        let bad = self
+            .team
+            .map_parts(parts, |(((bodies, props), held), first)| {
+                let mut bad = false;
+                let items = bodies.iter_mut().zip(props).zip(held);
+                for (k, ((b, props), &held)) in items.enumerate() {
+                    let p = first + k;
+                    if held {
+                        if check_held && (non_finite(b).is_some() || out_of_bounds(&bounds, b)) {
+                            bad = true;
+                        }
                         continue;
                     }
-                    let [on_j, point] = &forces[k];
-                    let f = if entry & PARTICLE_I != 0 {
-                        -on_j
-                    } else {
-                        *on_j
-                    };
-                    force += f;
-                    torque += (point - b.position).cross(&f);
-                }
-                for c in &walls[nl.wall_offsets[p] as usize..nl.wall_offsets[p + 1] as usize] {
-                    if c.active {
-                        let f = c.normal * c.normal_force;
+                    let mut force = gravity * props.mass;
+                    let mut torque = Vector3::zeros();
+                    let pairs = &nl.pair_index
+                        [nl.pair_offsets[p] as usize..nl.pair_offsets[p + 1] as usize];
+                    for &entry in pairs {
+                        let k = (entry & !PARTICLE_I) as usize;
+                        if !active[k] {
+                            continue;
+                        }
+                        let [on_j, point] = &forces[k];
+                        let f = if entry & PARTICLE_I != 0 {
+                            -on_j
+                        } else {
+                            *on_j
+                        };
                         force += f;
-                        torque += (c.point - b.position).cross(&f);
+                        torque += (point - b.position).cross(&f);
+                    }
+                    for c in &walls[nl.wall_offsets[p] as usize..nl.wall_offsets[p + 1] as usize] {
+                        if c.active {
+                            let f = c.normal * c.normal_force;
+                            force += f;
+                            torque += (c.point - b.position).cross(&f);
+                        }
+                    }
+                    if planar {
+                        force.z = 0.0;
+                        torque.x = 0.0;
+                        torque.y = 0.0;
+                    }
+                    b.force = force;
+                    b.torque = torque;
+                    b.velocity += force * (0.5 * dt * props.inverse_mass);
+                    b.angular_momentum += torque * (0.5 * dt);
+                    b.angular_velocity =
+                        angular_velocity(&b.orientation, &b.angular_momentum, &props.moments);
+                    if maybe_non_finite(b) || out_of_bounds(&bounds, b) {
+                        bad = true;
                     }
                 }
-                if planar {
-                    force.z = 0.0;
-                    torque.x = 0.0;
-                    torque.y = 0.0;
-                }
-                b.force = force;
-                b.torque = torque;
-                b.velocity += force * (0.5 * dt * props.inverse_mass);
-                b.angular_momentum += torque * (0.5 * dt);
-                b.angular_velocity =
-                    angular_velocity(&b.orientation, &b.angular_momentum, &props.moments);
-                if maybe_non_finite(b) || out_of_bounds(&bounds, b) {
-                    bad.store(true, Ordering::Relaxed);
-                }
+                bad
             });
-        bad.into_inner()
+        bad.into_iter().any(|b| b)
     }
 }

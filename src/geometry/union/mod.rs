@@ -102,9 +102,16 @@ pub fn union_geometry(kind: ShapeKind, aspect_ratio: f64) -> UnionGeometry {
 
 /// Ψ = π^{1/3} (6V)^{2/3} / A of the union.
 ///
-/// Dimensionless; equal to 1 for a sphere (and for any shape at
-/// `aspect_ratio <= 1`), decreasing with `aspect_ratio` for crosses and stars.
+/// Dimensionless; exactly 1 for a sphere (the formula would give 1 − 1e-16
+/// from rounding), 1 to rounding for any shape at `aspect_ratio <= 1`
+/// (kept as computed: the root search of
+/// [`aspect_ratio_for_sphericity`] starts there, and every cross and star
+/// template depends on it bit for bit), decreasing with `aspect_ratio`
+/// for crosses and stars.
 pub fn sphericity(kind: ShapeKind, aspect_ratio: f64) -> f64 {
+    if kind == ShapeKind::Sphere {
+        return 1.0;
+    }
     let g = union_geometry(kind, aspect_ratio);
     sphericity_of(g.volume, g.surface_area)
 }

@@ -162,6 +162,18 @@ fn the_plan_counts_runs_at_once() {
         let err = String::from_utf8_lossy(&out.get_output().stderr).to_string();
         assert!(err.contains(named), "{flags:?}: {err}");
     }
+    // More threads per run than cores: the warning's fix is fewer threads,
+    // since no --jobs would help; more runs than the cores hold: --jobs.
+    let cores = std::thread::available_parallelism().unwrap().get();
+    let more_than_cores = (cores + 1).to_string();
+    let warnings = |args: &[&str]| plan_of(args)["warnings"].to_string();
+    let w = warnings(&["--jobs", "1", "--threads-per-run", &more_than_cores]);
+    assert!(
+        w.contains(&format!("give --threads-per-run {cores} or fewer")),
+        "{w}"
+    );
+    let w = warnings(&["--jobs", &more_than_cores, "--threads-per-run", "1"]);
+    assert!(w.contains(&format!("give --jobs {cores}")), "{w}");
     let left: Vec<_> = std::fs::read_dir(&cwd).unwrap().collect();
     assert!(left.is_empty(), "plan wrote {left:?}");
 }

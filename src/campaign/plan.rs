@@ -125,8 +125,8 @@ pub fn plan_campaign(
         });
     }
     let total_particle_steps = runs.iter().map(|r| r.plan.particle_steps).sum();
-    let total_hours = runs.iter().map(|r| r.plan.hours).sum();
     let hours: Vec<f64> = runs.iter().map(|r| r.plan.hours).collect();
+    let total_hours = hours.iter().sum();
     let wall = wall_hours(&hours, pool.jobs);
     let cores = cores();
     // One thread per run scales by runs, not by threads: on a machine with
@@ -144,11 +144,16 @@ pub fn plan_campaign(
     });
     let mut warnings = Vec::new();
     if pool.jobs * threads > cores {
+        // With more threads per run than cores, no --jobs helps.
+        let fix = if threads > cores {
+            format!("give --threads-per-run {cores} or fewer")
+        } else {
+            format!("give --jobs {}", cores / threads)
+        };
         warnings.push(format!(
-            "{} runs at once × {threads} threads = {} threads on {cores} cores: the runs would share cores, and the wall time assumes they do not; give --jobs {}",
+            "{} runs at once × {threads} threads = {} threads on {cores} cores: the runs would share cores, and the wall time assumes they do not; {fix}",
             pool.jobs,
             pool.jobs * threads,
-            (cores / threads).max(1)
         ));
     }
     if let Some(limit) = max_hours {

@@ -214,9 +214,13 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
             store.close().await;
             return Ok(ExitCode::SUCCESS);
         }
-        if args.pool.threads_per_run.is_none() && args.pool.jobs.is_none() {
-            config.jobs = (crate::campaign::guard::cores() / campaign.threads_per_run).max(1);
-        }
+        // The pool `plan` and `--dry-run` describe, so the two cannot drift.
+        config.jobs = crate::campaign::plan::PlanPool::for_this_machine(
+            &campaign,
+            args.pool.threads_per_run,
+            args.pool.jobs,
+        )
+        .jobs;
         config.exit_when_empty = true;
         config.campaign = Some(name.clone());
         let worked = run_worker(&store, &config).await.map_err(store_error)?;

@@ -17,29 +17,40 @@ use crate::geometry::ShapeKind;
 /// run"): the paper-size runs of 2026-12-16 with the second performance
 /// round's code, machine otherwise quiet: 3D stars Ψ = 0.419, D = 10 L,
 /// 14,811 stars, 1.99 M/s; 2D crosses Ψ = 0.473, W = 30 L, 4,585 crosses,
-/// 3.96 M/s. Spheres from the sphere scene (22.4 M/s dense on 2026-12-14,
-/// less where contacts are many; not re-measured in a whole run).
+/// 3.96 M/s. Both then scaled by how much faster the same whole run went
+/// with the step's team of threads (2026-12-17, "Two threads: the step's
+/// team"; the pour and the rest scaled alike, as the runs' totals do not
+/// separate them): crosses 271.8 → 246.9 s (×1.10), stars 744.3 → 713.4 s
+/// (×1.04).
+/// Spheres from the sphere scene (22.4 M/s dense on 2026-12-14, 22.1 M/s
+/// with the team, less where contacts are many; not measured in a whole
+/// run).
 pub fn rate_two_threads(shape: ShapeKind) -> f64 {
     match shape {
         ShapeKind::Sphere => 15e6,
-        ShapeKind::Cross => 4.0e6,
-        ShapeKind::Star => 2.0e6,
+        ShapeKind::Cross => 4.4e6,
+        ShapeKind::Star => 2.1e6,
     }
 }
 
 /// How much faster one run goes on two threads than on one thread while
 /// another run takes the other core (the way one-thread runs share a
 /// machine), in wall time, on this project's 2-core VM (docs/performance.md,
-/// "Two threads or two runs"): 3D stars Ψ = 0.419, D = 10 L, 14,811 stars,
-/// 744 s on 2 threads, two at once on 1 thread each 1,154 and 1,167 s
-/// (1.57); 2D crosses Ψ = 0.473, W = 30 L, 4,585 crosses, 272 s against
-/// 384 and 386 s (1.42). Spheres from the sphere scene's one-thread and
-/// two-thread rates (1.32, not measured in whole runs).
+/// "Two threads or two runs"), with the step's team of threads: 2D crosses
+/// Ψ = 0.473, W = 30 L, 4,585 crosses, 247.1 s on 2 threads against 353.2
+/// and 353.7 s two at once on 1 thread each (1.43); 3D stars Ψ = 0.419,
+/// D = 10 L, 14,811 stars, estimated 1.39: before the team 744 s on 2
+/// threads against 1,154 and 1,167 s (1.57), the team then made that run
+/// 1.04× faster on 2 threads, and the 4,342-star run of the same table
+/// 1.18× faster on one thread beside another (1.57 × 1.04 / 1.18; the
+/// paper-size pair itself was not re-run).
+/// Spheres from the sphere scene's one-thread and two-thread rates (12.7
+/// and 22.1 M/s, 1.74; not measured in whole runs).
 fn two_thread_speedup(shape: ShapeKind) -> f64 {
     match shape {
-        ShapeKind::Sphere => 1.32,
-        ShapeKind::Cross => 1.42,
-        ShapeKind::Star => 1.57,
+        ShapeKind::Sphere => 1.74,
+        ShapeKind::Cross => 1.43,
+        ShapeKind::Star => 1.39,
     }
 }
 

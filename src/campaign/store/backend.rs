@@ -410,10 +410,7 @@ impl DbLocation {
                 // (read-only file or folder) is reported at once with its
                 // cause; the pool would retry it until its timeout and then
                 // say only "pool timed out".
-                let mut probe =
-                    <sqlx::AnyConnection as sqlx::Connection>::connect_with(&options).await?;
-                probe.execute(PRAGMAS).await?;
-                sqlx::Connection::close(probe).await?;
+                set_pragmas_on_a_probe(&options, PRAGMAS).await?;
                 AnyPoolOptions::new()
                     .max_connections(4)
                     .after_connect(|conn, _| {
@@ -432,6 +429,45 @@ impl DbLocation {
                     .connect(url)
                     .await
             }
+        }
+    }
+}
+
+/// How often, and how far apart, the first connection retries its pragmas
+/// when SQLite answers "database is locked" (see
+/// [`set_pragmas_on_a_probe`]): 10 s in all.
+const PRAGMA_RETRIES: u32 = 200;
+const PRAGMA_RETRY_INTERVAL: Duration = Duration::from_millis(50);
+
+/// Open one connection, set `pragmas` on it and close it, retrying while
+/// SQLite answers "database is locked" (code 5). Switching a new file to
+/// the WAL journal needs its exclusive lock, and SQLite can refuse that at
+/// once, without waiting out the busy timeout, while another process is
+/// creating or converting the same file: six concurrent first `submit`s
+/// failed so in 2 of 150 rounds. Every other error is returned at once.
+async fn set_pragmas_on_a_probe(
+    options: &AnyConnectOptions,
+    pragmas: &str,
+) -> Result<(), sqlx::Error> {
+    let locked = |e: &sqlx::Error| {
+        e.as_database_error()
+            .and_then(|d| d.code())
+            .is_some_and(|code| code == "5")
+    };
+    let mut tries = 0;
+    loop {
+        let attempt = async {
+            let mut probe =
+                <sqlx::AnyConnection as sqlx::Connection>::connect_with(options).await?;
+            probe.execute(pragmas).await?;
+            sqlx::Connection::close(probe).await
+        };
+        match attempt.await {
+            Err(e) if locked(&e) && tries < PRAGMA_RETRIES => {
+                tries += 1;
+                tokio::time::sleep(PRAGMA_RETRY_INTERVAL).await;
+            }
+            outcome => return outcome,
         }
     }
 }

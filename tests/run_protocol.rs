@@ -487,3 +487,63 @@ fn spec_defaults_are_the_new_protocol_and_literal_is_the_papers() {
     held.hold_time = 0.1;
     assert!(refusal(&held).contains("first-reach"), "{}", refusal(&held));
 }
+
+/// The drop fill: batches as dilute as the paper's lattice, each particle
+/// thrown down to reach the bed at the drop speed (2 m/s here). Every
+/// particle lands, the largest speed at a first contact is the drop speed
+/// plus at most the drawn 0.25 m/s and what the fall within a batch adds,
+/// the run ends in equilibrium, and it resumes bit-identically from the
+/// fill, the settling and the compression.
+#[test]
+fn dropped_runs_land_at_the_drop_speed_and_resume_bit_identically() {
+    let mut spec = tiny_poured(Domain::ThreeD, 3);
+    spec.fill = Fill::Drop;
+    spec.drop_speed_m_s = Some(2.0);
+    let mut reference = PackingRun::new(&spec, 1).unwrap();
+    let mut stops = Vec::new();
+    let mut last = Phase::Fill;
+    while reference.state.phase != Phase::Done {
+        reference.advance(1).unwrap();
+        if reference.state.phase != last {
+            stops.push(reference.sim.step + 7);
+            last = reference.state.phase;
+        }
+    }
+    let s = &reference.state;
+    assert!(s.impact.untouched.is_empty(), "particles never landed");
+    assert!(
+        s.impact.max_speed > 1.5 && s.impact.max_speed < 2.0 + 0.25 + 0.5,
+        "largest impact {} m/s",
+        s.impact.max_speed
+    );
+    // Dilute batches: more of them than the 40 particles' one or two pours.
+    assert!(s.pour.as_ref().unwrap().batches >= 3);
+    assert_eq!(s.measure_state, Some(MeasureState::Equilibrium));
+    let expected = final_state_hash(&reference);
+    assert_resumes_to(&spec, &stops, &expected);
+}
+
+/// The height rule on the case that broke it: 3D, D = 6 L, Ψ = 0.702,
+/// 180 N, seed 2, the pour and n = "auto". Its pour used to end after one
+/// batch with N = 421 (the first batch touched itself in mid-air at rest,
+/// and its highest point was above the target), and the compressed packing
+/// was 1.04 widths high. It must now be at least two widths high.
+#[test]
+fn the_height_rule_holds_where_one_batch_used_to_end_the_pour() {
+    let mut spec = RunSpec::paper(Domain::ThreeD, 0.702, 2);
+    spec.width_over_length = Some(6.0);
+    spec.target_force = 180.0;
+    spec.compression_speed = 0.1;
+    let mut run = PackingRun::new(&spec, 2).unwrap();
+    run.run_to_end().unwrap();
+    let height_over_width = run.top_wall_height() / run.geometry.width;
+    let pour = run.state.pour.as_ref().unwrap();
+    assert!(
+        height_over_width >= 2.0,
+        "{height_over_width} widths with {} particles in {} batches ({} top-ups)",
+        run.sim.len(),
+        pour.batches,
+        pour.top_ups
+    );
+    assert!(pour.batches >= 2, "{} batches", pour.batches);
+}

@@ -85,10 +85,16 @@ pub(super) struct RunArgs {
     /// lightest pair).
     #[arg(long, allow_negative_numbers = true)]
     dt: Option<TimeStep>,
-    /// How the domain is filled: pour (batches just above the bed) or
+    /// How the domain is filled: pour (batches just above the bed, landing
+    /// at ≤ 2.5 m/s), drop (dilute batches as dense as the paper's lattice,
+    /// each particle thrown down to reach the bed at --drop-speed) or
     /// lattice (the paper's single lattice) (default: pour).
     #[arg(long)]
     fill: Option<Fill>,
+    /// Drop fill: the speed at which each particle reaches the bed [m/s]
+    /// (default: 4).
+    #[arg(long)]
+    drop_speed: Option<f64>,
     /// When the packing is measured: equilibrium (static under the load,
     /// the top wall force-controlled) or first-reach (the first step with
     /// the target force, the paper's literal instant) (default:
@@ -186,6 +192,9 @@ fn run_spec(args: &RunArgs) -> Result<RunSpec> {
          diameter => spec.material.diameter);
     if args.shape.is_some() {
         spec.shape = args.shape;
+    }
+    if args.drop_speed.is_some() {
+        spec.drop_speed_m_s = args.drop_speed;
     }
     if args.settle_tolerance.is_some() {
         spec.settle_tolerance = args.settle_tolerance;

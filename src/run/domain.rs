@@ -78,6 +78,14 @@ impl DomainGeometry {
         }
     }
 
+    /// Solid fraction of the paper's lattice [-]: one particle of mean
+    /// measure `mean_measure` (area in 2D, volume otherwise) [m² or m³] per
+    /// site, a layer of sites every pitch.
+    pub fn lattice_solid_fraction(&self, mean_measure: f64) -> f64 {
+        let per_layer = self.layer_sites().len() as f64 * mean_measure;
+        per_layer / (self.cross_section() * self.pitch)
+    }
+
     /// The first `n` lattice sites, layer by layer, and the lattice height
     /// `h` (whole layers) [m].
     pub fn lattice(&self, n: usize) -> (Vec<Vector3<f64>>, f64) {

@@ -350,6 +350,7 @@ fn run_result(
         fill_height_m: state.fill_height,
         lattice_height_m: run.lattice_height,
         pour_batches: state.pour.as_ref().map(|p| p.batches),
+        pour_top_ups: state.pour.as_ref().map(|p| p.top_ups),
         max_impact_speed_m_s: Some(state.impact.max_speed),
         settle_time_s: (compress_start - state.settle_start) as f64 * dt,
         settled_early: state.settled_early,

@@ -5,10 +5,10 @@
 
 use nalgebra::Vector3;
 
-use super::domain::TOP;
+use super::domain::{DomainGeometry, TOP};
 use super::pour::{Obstacle, Slab, pour_batch};
 use super::protocol::{PackingRun, Phase, bounds, largest_length, paper_settle_steps};
-use super::spec::{GRAVITY, ParticleCount};
+use super::spec::{Domain, GRAVITY, ParticleCount};
 use crate::dem::material::Material;
 use crate::dem::scene::{ParticleInit, SimError};
 use crate::dem::walls::Wall;
@@ -41,6 +41,91 @@ const FILL_SKIN_OVER_D: f64 = 0.25;
 /// The fill's Verlet skin [m].
 pub(super) fn fill_skin(material: &Material) -> f64 {
     FILL_SKIN_OVER_D * material.diameter
+}
+
+/// The settled bed must stand this fraction above the height rule's
+/// `2 W` (the load then shortened 3D stars by 3.6 %, docs/physics.md,
+/// "Height rule").
+const SETTLED_MARGIN: f64 = 0.04;
+
+/// The columns of a domain's cross-section over which the bed's surface is
+/// taken: squares of side `side` [m] (intervals in 2D); in the cylinder,
+/// those whose centre lies inside it.
+struct Columns {
+    side: f64,
+    /// Lower corner of the grid (x, z) [m].
+    origin: (f64, f64),
+    /// Cells along x and z.
+    cells: (usize, usize),
+    /// Cell (i, k) → column number, `None` outside the domain.
+    number: Vec<Option<usize>>,
+    count: usize,
+}
+
+impl Columns {
+    fn of(g: &DomainGeometry, side: f64) -> Columns {
+        let along = |extent: f64| ((extent / side).ceil() as usize).max(1);
+        let (origin, cells) = match (g.domain, g.thickness) {
+            (Domain::TwoD, _) => ((0.0, 0.0), (along(g.width), 1)),
+            (Domain::ThreeD, _) => {
+                let r = 0.5 * g.width;
+                ((-r, -r), (along(g.width), along(g.width)))
+            }
+            (_, t) => ((0.0, 0.0), (along(g.width), along(t.unwrap_or(side)))),
+        };
+        let mut number = Vec::with_capacity(cells.0 * cells.1);
+        let mut count = 0;
+        for k in 0..cells.1 {
+            for i in 0..cells.0 {
+                let inside = g.domain != Domain::ThreeD || {
+                    let x = origin.0 + (i as f64 + 0.5) * side;
+                    let z = origin.1 + (k as f64 + 0.5) * side;
+                    x.hypot(z) <= 0.5 * g.width
+                };
+                number.push(inside.then(|| {
+                    count += 1;
+                    count - 1
+                }));
+            }
+        }
+        if count == 0 {
+            // A cylinder narrower than one cell: one column, the whole disc.
+            number.iter_mut().for_each(|n| *n = Some(0));
+            count = 1;
+        }
+        Columns {
+            side,
+            origin,
+            cells,
+            number,
+            count,
+        }
+    }
+
+    fn count(&self) -> usize {
+        self.count
+    }
+
+    /// The column of a point, `None` outside the columns.
+    fn index(&self, p: &Vector3<f64>) -> Option<usize> {
+        let cell = |x: f64, origin: f64, n: usize| {
+            (((x - origin) / self.side).floor().max(0.0) as usize).min(n - 1)
+        };
+        let i = cell(p.x, self.origin.0, self.cells.0);
+        let k = cell(p.z, self.origin.1, self.cells.1);
+        self.number[k * self.cells.0 + i]
+    }
+}
+
+/// Median of `values` (the mean of the middle two for an even count).
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    match n {
+        0 => 0.0,
+        _ if n % 2 == 1 => values[n / 2],
+        _ => 0.5 * (values[n / 2 - 1] + values[n / 2]),
+    }
 }
 
 impl PackingRun {
@@ -84,7 +169,24 @@ impl PackingRun {
         let slow = self.sim.bodies[pour.batch_start..]
             .iter()
             .all(|b| b.velocity.norm() < LANDED_SPEED);
-        timed_out || (all_touched && slow)
+        let fallen = (step - pour.batch_step) as f64 * self.dt >= self.batch_fall_time();
+        timed_out || (fallen && all_touched && slow)
+    }
+
+    /// Time a particle released at the top of a slab takes to fall to the
+    /// lowest point of the bed below it [s]: `h = v₀ t + ½ g t²` for the
+    /// largest fall `h` and the drop's throw speed `v₀` (0 for the pour).
+    /// Before it, a batch has not landed even if all its particles touch
+    /// and are slow: in a dense slab they touch each other in mid-air at
+    /// the start of their fall (that ended pours after one batch).
+    fn batch_fall_time(&self) -> f64 {
+        let length = largest_length(&self.spec, &self.template);
+        let fall = super::pour::largest_fall(length, self.template.diameter, GRAVITY);
+        let v0 = self
+            .spec
+            .drop_speed()
+            .map_or(0.0, |v| super::pour::throw_speed(v, fall, GRAVITY));
+        ((v0 * v0 + 2.0 * GRAVITY * fall).sqrt() - v0) / GRAVITY
     }
 
     /// Highest point of any particle [m].
@@ -99,15 +201,63 @@ impl PackingRun {
             .fold(0.0, f64::max)
     }
 
+    /// Height of the bed's surface [m]: the median over columns of the
+    /// cross-section (squares of one largest particle length) of the
+    /// highest point of the particles whose centre lies in the column; an
+    /// empty column counts 0. One standing or bouncing particle moves one
+    /// column, not the median, so this is the measure the height rule
+    /// tests (the highest point decided it until December 2026, and a
+    /// bouncing particle ended a pour after one batch at half the height).
+    pub(super) fn bed_surface(&self) -> f64 {
+        let columns = Columns::of(&self.geometry, largest_length(&self.spec, &self.template));
+        let mut heights = vec![0.0_f64; columns.count()];
+        for p in 0..self.sim.len() {
+            let Some(c) = columns.index(&self.sim.bodies[p].position) else {
+                continue;
+            };
+            for ([a, b], r) in self.sim.particle_elements(p) {
+                heights[c] = heights[c].max(a.y.max(b.y) + r);
+            }
+        }
+        median(&mut heights)
+    }
+
+    /// The height rule after settling (`n = "auto"`, batched fills): the
+    /// settled surface must lie [`SETTLED_MARGIN`] above the rule's height,
+    /// so that the compressed packing, which the load shortens by a few per
+    /// cent, still meets it. Below, the fill goes on: more batches, then
+    /// settling again. Returns whether the fill was resumed.
+    pub(super) fn pour_more_if_short(&mut self, step: u64) -> Result<bool, SimError> {
+        let rule = super::protocol::HEIGHT_RULE * self.geometry.width * (1.0 + SETTLED_MARGIN);
+        let short = self.spec.n == ParticleCount::Auto
+            && self.state.pour.is_some()
+            && self.bed_surface() < rule;
+        if !short {
+            return Ok(false);
+        }
+        tracing::info!(
+            "the settled bed's surface is {:.4} m, below {rule:.4} m ({} widths with the margin): pouring more",
+            self.bed_surface(),
+            super::protocol::HEIGHT_RULE * (1.0 + SETTLED_MARGIN)
+        );
+        if let Some(pour) = self.state.pour.as_mut() {
+            pour.top_ups += 1;
+        }
+        self.state.phase = Phase::Fill;
+        self.sim.settings.skin = Some(fill_skin(&self.spec.material));
+        self.pour_next_batch(step)?;
+        Ok(true)
+    }
+
     /// Pour the next batch, or end the fill and start settling.
     fn next_batch_or_settle(&mut self, step: u64) -> Result<(), SimError> {
-        let bed_top = self.bed_top();
+        let surface = self.bed_surface();
         let Some(pour) = self.state.pour.as_mut() else {
             return Ok(());
         };
         let done = match (self.spec.n, pour.height_target) {
             (ParticleCount::Count(n), _) => pour.inserted as u64 >= n,
-            (ParticleCount::Auto, Some(target)) => bed_top >= target,
+            (ParticleCount::Auto, Some(target)) => surface >= target,
             (ParticleCount::Auto, None) => true,
         };
         if done {
@@ -120,6 +270,15 @@ impl PackingRun {
             self.state.last_check = None;
             return Ok(());
         }
+        self.pour_next_batch(step)
+    }
+
+    /// Insert the next batch in the slab above the bed's highest point.
+    fn pour_next_batch(&mut self, step: u64) -> Result<(), SimError> {
+        let bed_top = self.bed_top();
+        let Some(pour) = self.state.pour.as_mut() else {
+            return Ok(());
+        };
         let slab = Slab::above(
             bed_top,
             largest_length(&self.spec, &self.template),
@@ -231,5 +390,58 @@ impl PackingRun {
                     GRAVITY,
                 )
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::spec::RunSpec;
+
+    fn geometry(domain: Domain, w: f64) -> DomainGeometry {
+        let mut spec = RunSpec::paper(domain, 0.702, 1);
+        spec.width_over_length = Some(w);
+        let t = spec.template().unwrap();
+        DomainGeometry::of(&spec, &t)
+    }
+
+    #[test]
+    fn one_tall_column_does_not_move_the_median_surface() {
+        // Nine columns at 1.0 m and one particle standing at 5 m: the median
+        // is 1.0 (the highest point would say 5).
+        let mut heights = vec![1.0; 9];
+        heights.push(5.0);
+        assert_eq!(median(&mut heights), 1.0);
+        assert_eq!(median(&mut [3.0, 1.0]), 2.0);
+        assert_eq!(median(&mut []), 0.0);
+    }
+
+    #[test]
+    fn columns_tile_each_cross_section_once() {
+        // 2D box 6 L wide in columns of one L: 6 columns along x.
+        let g = geometry(Domain::TwoD, 6.0);
+        let c = Columns::of(&g, g.length);
+        assert_eq!(c.count(), 6);
+        let x = |x: f64| Vector3::new(x, 0.3, 0.0);
+        assert_eq!(c.index(&x(0.5 * g.length)), Some(0));
+        assert_eq!(c.index(&x(5.5 * g.length)), Some(5));
+        // Just outside the walls counts in the outermost column.
+        assert_eq!(c.index(&x(-1e-9)), Some(0));
+        assert_eq!(c.index(&x(g.width + 1e-9)), Some(5));
+        // Cylinder 6 L across in squares of one L: the 32 of the 6 × 6
+        // grid whose centre lies in the disc (radius 3: a corner square's
+        // centre is at √(2.5² + 2.5²) = 3.54, its neighbours' at
+        // √(2.5² + 1.5²) = 2.92).
+        let g = geometry(Domain::ThreeD, 6.0);
+        let c = Columns::of(&g, g.length);
+        assert_eq!(c.count(), 32);
+        assert!(c.index(&Vector3::new(0.0, 0.1, 0.0)).is_some());
+        let corner = 0.5 * g.width * 0.99;
+        assert_eq!(c.index(&Vector3::new(corner, 0.1, corner)), None);
+        // Pseudo-2D T = 2L in squares of (1 + p) L: two rows across T.
+        let g = geometry(Domain::Pseudo2dT2, 6.0);
+        let side = g.thickness.unwrap() / 2.0;
+        let c = Columns::of(&g, side);
+        assert_eq!(c.count(), 2 * (g.width / side).ceil() as usize);
     }
 }

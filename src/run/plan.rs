@@ -6,10 +6,11 @@
 use serde::Serialize;
 
 use super::domain::{DomainGeometry, auto_particle_count, particle_measure};
-use super::pour::{SLAB_FILL_FRACTION, impact_speed, largest_fall, slab_height};
+use super::pour::{
+    LARGEST_DRAWN_SPEED, impact_speed, largest_fall, slab_height, slab_solid_fraction,
+};
 use super::protocol::{HEIGHT_RULE, SpecRefused};
 use super::spec::{Domain, Fill, GRAVITY, Measure, ParticleCount, RunSpec, SettleRule};
-use crate::dem::shape::ShapeTemplate;
 use crate::geometry::ShapeKind;
 
 /// Particle-steps per second of one run on two threads of this project's
@@ -197,14 +198,6 @@ pub struct RunPlan {
     pub warnings: Vec<String>,
 }
 
-/// Overlap of a head-on impact of the lightest pair at `speed` [m]: the
-/// pair's spring `k_n/2` takes the kinetic energy `½ m_ij v²`, so
-/// `δ = v sqrt(m_ij / (k_n/2))` (damping only lowers it).
-fn impact_overlap(spec: &RunSpec, t: &ShapeTemplate, speed: f64) -> f64 {
-    let m = t.mass(spec.material.density, 1.0 - spec.polydispersity());
-    speed * (0.5 * m / (0.5 * spec.material.kn)).sqrt()
-}
-
 /// Predict a run on `threads` threads.
 pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
     let problems = spec.problems();
@@ -227,16 +220,15 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
     let per_height = g.cross_section() * phi / (particle_measure(spec.domain, &t) * mean_scale);
     let steps = |seconds: f64| (seconds / dt).ceil() as u64;
     let (n, bed_height, fill_height, fill_steps, fill_particle_steps, impact) = match spec.fill {
-        Fill::Pour => {
+        Fill::Pour | Fill::Drop => {
             let bed = match spec.n {
                 ParticleCount::Auto => HEIGHT_RULE * g.width * 1.08,
                 ParticleCount::Count(n) => n as f64 / per_height,
             };
             let n = (bed * per_height).ceil().max(1.0) as u64;
             let slab = slab_height(largest, d, GRAVITY);
-            let slab_phi = (SLAB_FILL_FRACTION
-                * super::domain::packing_fraction_estimate(spec.domain, t.psi))
-            .min(slab_fill_reached(spec.domain, t.psi));
+            let slab_phi =
+                slab_solid_fraction(spec, &t, &g).min(slab_fill_reached(spec.domain, t.psi));
             let batches = (bed * phi / (slab * slab_phi)).ceil().max(1.0);
             let fall = largest_fall(largest, d, GRAVITY);
             let fill_steps = steps(batches * batch_period(slab));
@@ -253,7 +245,9 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
                 top,
                 fill_steps,
                 fill_ps,
-                impact_speed(fall, GRAVITY),
+                // The drawn velocity (≤ 0.25 m/s) on top of the drop speed.
+                spec.drop_speed()
+                    .map_or(impact_speed(fall, GRAVITY), |v| v + LARGEST_DRAWN_SPEED),
             )
         }
         Fill::Lattice => {
@@ -277,7 +271,7 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
         SettleRule::Paper => paper_settle,
         SettleRule::Rest | SettleRule::EarlyStop => {
             let released = match spec.fill {
-                Fill::Pour if spec.freeze_depth > 0.0 => {
+                Fill::Pour | Fill::Drop if spec.freeze_depth > 0.0 => {
                     released_settle_time_per_metre(spec.shape()) * fill_height
                 }
                 _ => 0.0,
@@ -296,11 +290,11 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
     let rate = rate(shape, threads);
     let weight = n as f64 * t.mass(spec.material.density, 1.0) * mean_scale * GRAVITY;
     let weight_over_load = weight / spec.target_force;
-    let overlap = impact_overlap(spec, &t, impact) / d;
+    let overlap = spec.impact_overlap(&t, impact) / d;
     let mut warnings = Vec::new();
-    if impact > 3.0 {
+    if spec.fill == Fill::Lattice && impact > 3.0 {
         warnings.push(format!(
-            "impact speed up to {impact:.1} m/s (over 3 m/s): the packing forms by impacts, not by settling; use fill = \"pour\""
+            "impact speed up to {impact:.1} m/s (over 3 m/s): the lattice's packing forms by impacts, 20–60 m/s at the paper's sizes; fill = \"drop\" gives the stream of a lattice that runs, at any size"
         ));
     }
     if overlap > 0.25 {

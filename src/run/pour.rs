@@ -22,7 +22,7 @@ use super::domain::{
     DomainGeometry, InitialDraw, draw_particle, packing_fraction_estimate, particle_measure,
     random_orientation,
 };
-use super::spec::{Domain, ParticleCount, RunSpec};
+use super::spec::{Domain, Fill, ParticleCount, RunSpec};
 use crate::dem::shape::ShapeTemplate;
 use crate::dem::walls::Wall;
 use crate::geometry::segment::closest_points_segment_segment;
@@ -36,7 +36,7 @@ use crate::geometry::segment::closest_points_segment_segment;
 pub const DESIGN_IMPACT_SPEED: f64 = 2.5;
 
 /// Largest downward speed of the paper's velocity draw [m/s].
-const LARGEST_DRAWN_SPEED: f64 = 0.25;
+pub const LARGEST_DRAWN_SPEED: f64 = 0.25;
 
 /// Gap between the top of the bed and the bottom of the slab, in element
 /// diameters.
@@ -103,6 +103,16 @@ pub fn largest_fall(largest_length: f64, d: f64, g: f64) -> f64 {
 /// [m/s].
 pub fn impact_speed(height: f64, g: f64) -> f64 {
     (LARGEST_DRAWN_SPEED.powi(2) + 2.0 * g * height).sqrt()
+}
+
+/// Drop fill: the downward speed [m/s] to add to a particle whose centre is
+/// `fall` [m] above the bed top so that it reaches the bed at `drop_speed`:
+/// `v₀² + 2 g h = v²` (0 once the fall alone is fast enough). The drawn
+/// velocity (≤ 0.25 m/s a component) comes on top, as in the lattice.
+pub fn throw_speed(drop_speed: f64, fall: f64, g: f64) -> f64 {
+    (drop_speed * drop_speed - 2.0 * g * fall.max(0.0))
+        .max(0.0)
+        .sqrt()
 }
 
 /// A particle to place: its size factor and drawn orientation.
@@ -315,6 +325,32 @@ fn overlaps(a: &Body, b: &Body, clearance: f64) -> bool {
     })
 }
 
+/// Solid fraction a batch fills its slab to [-]: the pour's
+/// [`SLAB_FILL_FRACTION`] of the domain's packing-fraction estimate; the
+/// drop's, that of the paper's lattice (a dilute stream, so that the bed
+/// is built by single impacts as under the lattice, not by a dense block
+/// landing at once: docs/physics.md, "Drop fill").
+pub fn slab_solid_fraction(
+    spec: &RunSpec,
+    template: &ShapeTemplate,
+    geometry: &DomainGeometry,
+) -> f64 {
+    match spec.fill {
+        Fill::Drop => {
+            let p = spec.polydispersity();
+            let mean_scale = if spec.domain.is_planar() {
+                1.0 + p * p / 3.0
+            } else {
+                1.0 + p * p
+            };
+            geometry.lattice_solid_fraction(particle_measure(spec.domain, template) * mean_scale)
+        }
+        Fill::Pour | Fill::Lattice => {
+            SLAB_FILL_FRACTION * packing_fraction_estimate(spec.domain, template.psi)
+        }
+    }
+}
+
 /// A particle drawn for the pour that did not fit into its batch: it goes
 /// first into the next one.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -346,6 +382,10 @@ pub struct PourState {
     /// Particles held fixed deep in the bed (`RunSpec::freeze_depth`).
     #[serde(default)]
     pub frozen: Vec<u32>,
+    /// Times the fill went on after settling because the settled bed was
+    /// below the height rule (`n = "auto"`).
+    #[serde(default)]
+    pub top_ups: u32,
 }
 
 /// One batch of the pour: draws (the pending one first) placed in `slab`
@@ -376,10 +416,9 @@ pub fn pour_batch(
             Domain::TwoD => geometry.width,
             _ => geometry.cross_section(),
         };
-    let solid_goal =
-        SLAB_FILL_FRACTION * packing_fraction_estimate(spec.domain, template.psi) * slab_measure;
     let measure = particle_measure(spec.domain, template);
     let power = if planar { 2 } else { 3 };
+    let solid_goal = slab_solid_fraction(spec, template, geometry) * slab_measure;
     let remaining = match spec.n {
         ParticleCount::Count(n) => (n as usize).saturating_sub(pour.inserted),
         ParticleCount::Auto => usize::MAX,
@@ -402,10 +441,16 @@ pub fn pour_batch(
         match placer.place(&wanted, placement) {
             Some(placed) => {
                 solid += measure * draw.scale.powi(power);
+                let mut velocity = draw.velocity;
+                if let Some(v) = spec.drop_speed() {
+                    let fall = placed.position.y - slab.bottom + SLAB_GAP * template.diameter;
+                    velocity.y -= throw_speed(v, fall, crate::run::spec::GRAVITY);
+                }
                 out.push((
                     placed.position,
                     InitialDraw {
                         orientation: placed.orientation,
+                        velocity,
                         ..draw
                     },
                 ));
@@ -440,5 +485,18 @@ mod tests {
             }
             assert!(v <= 3.0, "{length}: {v}");
         }
+    }
+
+    #[test]
+    fn a_thrown_particle_reaches_the_bed_at_the_drop_speed() {
+        let g = crate::run::spec::GRAVITY;
+        for (v, fall) in [(4.0, 0.1), (6.0, 0.3), (2.0, 0.05)] {
+            let v0 = throw_speed(v, fall, g);
+            // Free fall: v² = v₀² + 2 g h.
+            let arrival = (v0 * v0 + 2.0 * g * fall).sqrt();
+            assert!((arrival - v).abs() < 1e-12, "{v} {fall}: {arrival}");
+        }
+        // A fall that alone is faster than the drop speed adds nothing.
+        assert_eq!(throw_speed(1.0, 1.0, g), 0.0);
     }
 }

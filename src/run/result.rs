@@ -73,6 +73,10 @@ pub struct RunResult {
     /// Batches of the pour.
     #[serde(default)]
     pub pour_batches: Option<u32>,
+    /// Times the fill went on after settling because the settled bed was
+    /// below the height rule (`n = "auto"`; earlier runs: none recorded).
+    #[serde(default)]
+    pub pour_top_ups: Option<u32>,
     /// Largest particle speed at its first contact during fill and settle
     /// [m/s].
     #[serde(default)]

@@ -92,8 +92,13 @@ impl std::str::FromStr for SettleRule {
 #[serde(rename_all = "kebab-case")]
 pub enum Fill {
     /// Batches inserted just above the bed (`run::pour`): every particle
-    /// falls at most one slab height.
+    /// falls at most one slab height and lands at ≤ 2.5 m/s.
     Pour,
+    /// The pour's batches, as dilute as the paper's lattice, each particle
+    /// thrown down so that it reaches the bed at [`RunSpec::drop_speed_m_s`]:
+    /// the stream of the paper's tall lattice, without its height
+    /// (docs/spec.md §5.1).
+    Drop,
     /// The paper's single lattice of all particles (Sec. II B).
     Lattice,
 }
@@ -103,6 +108,7 @@ impl Fill {
     pub fn name(self) -> &'static str {
         match self {
             Fill::Pour => "pour",
+            Fill::Drop => "drop",
             Fill::Lattice => "lattice",
         }
     }
@@ -113,8 +119,9 @@ impl std::str::FromStr for Fill {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "pour" => Ok(Fill::Pour),
+            "drop" => Ok(Fill::Drop),
             "lattice" => Ok(Fill::Lattice),
-            _ => Err(format!("unknown fill '{s}': choose pour or lattice")),
+            _ => Err(format!("unknown fill '{s}': choose drop, pour or lattice")),
         }
     }
 }
@@ -273,6 +280,12 @@ pub struct RunSpec {
     /// How the domain is filled.
     #[serde(default = "pour")]
     pub fill: Fill,
+    /// Drop fill: the speed at which each particle reaches the bed [m/s];
+    /// `None` means [`DROP_SPEED`] (only with `fill = "drop"`, and absent
+    /// from the canonical form otherwise, so that the keys of pour and
+    /// lattice runs are those they had before the drop fill existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drop_speed_m_s: Option<f64>,
     /// Pour fill: particles deeper than this many largest particle lengths
     /// `(1 + p) L` below the bed top, and nearly at rest, are held fixed
     /// while the next batches land, and all are released when the fill
@@ -324,6 +337,18 @@ fn auto() -> ParticleCount {
 fn pour() -> Fill {
     Fill::Pour
 }
+
+/// The drop fill's default impact speed [m/s] (docs/physics.md, "Drop
+/// fill"): about the mean speed at which the paper's lattice reaches the
+/// bed where that lattice runs (two thirds of its largest, 6–7 m/s), and
+/// with the lattice's stream density the speed that gave its packing
+/// fraction within 0.006 at 3D Ψ = 0.86 and 0.702.
+pub const DROP_SPEED: f64 = 4.0;
+
+/// A drop speed whose head-on impact overlap (of the heaviest pair) reaches
+/// this many element diameters is refused: the simulator's guard stops a run
+/// at 0.5 d.
+pub const DROP_OVERLAP_LIMIT: f64 = 0.4;
 /// The default freeze depth [largest particle lengths] (docs/physics.md,
 /// "Freezing the deep bed").
 fn freeze_depth() -> f64 {
@@ -366,6 +391,7 @@ impl RunSpec {
             n: ParticleCount::Auto,
             material: Material::paper(),
             fill: Fill::Pour,
+            drop_speed_m_s: None,
             freeze_depth: freeze_depth(),
             dt: TimeStep::Auto,
             polydispersity: None,
@@ -413,6 +439,21 @@ impl RunSpec {
         self.material.collision_time(0.5 * lightest) / 20.0
     }
 
+    /// The drop fill's impact speed [m/s], default applied (`None` for the
+    /// other fills).
+    pub fn drop_speed(&self) -> Option<f64> {
+        (self.fill == Fill::Drop).then(|| self.drop_speed_m_s.unwrap_or(DROP_SPEED))
+    }
+
+    /// Largest overlap of a head-on impact at `speed` [m]: the pair's
+    /// spring `k_n/2` takes the kinetic energy `½ m_ij v²`, so
+    /// `δ = v sqrt(m_ij / (k_n/2))` (damping only lowers it), for the
+    /// heaviest pair (two particles of size factor `1 + p`, `m_ij = m/2`).
+    pub fn impact_overlap(&self, t: &ShapeTemplate, speed: f64) -> f64 {
+        let m = t.mass(self.material.density, 1.0 + self.polydispersity());
+        speed * (0.5 * m / (0.5 * self.material.kn)).sqrt()
+    }
+
     /// The early-stop tolerance [m per step], default applied.
     pub fn settle_tolerance(&self) -> f64 {
         self.settle_tolerance.unwrap_or_else(|| {
@@ -451,6 +492,7 @@ impl RunSpec {
                 self.dt
             },
             settle_tolerance: Some(self.settle_tolerance()).filter(|t| t.is_finite()),
+            drop_speed_m_s: self.drop_speed(),
             ..self.clone()
         }
     }
@@ -516,6 +558,16 @@ impl RunSpec {
             ));
         }
         positive(&mut out, "equilibrium_cap", self.equilibrium_cap, "s");
+        if let Some(v) = self.drop_speed_m_s {
+            if self.fill != Fill::Drop {
+                out.push(format!(
+                    "drop_speed_m_s = {v} applies to fill = \"drop\" only (this run's fill is \"{}\"): set fill = \"drop\" or drop drop_speed_m_s",
+                    self.fill.name()
+                ));
+            } else {
+                positive(&mut out, "drop_speed_m_s", v, "m/s");
+            }
+        }
         if !(self.freeze_depth.is_finite() && self.freeze_depth >= 0.0) {
             out.push(format!(
                 "freeze_depth = {} must be ≥ 0 (largest particle lengths below the bed top; 0 keeps every particle free)",
@@ -541,6 +593,15 @@ impl RunSpec {
                 if self.domain == Domain::ThreeD { "diameter" } else { "width" },
                 1.0 + p
             ));
+        }
+        if let Some(v) = self.drop_speed().filter(|v| v.is_finite() && *v > 0.0) {
+            let overlap = self.impact_overlap(t, v) / self.material.diameter;
+            if overlap >= DROP_OVERLAP_LIMIT {
+                let fastest = v * DROP_OVERLAP_LIMIT / overlap;
+                out.push(format!(
+                    "drop_speed_m_s = {v} m/s: a head-on impact of the heaviest pair overlaps by {overlap:.2} d, at or beyond {DROP_OVERLAP_LIMIT} d (the simulator stops a run at 0.5 d): use drop_speed_m_s below {fastest:.1}"
+                ));
+            }
         }
         let lightest = t.mass(self.material.density, 1.0 - p);
         let m_ij = 0.5 * lightest;
@@ -627,6 +688,45 @@ mod tests {
         assert_eq!(a.canonical_json(), b.canonical_json());
         b.seed = 4;
         assert_ne!(a.canonical_json(), b.canonical_json());
+    }
+
+    #[test]
+    fn the_drop_speed_is_part_of_drop_runs_only() {
+        // Pour and lattice specs keep the canonical form (and so the run
+        // keys) they had before the drop fill existed.
+        let pour = RunSpec::paper(Domain::ThreeD, 0.702, 1);
+        let text = String::from_utf8(pour.canonical_json()).unwrap();
+        assert!(!text.contains("drop_speed"), "{text}");
+        let mut drop = pour.clone();
+        drop.fill = Fill::Drop;
+        assert_eq!(drop.resolved().drop_speed_m_s, Some(DROP_SPEED));
+        let mut faster = drop.clone();
+        faster.drop_speed_m_s = Some(6.0);
+        assert_ne!(drop.canonical_json(), faster.canonical_json());
+        assert!(drop.problems().is_empty(), "{:?}", drop.problems());
+        // A drop speed without the drop fill is a mistake, not a no-op.
+        let mut stray = pour.clone();
+        stray.drop_speed_m_s = Some(4.0);
+        let problems = stray.problems().join("; ");
+        assert!(problems.contains("fill = \"drop\" only"), "{problems}");
+    }
+
+    #[test]
+    fn a_drop_speed_that_reaches_the_overlap_guard_is_refused() {
+        // δ = v sqrt(m_ij / (k_n/2)) for the heaviest pair: the speed of
+        // 0.4 d is v = 0.4 d / sqrt(m_ij / (k_n/2)); just above it is refused.
+        let mut spec = RunSpec::paper(Domain::ThreeD, 0.419, 1);
+        spec.fill = Fill::Drop;
+        let t = spec.template().unwrap();
+        let d = spec.material.diameter;
+        let limit = DROP_OVERLAP_LIMIT * d / spec.impact_overlap(&t, 1.0);
+        spec.drop_speed_m_s = Some(0.99 * limit);
+        assert!(spec.problems().is_empty(), "{:?}", spec.problems());
+        spec.drop_speed_m_s = Some(1.01 * limit);
+        let problems = spec.problems().join("; ");
+        assert!(problems.contains("use drop_speed_m_s below"), "{problems}");
+        spec.drop_speed_m_s = Some(-1.0);
+        assert!(spec.problems().join("; ").contains("must be positive"));
     }
 
     #[test]

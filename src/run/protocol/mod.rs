@@ -136,7 +136,7 @@ impl PackingRun {
                     .collect();
                 (particles, h, Some(h), None)
             }
-            Fill::Pour => {
+            Fill::Pour | Fill::Drop => {
                 let slab = Slab::above(
                     0.0,
                     largest_length(spec, &template),
@@ -161,6 +161,7 @@ impl PackingRun {
                         ParticleCount::Count(_) => None,
                     },
                     frozen: Vec::new(),
+                    top_ups: 0,
                 };
                 let batch = pour_batch(
                     spec,
@@ -262,11 +263,16 @@ impl PackingRun {
             None => {
                 let length = largest_length(&self.spec, &self.template);
                 let fall = super::pour::largest_fall(length, self.template.diameter, GRAVITY);
-                format!(
-                    "pour in slabs of {:.3} m (largest fall {fall:.3} m, {:.1} m/s)",
-                    super::pour::slab_height(length, self.template.diameter, GRAVITY),
-                    super::pour::impact_speed(fall, GRAVITY)
-                )
+                let slab = super::pour::slab_height(length, self.template.diameter, GRAVITY);
+                match self.spec.drop_speed() {
+                    Some(v) => format!(
+                        "drop in slabs of {slab:.3} m, each particle thrown down to reach the bed at {v:.1} m/s"
+                    ),
+                    None => format!(
+                        "pour in slabs of {slab:.3} m (largest fall {fall:.3} m, {:.1} m/s)",
+                        super::pour::impact_speed(fall, GRAVITY)
+                    ),
+                }
             }
         };
         let approach = match self.spec.compression {
@@ -377,7 +383,9 @@ impl PackingRun {
         match self.state.phase {
             Phase::Fill => self.fill_step(step)?,
             Phase::Settle => {
-                if step >= self.state.settle_steps || self.settled_by_rule(step) {
+                if (step >= self.state.settle_steps || self.settled_by_rule(step))
+                    && !self.pour_more_if_short(step)?
+                {
                     self.start_compression();
                 }
             }

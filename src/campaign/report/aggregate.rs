@@ -75,6 +75,9 @@ pub struct MuethMean {
 pub struct PsiPoint {
     /// Sphericity Ψ [-].
     pub psi: f64,
+    /// How its packings were made and measured (`RunRecord::protocol`);
+    /// all its runs share it.
+    pub protocol: String,
     /// L/d [-].
     pub aspect_ratio: Option<f64>,
     /// Finished runs (results) at this Ψ.
@@ -359,7 +362,8 @@ fn largest(values: Vec<f64>) -> Option<f64> {
     values.into_iter().reduce(f64::max)
 }
 
-/// Aggregate the runs of one (domain, shape, Ψ); `runs` is not empty.
+/// Aggregate the runs of one (domain, shape, Ψ, protocol); `runs` is not
+/// empty.
 pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
     // Runs are grouped within 1e-6 in Ψ; their mean is their Ψ.
     let psi = mean(&collect(runs, |r| Some(r.psi))).unwrap_or_default();
@@ -376,6 +380,7 @@ pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
     seeds.sort_unstable();
     PsiPoint {
         psi,
+        protocol: runs.first().map(|r| r.protocol.clone()).unwrap_or_default(),
         aspect_ratio: ratio,
         n_runs: runs.len(),
         seeds,
@@ -426,7 +431,7 @@ pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
     }
 }
 
-/// Runs of one (domain, shape), split by Ψ (increasing).
+/// Runs of one (domain, shape), split by Ψ (increasing) and protocol.
 pub struct Series<'a> {
     pub domain: Domain,
     pub shape: ShapeKind,
@@ -437,7 +442,8 @@ pub struct Series<'a> {
 type EntryKey = ((usize, Domain), (usize, ShapeKind));
 
 /// Group records by (domain, shape) in the paper's order, then by Ψ
-/// (within [`PSI_TOLERANCE`]).
+/// (within [`PSI_TOLERANCE`]) and protocol: runs made by two protocols at
+/// one Ψ are two points, never one mean.
 pub fn group_series(records: &[RunRecord]) -> Vec<Series<'_>> {
     let mut by_entry: BTreeMap<EntryKey, Vec<&RunRecord>> = BTreeMap::new();
     for r in records {
@@ -452,11 +458,21 @@ pub fn group_series(records: &[RunRecord]) -> Vec<Series<'_>> {
     by_entry
         .into_iter()
         .map(|(((_, domain), (_, shape)), mut runs)| {
-            runs.sort_by(|a, b| a.psi.total_cmp(&b.psi).then(a.seed.cmp(&b.seed)));
+            runs.sort_by(|a, b| {
+                a.psi
+                    .total_cmp(&b.psi)
+                    .then(a.protocol.cmp(&b.protocol))
+                    .then(a.seed.cmp(&b.seed))
+            });
             let mut by_psi: Vec<Vec<&RunRecord>> = Vec::new();
             for r in runs {
                 match by_psi.last_mut() {
-                    Some(g) if (g[0].psi - r.psi).abs() < PSI_TOLERANCE => g.push(r),
+                    Some(g)
+                        if (g[0].psi - r.psi).abs() < PSI_TOLERANCE
+                            && g[0].protocol == r.protocol =>
+                    {
+                        g.push(r)
+                    }
                     _ => by_psi.push(vec![r]),
                 }
             }

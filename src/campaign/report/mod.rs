@@ -137,6 +137,36 @@ pub struct DepthGradientRun {
     pub weight_over_load: Option<f64>,
 }
 
+/// A run whose compressed packing is less than the paper's two widths high
+/// (Sec. II B): its k belongs to a shallower packing than the paper's.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ShortRun {
+    pub run_key: String,
+    pub domain: Domain,
+    pub shape: ShapeKind,
+    pub psi: f64,
+    pub seed: u64,
+    pub n_particles: usize,
+    /// Height of the compressed packing over the domain's width [-].
+    pub height_over_width: f64,
+}
+
+fn runs_below_height_rule(records: &[RunRecord]) -> Vec<ShortRun> {
+    records
+        .iter()
+        .filter(|r| r.height_over_width < crate::run::protocol::HEIGHT_RULE)
+        .map(|r| ShortRun {
+            run_key: r.key.clone(),
+            domain: r.domain,
+            shape: r.shape,
+            psi: r.psi,
+            seed: r.seed,
+            n_particles: r.n_particles,
+            height_over_width: r.height_over_width,
+        })
+        .collect()
+}
+
 fn depth_gradient_runs(records: &[RunRecord]) -> Vec<DepthGradientRun> {
     records
         .iter()
@@ -183,6 +213,8 @@ pub struct Report {
     pub without_k: Vec<RunWithoutK>,
     /// Runs whose upper and lower halves' k differ beyond their intervals.
     pub depth_gradient: Vec<DepthGradientRun>,
+    /// Runs whose compressed packing is below the height rule.
+    pub below_height_rule: Vec<ShortRun>,
     /// Results that could not be read, with why.
     pub skipped: Vec<String>,
 }
@@ -347,6 +379,7 @@ pub fn build_report(campaign: &str, results: &[StoredResult], runs: &[RunStatus]
         missing: missing_runs(runs, &records),
         without_k: runs_without_k(&records),
         depth_gradient: depth_gradient_runs(&records),
+        below_height_rule: runs_below_height_rule(&records),
         skipped,
     }
 }

@@ -274,11 +274,11 @@ Protocol: lattice fill, measured at first-reach (6 runs). k depends on the fill 
 
 ### Per sphericity (mean over seeds)
 
-| Ψ | L/d | runs | N | φ | Z | k mean ± sd | k pooled | k 95 % CI | k_MLE | k pairs (95 % CI) | contacts/pair | W/F | Mueth a, b, β | type | f_max | i_max |
+| Ψ | L/d | runs | N | φ mean ± sd | Z | k mean ± sd | k pooled | k 95 % CI | k_MLE | k pairs (95 % CI) | contacts/pair | W/F | Mueth a, b, β | type | f_max | i_max |
 |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|
-| 0.518 | 8.50 | 2 | 402 | 0.754 | 3.52 | 1.320 ± 0.028 | 1.320 | [1.066, 1.574] | 1.330 | — | — | — | 3.00, 0.75, 1.32 | B | 7.00 | 6.00 |
-| 0.754 | 3.00 | 2 | 402 | 0.801 | 3.75 | 1.370 ± 0.014 | 1.370 | [1.342, 1.398] | 1.380 | — | — | — | 3.00, 0.75, 1.37 | A | 7.00 | 6.00 |
-| 0.995 | 1.17 | 2 | 402 | 0.849 | 4.00 | 1.420 ± 0.014 | 1.420 | [1.392, 1.448] | 1.430 | — | — | — | 3.00, 0.75, 1.42 | A | 7.00 | 6.00 |
+| 0.518 | 8.50 | 2 | 402 | 0.754 ± 0.000 | 3.52 | 1.320 ± 0.028 | 1.320 | [1.066, 1.574] | 1.330 | — | — | — | 3.00, 0.75, 1.32 | B | 7.00 | 6.00 |
+| 0.754 | 3.00 | 2 | 402 | 0.801 ± 0.000 | 3.75 | 1.370 ± 0.014 | 1.370 | [1.342, 1.398] | 1.380 | — | — | — | 3.00, 0.75, 1.37 | A | 7.00 | 6.00 |
+| 0.995 | 1.17 | 2 | 402 | 0.849 ± 0.000 | 4.00 | 1.420 ± 0.014 | 1.420 | [1.392, 1.448] | 1.430 | — | — | — | 3.00, 0.75, 1.42 | A | 7.00 | 6.00 |
 
 ### Tail exponent by estimator and fit window (mean over seeds)
 
@@ -320,9 +320,9 @@ Protocol: lattice fill, measured at first-reach (2 runs). k depends on the fill 
 
 ### Per sphericity (mean over seeds)
 
-| Ψ | L/d | runs | N | φ | Z | k mean ± sd | k pooled | k 95 % CI | k_MLE | k pairs (95 % CI) | contacts/pair | W/F | Mueth a, b, β | type | f_max | i_max |
+| Ψ | L/d | runs | N | φ mean ± sd | Z | k mean ± sd | k pooled | k 95 % CI | k_MLE | k pairs (95 % CI) | contacts/pair | W/F | Mueth a, b, β | type | f_max | i_max |
 |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|
-| 1.000 | 1.00 | 2 | 402 | 0.850 | 4.00 | 1.420 ± 0.028 | 1.420 | [1.166, 1.674] | 1.430 | — | — | — | 3.00, 0.75, 1.42 | A | 7.00 | 6.00 |
+| 1.000 | 1.00 | 2 | 402 | 0.850 ± 0.000 | 4.00 | 1.420 ± 0.028 | 1.420 | [1.166, 1.674] | 1.430 | — | — | — | 3.00, 0.75, 1.42 | A | 7.00 | 6.00 |
 
 ### Tail exponent by estimator and fit window (mean over seeds)
 
@@ -856,6 +856,80 @@ fn pair_k_is_pooled_and_a_depth_gradient_is_flagged() {
     // Two seeds scatter beyond their errors (χ² = 2): Birge-inflated, t(1).
     assert!(
         md.contains("| 0.950 [0.315, 1.585] | 1.50 | 1.80 |"),
+        "{md}"
+    );
+}
+
+#[test]
+fn two_protocols_at_one_psi_are_two_points_and_k_is_shown_against_phi() {
+    // 2D crosses at Ψ = 0.754: two poured seeds (φ 0.750, k 1.30) and two
+    // dropped ones (φ 0.770, k 1.40). One mean of the four would hide why
+    // they differ.
+    let made = |fill: &str, seed: u64, phi: f64, k: f64| {
+        let mut r = result("2d", "cross", 0.754, seed, Some(k), 3.0);
+        let mut value = serde_json::to_value(r.result.as_ref().unwrap()).unwrap();
+        value["fill"] = json!(fill);
+        value["packing_fraction"] = json!(phi);
+        r.run_key = format!("{fill}-{seed}");
+        r.result = Ok(serde_json::from_value(value).unwrap());
+        r
+    };
+    let results = vec![
+        made("pour", 1, 0.749, 1.29),
+        made("pour", 2, 0.751, 1.31),
+        made("drop", 1, 0.769, 1.39),
+        made("drop", 2, 0.771, 1.41),
+    ];
+    let report = build_report("mixed", &results, &[]);
+    let entry = &report.domains[0];
+    assert_eq!(entry.points.len(), 2, "one point per protocol");
+    let by_protocol: Vec<(&str, f64, f64)> = entry
+        .points
+        .iter()
+        .map(|p| {
+            (
+                p.protocol.as_str(),
+                p.packing_fraction.unwrap(),
+                p.k_mean.unwrap(),
+            )
+        })
+        .collect();
+    assert!(by_protocol[0].0.starts_with("drop fill"), "{by_protocol:?}");
+    assert!((by_protocol[0].1 - 0.770).abs() < 1e-12);
+    assert!((by_protocol[0].2 - 1.40).abs() < 1e-12);
+    assert!(by_protocol[1].0.starts_with("pour fill"), "{by_protocol:?}");
+    assert!((by_protocol[1].2 - 1.30).abs() < 1e-12);
+    let md = markdown_tables(&report);
+    let table = md
+        .split("### k against φ")
+        .nth(1)
+        .expect("a k-against-φ table");
+    // Rows by increasing φ: the poured point first.
+    let pour_row = table.find("| 0.750 ± 0.001 | 0.754 | pour fill").unwrap();
+    let drop_row = table.find("| 0.770 ± 0.001 | 0.754 | drop fill").unwrap();
+    assert!(pour_row < drop_row, "{table}");
+    // The points table names each row's protocol.
+    assert!(md.contains("| Ψ | protocol | L/d |"), "{md}");
+    // A single-protocol campaign has neither.
+    let (results, runs) = small_campaign();
+    let md = markdown_tables(&build_report("small", &results, &runs));
+    assert!(!md.contains("k against φ") && !md.contains("| protocol |"));
+}
+
+#[test]
+fn a_run_below_the_height_rule_is_listed_with_its_height() {
+    let mut short = result("3d", "star", 0.702, 2, Some(1.17), 2.0);
+    let mut value = serde_json::to_value(short.result.as_ref().unwrap()).unwrap();
+    value["height_over_width"] = json!(1.04);
+    short.result = Ok(serde_json::from_value(value).unwrap());
+    let results = vec![result("3d", "star", 0.702, 1, Some(1.2), 2.0), short];
+    let report = build_report("short", &results, &[]);
+    assert_eq!(report.below_height_rule.len(), 1);
+    assert_eq!(report.below_height_rule[0].seed, 2);
+    let md = markdown_tables(&report);
+    assert!(md.contains("Runs below the height rule (1)"), "{md}");
+    assert!(
+        md.contains("| 3d | star | 0.702 | 2 | 402 | 1.04 |"),
         "{md}"
     );
 }

@@ -1,4 +1,5 @@
-//! Campaign-level tables: missing runs, runs without k, depth gradients.
+//! Campaign-level tables: missing runs, runs without k, depth gradients,
+//! runs below the height rule.
 
 use super::*;
 
@@ -54,6 +55,22 @@ pub fn without_k_table(r: &Report) -> Table {
             format!("{:.3}", w.psi),
             w.seed.to_string(),
             w.reason.clone(),
+        ]);
+    }
+    t
+}
+
+/// Runs whose compressed packing is less than two widths high.
+pub fn below_height_rule_table(r: &Report) -> Table {
+    let mut t = Table::new(&["domain", "shape", "Ψ", "seed", "N", "height / width"]);
+    for s in &r.below_height_rule {
+        t.row(vec![
+            s.domain.to_string(),
+            s.shape.to_string(),
+            format!("{:.3}", s.psi),
+            s.seed.to_string(),
+            s.n_particles.to_string(),
+            format!("{:.2}", s.height_over_width),
         ]);
     }
     t

@@ -9,7 +9,7 @@ pub fn points_table(d: &DomainReport) -> Table {
         "L/d",
         "runs",
         "N",
-        "φ",
+        "φ mean ± sd",
         "Z",
         "k mean ± sd",
         "k pooled",
@@ -23,16 +23,20 @@ pub fn points_table(d: &DomainReport) -> Table {
         "f_max",
         "i_max",
     ]);
+    let mixed = d.protocols.len() > 1;
+    if mixed {
+        t.insert_column(1, "protocol");
+    }
     for p in &d.points {
         let mueth = p.mueth.map_or("—".into(), |m| {
             format!("{:.2}, {:.2}, {:.2}", m.a, m.b, m.beta)
         });
-        t.row(vec![
+        let mut row = vec![
             format!("{:.3}", p.psi),
             num(p.aspect_ratio, 2),
             runs_cell(p),
             num(p.n_particles, 0),
-            num(p.packing_fraction, 3),
+            mean_sd(p.packing_fraction, p.packing_fraction_sd, 3),
             num(p.coordination_number, 2),
             mean_sd(p.k_mean, p.k_sd, 3),
             num(p.k_pooled, 3),
@@ -45,6 +49,41 @@ pub fn points_table(d: &DomainReport) -> Table {
             type_cell(p),
             num(p.f_max, 2),
             num(p.i_max, 2),
+        ];
+        if mixed {
+            row.insert(1, p.protocol.clone());
+        }
+        t.row(row);
+    }
+    t
+}
+
+/// k against φ, one row per (Ψ, protocol), by increasing φ: for an entry
+/// whose runs were made by more than one protocol, where k follows the
+/// packing as much as Ψ (docs/physics.md, "Protocol equivalence").
+pub fn k_against_phi_table(d: &DomainReport) -> Table {
+    let mut t = Table::new(&[
+        "φ mean ± sd",
+        "Ψ",
+        "protocol",
+        "runs",
+        "k mean ± sd",
+        "k 95 % CI",
+    ]);
+    let mut points: Vec<&PsiPoint> = d.points.iter().collect();
+    points.sort_by(|a, b| {
+        a.packing_fraction
+            .unwrap_or(f64::NAN)
+            .total_cmp(&b.packing_fraction.unwrap_or(f64::NAN))
+    });
+    for p in points {
+        t.row(vec![
+            mean_sd(p.packing_fraction, p.packing_fraction_sd, 3),
+            format!("{:.3}", p.psi),
+            p.protocol.clone(),
+            runs_cell(p),
+            mean_sd(p.k_mean, p.k_sd, 3),
+            interval(p.k_ci95, 3),
         ]);
     }
     t

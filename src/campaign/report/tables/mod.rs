@@ -8,8 +8,8 @@ mod fit_tables;
 mod overview;
 mod summary;
 
-pub use campaign::{depth_gradient_table, missing_table, without_k_table};
-pub use entry::{estimators_table, points_table, rdf_table};
+pub use campaign::{below_height_rule_table, depth_gradient_table, missing_table, without_k_table};
+pub use entry::{estimators_table, k_against_phi_table, points_table, rdf_table};
 pub use fit_tables::{comparison_table, fits_table};
 pub use overview::{overview_table, psi_crit_overview_table};
 pub use summary::terminal_summary;
@@ -51,6 +51,12 @@ impl Table {
 
     fn row(&mut self, cells: Vec<String>) {
         self.rows.push(cells);
+    }
+
+    /// A header at `index`, before any row is added.
+    fn insert_column(&mut self, index: usize, header: &str) {
+        debug_assert!(self.rows.is_empty(), "columns go in before the rows");
+        self.headers.insert(index, header.to_string());
     }
 
     /// GitHub-flavoured markdown.
@@ -168,8 +174,14 @@ pub fn protocol_line(d: &DomainReport) -> String {
 
 /// An entry's titled tables, in order.
 pub fn entry_tables(d: &DomainReport) -> Vec<(&'static str, Table)> {
-    vec![
-        ("Per sphericity (mean over seeds)", points_table(d)),
+    let mut tables = vec![("Per sphericity (mean over seeds)", points_table(d))];
+    if d.protocols.len() > 1 {
+        tables.push((
+            "k against φ (the entry holds more than one protocol; its fits pool them)",
+            k_against_phi_table(d),
+        ));
+    }
+    tables.extend([
         (
             "Tail exponent by estimator and fit window (mean over seeds)",
             estimators_table(d),
@@ -180,7 +192,8 @@ pub fn entry_tables(d: &DomainReport) -> Vec<(&'static str, Table)> {
         ),
         ("Fits of k(Ψ) across sphericity", fits_table(d)),
         ("Comparison with the paper", comparison_table(d)),
-    ]
+    ]);
+    tables
 }
 
 /// The campaign-level tables: missing runs, runs without k, skipped.
@@ -205,6 +218,15 @@ pub fn campaign_tables(r: &Report) -> Vec<(String, Table)> {
                 r.depth_gradient.len()
             ),
             depth_gradient_table(r),
+        ));
+    }
+    if !r.below_height_rule.is_empty() {
+        out.push((
+            format!(
+                "Runs below the height rule ({}): the compressed packing is less than two widths high (paper Sec. II B); their k is that of a shallower packing",
+                r.below_height_rule.len()
+            ),
+            below_height_rule_table(r),
         ));
     }
     if !r.skipped.is_empty() {

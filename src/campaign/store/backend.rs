@@ -46,6 +46,16 @@ impl Backend {
         }
     }
 
+    /// Statement that opens a read transaction whose reads all see one
+    /// snapshot: SQLite's deferred `BEGIN` (its first read fixes the WAL
+    /// snapshot), PostgreSQL's `REPEATABLE READ`.
+    pub fn begin_snapshot(self) -> &'static str {
+        match self {
+            Backend::Sqlite => "BEGIN",
+            Backend::Postgres => "BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY",
+        }
+    }
+
     /// Suffix of the claim's inner `SELECT … FROM runs r …`: on PostgreSQL
     /// concurrent claimers skip the rows another transaction is claiming
     /// instead of queueing behind it; SQLite has one writer at a time.

@@ -16,13 +16,16 @@
 //! - [`writes`]: submit, claim, heartbeats, finish, cancel, retry, Slurm;
 //! - [`views`]: campaign and run status, pending work, run times;
 //! - [`results`]: the typed results of done runs;
-//! - [`lookup`]: one run by key, prefix or `CAMPAIGN:domain:psi:seed`.
+//! - [`lookup`]: one run by key, prefix or `CAMPAIGN:domain:psi:seed`;
+//! - [`snapshot`]: a whole campaign as rows, read for `campaign export`
+//!   and added by `campaign import`.
 
 pub mod backend;
 #[cfg(test)]
 mod claim_tests;
 mod lookup;
 mod results;
+mod snapshot;
 mod views;
 mod writes;
 
@@ -33,6 +36,7 @@ use sqlx::{Any, AnyPool, Transaction};
 
 pub use backend::{Backend, DbLocation};
 pub use lookup::{AttemptRecord, RunRecord};
+pub use snapshot::{AttemptRow, CampaignRow, CampaignSnapshot, ResultRow, RunRow};
 
 use super::queue::{Outcome, RunState, RunTicket, after_attempt};
 use super::spec::Campaign;

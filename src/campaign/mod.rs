@@ -1,6 +1,7 @@
 //! The campaign layer: campaign files, the job queue and its store, workers,
-//! Slurm job arrays of workers.
+//! Slurm job arrays of workers, campaign archives (export and import).
 
+pub mod archive;
 pub mod display;
 pub mod eta;
 pub mod guard;

@@ -1,6 +1,8 @@
 //! Subcommands of `campaign`, mapped onto library calls. Errors a user can
 //! fix (bad input) exit with code 2, failures of a run with code 1.
 
+mod export;
+mod import;
 mod inspect;
 mod logging;
 mod plan;
@@ -88,6 +90,15 @@ enum Command {
     Plot(plot::PlotArgs),
     /// Submit a Slurm job array of workers for a campaign.
     Slurm(slurm::SlurmArgs),
+    /// Write one archive of a campaign for `campaign import`: its campaign
+    /// file and queue rows, every run's attempts, every finished run's
+    /// result.json and run.log; --with-packings adds the finished runs'
+    /// packing files, --with-checkpoints the unfinished runs' checkpoints.
+    Export(export::ExportArgs),
+    /// Load an archive of `campaign export` into this database and its run
+    /// directories, after checking it whole; importing it again changes
+    /// nothing, runs that conflict with this database's refuse it.
+    Import(import::ImportArgs),
     /// Print a shell completion script (e.g. `campaign completions bash >
     /// ~/.local/share/bash-completion/completions/campaign`).
     Completions(CompletionsArgs),
@@ -188,6 +199,8 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Results(args) => results::results(args),
         Command::Plot(args) => plot::plot(args),
         Command::Slurm(args) => slurm::slurm(args),
+        Command::Export(args) => export::export(args),
+        Command::Import(args) => import::import(args),
         Command::Completions(args) => {
             let mut command = <Cli as clap::CommandFactory>::command();
             clap_complete::generate(args.shell, &mut command, "campaign", &mut std::io::stdout());

@@ -1,6 +1,6 @@
 //! `campaign cancel | retry | list`, and what every queue command shares:
-//! the database flag, the async runtime, store errors as exit codes,
-//! campaign names from the command line.
+//! the database flag, the async runtime, store and archive errors as exit
+//! codes, campaign names from the command line.
 
 use std::process::ExitCode;
 
@@ -9,6 +9,7 @@ use clap::Args;
 use serde_json::json;
 
 use super::usage;
+use crate::campaign::archive::ArchiveError;
 use crate::campaign::guard::check_name;
 use crate::campaign::store::{DbLocation, Store, StoreError};
 
@@ -66,6 +67,16 @@ pub(super) fn runtime() -> Result<tokio::runtime::Runtime> {
 pub(super) fn store_error(e: StoreError) -> anyhow::Error {
     match e {
         StoreError::Sql { .. } | StoreError::Migrate { .. } | StoreError::Outage { .. } => e.into(),
+        other => usage(other),
+    }
+}
+
+/// Archive errors a user can act on exit with 2; failing to write, and a
+/// store's own failures, with 1.
+pub(super) fn archive_error(e: ArchiveError) -> anyhow::Error {
+    match e {
+        ArchiveError::Store(s) => store_error(s),
+        ArchiveError::Write { .. } => e.into(),
         other => usage(other),
     }
 }

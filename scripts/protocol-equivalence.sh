@@ -79,6 +79,9 @@ for point in sorted({key[:2] for key in new} | {key[:2] for key in lit}):
         continue
     dphi = sa[3] - sb[3]
     se = math.hypot(sa[2], sb[2])
+    if not math.isfinite(se):
+        print(f"| {point[0]} {point[1]} | {cell(sa)} | {cell(sb)} | {dphi:+.3f} | | needs 2 seeds of each |")
+        continue
     z = (sa[1] - sb[1]) / se if se > 0 else float("nan")
     ok = abs(dphi) <= 0.01 and abs(z) <= 2.0
     print(f"| {point[0]} {point[1]} | {cell(sa)} | {cell(sb)} | {dphi:+.3f} | {z:+.2f} | {'yes' if ok else 'NO'} |")

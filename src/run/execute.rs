@@ -325,7 +325,7 @@ fn run_result(
     }
     RunResult {
         spec_hash: hex(hash),
-        code_version: env!("CARGO_PKG_VERSION").to_string(),
+        code_version: crate::CODE_VERSION.to_string(),
         domain: spec.domain,
         shape: spec.shape(),
         psi: run.template.psi,

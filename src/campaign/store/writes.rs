@@ -64,7 +64,7 @@ impl Store {
             .bind(&campaign.description)
             .bind(&campaign.source)
             .bind(&campaign.source_hash)
-            .bind(env!("CARGO_PKG_VERSION"))
+            .bind(crate::CODE_VERSION)
             .bind(campaign.threads_per_run as i64)
             .bind(now)
             .bind(now)

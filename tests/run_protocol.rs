@@ -425,7 +425,7 @@ fn the_top_wall_slows_while_one_of_its_contacts_overlaps_much() {
 fn the_deep_bed_is_held_during_the_pour_and_released_for_settling() {
     let mut spec = tiny_poured(Domain::TwoD, 6);
     spec.n = ParticleCount::Count(120);
-    spec.freeze_depth = 0.5;
+    spec.freeze_depth = Some(0.5);
     let mut run = PackingRun::new(&spec, 2).unwrap();
     let mut held_poses = std::collections::BTreeMap::new();
     let mut stops = Vec::new();
@@ -469,7 +469,7 @@ fn spec_defaults_are_the_new_protocol_and_literal_is_the_papers() {
         )
     );
     assert_eq!(
-        (spec.compression, spec.freeze_depth),
+        (spec.compression, spec.freeze_depth()),
         (Compression::Limited, 3.0)
     );
     let literal = RunSpec::paper_literal(Domain::ThreeD, 0.53, 1);

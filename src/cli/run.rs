@@ -57,9 +57,10 @@ pub(super) struct RunArgs {
     /// Top-wall speed [m/s] (default: 0.25).
     #[arg(long, allow_negative_numbers = true)]
     compression_speed: Option<f64>,
-    /// Pour fill: hold particles deeper than this many largest particle
-    /// lengths below the bed top fixed while later batches land (0: keep
-    /// every particle free) (default: 3).
+    /// Pour and drop fills: hold particles deeper than this many largest
+    /// particle lengths below the bed top fixed while later batches land
+    /// (0: keep every particle free) (default: 3 for the pour, 0 for the
+    /// drop).
     #[arg(long, allow_negative_numbers = true)]
     freeze_depth: Option<f64>,
     /// How the top wall moves: limited (at the compression speed, slowed
@@ -185,13 +186,16 @@ fn run_spec(args: &RunArgs) -> Result<RunSpec> {
     }
     set!(domain => spec.domain, psi => spec.psi, seed => spec.seed, n => spec.n,
          target_force => spec.target_force, compression_speed => spec.compression_speed,
-         compression => spec.compression, freeze_depth => spec.freeze_depth,
+         compression => spec.compression,
          hold_time => spec.hold_time, settle => spec.settle, dt => spec.dt, fill => spec.fill,
          measure => spec.measure, equilibrium_cap => spec.equilibrium_cap, density => spec.material.density, kn => spec.material.kn, kt => spec.material.kt,
          eta_n => spec.material.eta_n, eta_t => spec.material.eta_t, mu => spec.material.mu,
          diameter => spec.material.diameter);
     if args.shape.is_some() {
         spec.shape = args.shape;
+    }
+    if args.freeze_depth.is_some() {
+        spec.freeze_depth = args.freeze_depth;
     }
     if args.drop_speed.is_some() {
         spec.drop_speed_m_s = args.drop_speed;

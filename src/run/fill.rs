@@ -364,7 +364,7 @@ impl PackingRun {
     /// than `FREEZE_SPEED`, ascending: they are held fixed while the next
     /// batch lands (docs/physics.md, "Freezing the deep bed").
     fn deep_and_at_rest(&self, bed_top: f64) -> Vec<u32> {
-        let depth = self.spec.freeze_depth * largest_length(&self.spec, &self.template);
+        let depth = self.spec.freeze_depth() * largest_length(&self.spec, &self.template);
         if depth <= 0.0 {
             return Vec::new();
         }

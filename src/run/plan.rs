@@ -235,7 +235,7 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
             // The bed grows batch by batch; with the deep bed held fixed,
             // only the batches within the freeze depth of the top move.
             let fill_ps = present_over_mean(shape)
-                * free_fraction(batches, bed, spec.freeze_depth * largest)
+                * free_fraction(batches, bed, spec.freeze_depth() * largest)
                 * n as f64
                 * fill_steps as f64;
             let top = bed + slab;
@@ -271,7 +271,7 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
         SettleRule::Paper => paper_settle,
         SettleRule::Rest | SettleRule::EarlyStop => {
             let released = match spec.fill {
-                Fill::Pour | Fill::Drop if spec.freeze_depth > 0.0 => {
+                Fill::Pour | Fill::Drop if spec.freeze_depth() > 0.0 => {
                     released_settle_time_per_metre(spec.shape()) * fill_height
                 }
                 _ => 0.0,

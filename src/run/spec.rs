@@ -286,12 +286,14 @@ pub struct RunSpec {
     /// lattice runs are those they had before the drop fill existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drop_speed_m_s: Option<f64>,
-    /// Pour fill: particles deeper than this many largest particle lengths
-    /// `(1 + p) L` below the bed top, and nearly at rest, are held fixed
-    /// while the next batches land, and all are released when the fill
-    /// ends; 0 keeps every particle free (`run::fill`).
-    #[serde(default = "freeze_depth")]
-    pub freeze_depth: f64,
+    /// Pour and drop fills: particles deeper than this many largest
+    /// particle lengths `(1 + p) L` below the bed top, and nearly at rest,
+    /// are held fixed while the next batches land, and all are released
+    /// when the fill ends; 0 keeps every particle free (`run::fill`).
+    /// `None` means 0 for the drop, whose impacts must reach the deep bed
+    /// as the lattice's do (docs/physics.md, "Drop fill"), and 3 otherwise.
+    #[serde(default)]
+    pub freeze_depth: Option<f64>,
     /// Time step [s], or `auto`.
     #[serde(default = "auto_dt")]
     pub dt: TimeStep,
@@ -349,11 +351,9 @@ pub const DROP_SPEED: f64 = 4.0;
 /// this many element diameters is refused: the simulator's guard stops a run
 /// at 0.5 d.
 pub const DROP_OVERLAP_LIMIT: f64 = 0.4;
-/// The default freeze depth [largest particle lengths] (docs/physics.md,
-/// "Freezing the deep bed").
-fn freeze_depth() -> f64 {
-    3.0
-}
+/// The pour's default freeze depth [largest particle lengths]
+/// (docs/physics.md, "Freezing the deep bed").
+pub const POUR_FREEZE_DEPTH: f64 = 3.0;
 fn auto_dt() -> TimeStep {
     TimeStep::Auto
 }
@@ -392,7 +392,7 @@ impl RunSpec {
             material: Material::paper(),
             fill: Fill::Pour,
             drop_speed_m_s: None,
-            freeze_depth: freeze_depth(),
+            freeze_depth: None,
             dt: TimeStep::Auto,
             polydispersity: None,
             settle: SettleRule::Rest,
@@ -437,6 +437,16 @@ impl RunSpec {
     pub fn largest_time_step(&self, t: &ShapeTemplate) -> f64 {
         let lightest = t.mass(self.material.density, 1.0 - self.polydispersity());
         self.material.collision_time(0.5 * lightest) / 20.0
+    }
+
+    /// The freeze depth [largest particle lengths], default applied: 0 for
+    /// the drop, 3 otherwise (the lattice has no batches and ignores it; its
+    /// 3 keeps the run keys lattice runs always had).
+    pub fn freeze_depth(&self) -> f64 {
+        self.freeze_depth.unwrap_or(match self.fill {
+            Fill::Drop => 0.0,
+            Fill::Pour | Fill::Lattice => POUR_FREEZE_DEPTH,
+        })
     }
 
     /// The drop fill's impact speed [m/s], default applied (`None` for the
@@ -493,6 +503,7 @@ impl RunSpec {
             },
             settle_tolerance: Some(self.settle_tolerance()).filter(|t| t.is_finite()),
             drop_speed_m_s: self.drop_speed(),
+            freeze_depth: Some(self.freeze_depth()),
             ..self.clone()
         }
     }
@@ -568,10 +579,10 @@ impl RunSpec {
                 positive(&mut out, "drop_speed_m_s", v, "m/s");
             }
         }
-        if !(self.freeze_depth.is_finite() && self.freeze_depth >= 0.0) {
+        let freeze_depth = self.freeze_depth();
+        if !(freeze_depth.is_finite() && freeze_depth >= 0.0) {
             out.push(format!(
-                "freeze_depth = {} must be ≥ 0 (largest particle lengths below the bed top; 0 keeps every particle free)",
-                self.freeze_depth
+                "freeze_depth = {freeze_depth} must be ≥ 0 (largest particle lengths below the bed top; 0 keeps every particle free)"
             ));
         }
         let w = self.width_over_length();
@@ -709,6 +720,26 @@ mod tests {
         stray.drop_speed_m_s = Some(4.0);
         let problems = stray.problems().join("; ");
         assert!(problems.contains("fill = \"drop\" only"), "{problems}");
+    }
+
+    #[test]
+    fn the_drop_fill_keeps_every_particle_free_by_default_and_other_keys_stay() {
+        let pour = RunSpec::paper(Domain::TwoD, 0.754, 1);
+        let literal = RunSpec::paper_literal(Domain::TwoD, 0.754, 1);
+        // The canonical forms of pour and lattice runs still carry the
+        // freeze depth of 3 they had as a plain number.
+        for spec in [&pour, &literal] {
+            let text = String::from_utf8(spec.canonical_json()).unwrap();
+            assert!(text.contains("\"freeze_depth\":3.0"), "{text}");
+        }
+        let mut drop = pour.clone();
+        drop.fill = Fill::Drop;
+        assert_eq!(drop.freeze_depth(), 0.0);
+        let mut explicit = drop.clone();
+        explicit.freeze_depth = Some(0.0);
+        assert_eq!(drop.canonical_json(), explicit.canonical_json());
+        explicit.freeze_depth = Some(3.0);
+        assert_ne!(drop.canonical_json(), explicit.canonical_json());
     }
 
     #[test]

@@ -27,10 +27,12 @@ fn tiny(domain: Domain, seed: u64) -> RunSpec {
     spec
 }
 
-/// A tiny run of the new defaults: the pour fill, dt = auto, settled to
-/// rest, measured at equilibrium; 40 particles in a domain 3 L wide.
+/// A tiny run of the defaults but poured (batches just above the bed):
+/// dt = auto, settled to rest, measured at equilibrium; 40 particles in a
+/// domain 3 L wide.
 fn tiny_poured(domain: Domain, seed: u64) -> RunSpec {
     let mut spec = RunSpec::paper(domain, 0.75, seed);
+    spec.fill = Fill::Pour;
     spec.n = ParticleCount::Count(40);
     spec.width_over_length = Some(3.0);
     spec.target_force = 5.0;
@@ -331,11 +333,12 @@ fn poured_runs_land_gently_and_end_in_equilibrium() {
     }
 }
 
-/// `n = "auto"` with the pour: particles are poured until the bed reaches
-/// the height rule, and the compressed packing is at least twice as high as
-/// the domain is wide (a small 2D box of 3 L keeps this quick).
+/// `n = "auto"` with the default fill (the drop): batches are dropped
+/// until the bed reaches the height rule, and the compressed packing is at
+/// least twice as high as the domain is wide (a small 2D box of 3 L keeps
+/// this quick).
 #[test]
-fn auto_n_pours_until_the_height_rule_holds() {
+fn auto_n_fills_until_the_height_rule_holds() {
     let mut spec = RunSpec::paper(Domain::TwoD, 0.75, 4);
     spec.width_over_length = Some(3.0);
     spec.target_force = 5.0;
@@ -462,15 +465,15 @@ fn spec_defaults_are_the_new_protocol_and_literal_is_the_papers() {
     assert_eq!(
         (spec.fill, spec.measure, spec.dt, spec.settle),
         (
-            Fill::Pour,
+            Fill::Drop,
             Measure::Equilibrium,
             TimeStep::Auto,
             SettleRule::Rest
         )
     );
     assert_eq!(
-        (spec.compression, spec.freeze_depth()),
-        (Compression::Limited, 3.0)
+        (spec.compression, spec.freeze_depth(), spec.drop_speed()),
+        (Compression::Limited, 0.0, Some(4.0))
     );
     let literal = RunSpec::paper_literal(Domain::ThreeD, 0.53, 1);
     assert_eq!(
@@ -531,6 +534,7 @@ fn dropped_runs_land_at_the_drop_speed_and_resume_bit_identically() {
 #[test]
 fn the_height_rule_holds_where_one_batch_used_to_end_the_pour() {
     let mut spec = RunSpec::paper(Domain::ThreeD, 0.702, 2);
+    spec.fill = Fill::Pour;
     spec.width_over_length = Some(6.0);
     spec.target_force = 180.0;
     spec.compression_speed = 0.1;

@@ -89,7 +89,7 @@ pub(super) struct RunArgs {
     /// How the domain is filled: pour (batches just above the bed, landing
     /// at ≤ 2.5 m/s), drop (dilute batches as dense as the paper's lattice,
     /// each particle thrown down to reach the bed at --drop-speed) or
-    /// lattice (the paper's single lattice) (default: pour).
+    /// lattice (the paper's single lattice) (default: drop).
     #[arg(long)]
     fill: Option<Fill>,
     /// Drop fill: the speed at which each particle reaches the bed [m/s]

@@ -277,8 +277,8 @@ pub struct RunSpec {
     pub n: ParticleCount,
     #[serde(default)]
     pub material: Material,
-    /// How the domain is filled.
-    #[serde(default = "pour")]
+    /// How the domain is filled (default: the drop).
+    #[serde(default = "drop_fill")]
     pub fill: Fill,
     /// Drop fill: the speed at which each particle reaches the bed [m/s];
     /// `None` means [`DROP_SPEED`] (only with `fill = "drop"`, and absent
@@ -336,8 +336,8 @@ pub struct RunSpec {
 fn auto() -> ParticleCount {
     ParticleCount::Auto
 }
-fn pour() -> Fill {
-    Fill::Pour
+fn drop_fill() -> Fill {
+    Fill::Drop
 }
 
 /// The drop fill's default impact speed [m/s] (docs/physics.md, "Drop
@@ -380,8 +380,10 @@ fn target_force() -> f64 {
 
 impl RunSpec {
     /// A spec with this tool's defaults: the paper's parameters and
-    /// domains, filled by pouring, with the automatic time step, settled to
-    /// rest and measured at equilibrium.
+    /// domains, filled by the drop (dilute batches as dense as the paper's
+    /// lattice, reaching the bed at [`DROP_SPEED`], every particle free),
+    /// with the automatic time step, settled to rest and measured at
+    /// equilibrium.
     pub fn paper(domain: Domain, psi: f64, seed: u64) -> Self {
         RunSpec {
             domain,
@@ -390,7 +392,7 @@ impl RunSpec {
             seed,
             n: ParticleCount::Auto,
             material: Material::paper(),
-            fill: Fill::Pour,
+            fill: Fill::Drop,
             drop_speed_m_s: None,
             freeze_depth: None,
             dt: TimeStep::Auto,
@@ -655,7 +657,7 @@ mod tests {
     fn toml_with_only_the_essentials_gets_paper_defaults() {
         let spec: RunSpec = toml::from_str("domain = \"3d\"\npsi = 0.53\nseed = 1\n").unwrap();
         assert_eq!(spec, RunSpec::paper(Domain::ThreeD, 0.53, 1));
-        assert_eq!(spec.fill, Fill::Pour);
+        assert_eq!(spec.fill, Fill::Drop);
         assert_eq!(spec.measure, Measure::Equilibrium);
         assert_eq!(spec.shape(), ShapeKind::Star);
         assert_eq!(spec.width_over_length(), 10.0);

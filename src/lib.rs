@@ -2,9 +2,16 @@
 //! particles built from spherocylinders, after Conzelmann et al., Phys. Rev. E
 //! 102, 062902 (2020), and the campaign machinery that sweeps them.
 //!
-//! Layers (each a plain-data seam; README.md, "Where things are"):
+//! Layers, each importing only those above it in this list (each a
+//! plain-data seam; README.md, "Where things are"):
+//! - [`atomic_file`], [`digest`]: writing files atomically, SHA-256;
 //! - [`geometry`]: segment closest points, union geometry of clusters, Ψ ↔ L/d;
-//! - [`dem`]: the simulator;
+//! - [`dem`]: the simulator (contacts, integration, walls, checkpoints);
+//! - [`analysis`]: P(f) and its tail fit, stresses, the RDF, of a packing;
+//! - [`run`]: one run of the study, from its spec to its result (fill,
+//!   settle, compress, measure, analyse);
+//! - [`campaign`]: campaign files, the queue and its store (SQLite,
+//!   PostgreSQL), workers, Slurm, archives, the report;
 //! - [`cli`]: the `campaign` command line.
 
 /// The version that results and campaigns record as `code_version`: the
@@ -17,5 +24,6 @@ pub mod atomic_file;
 pub mod campaign;
 pub mod cli;
 pub mod dem;
+pub mod digest;
 pub mod geometry;
 pub mod run;

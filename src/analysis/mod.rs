@@ -28,6 +28,7 @@ pub mod forces;
 pub mod lm;
 pub mod pairs;
 pub mod rdf;
+pub mod rdf_curve;
 pub mod rdf_peaks;
 pub mod stress;
 pub mod structure;

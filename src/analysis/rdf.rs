@@ -18,8 +18,7 @@
 //! Pairs are found with a cell list (cells of edge 3 L, sorted by cell key
 //! and looked up by binary search): `O(N log N)`, no all-pairs loop.
 
-use serde::{Deserialize, Serialize};
-
+pub use super::rdf_curve::Rdf;
 use super::rdf_peaks::{RdfPeak, rdf_peaks};
 
 /// RDF bin width over L [-].
@@ -33,21 +32,6 @@ pub const RDF_RANGE_OVER_L: f64 = RDF_BINS as f64 * RDF_BIN_OVER_L;
 pub const RDF_WALL_MARGIN_OVER_L: f64 = 10.0;
 /// Reference margin from the cylinder wall in 3D, over L [-].
 pub const RDF_CYLINDER_MARGIN_OVER_L: f64 = 3.0;
-
-/// `G(r)` at the bin centres.
-#[derive(Serialize, Deserialize, Debug, Clone, PartialEq, Default)]
-pub struct Rdf {
-    /// Bin centres `r/L` [-].
-    pub r_over_l: Vec<f64>,
-    /// `G` [-].
-    pub g: Vec<f64>,
-    /// Counting error of `G`, `sqrt(max(n, 1)) / (shell · N_ref · ρ_N)`
-    /// with `n` the bin's pair count (Poisson; pairs are not independent,
-    /// so it is a lower bound) [-]. Empty in results before it existed
-    /// (and then not written).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub g_sd: Vec<f64>,
-}
 
 /// Where the packing is and which particles may be references [m].
 #[derive(Debug, Clone, Copy, PartialEq)]

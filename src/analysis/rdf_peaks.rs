@@ -25,7 +25,7 @@
 //!    `2 σ_s` of it (a flat, noisy top is uncertain; a sharp one is not),
 //!    at least half a bin.
 
-use super::rdf::Rdf;
+use super::rdf_curve::Rdf;
 
 /// A peak must exceed this value of the smoothed G [-].
 pub const PEAK_MIN_G: f64 = 1.1;

@@ -13,8 +13,8 @@ pub fn run_dir(runs_dir: &Path, campaign: &str, run_key: &str) -> PathBuf {
         if ok {
             s.to_string()
         } else {
-            let h = crate::dem::checkpoint::spec_hash(s.as_bytes());
-            format!("invalid-{}", &crate::dem::checkpoint::hex(&h)[..16])
+            let h = crate::digest::sha256(s.as_bytes());
+            format!("invalid-{}", &crate::digest::hex(&h)[..16])
         }
     };
     let campaign = safe(campaign, super::guard::check_name(campaign).is_ok());

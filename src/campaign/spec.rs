@@ -10,7 +10,7 @@ use serde::Deserialize;
 use toml::de::{DeTable, DeValue};
 
 use super::guard;
-use crate::dem::checkpoint::{hex, spec_hash};
+use crate::digest::{hex, sha256};
 use crate::run::spec::RunSpec;
 
 /// Seeds: a count (1..=count) or an explicit list.
@@ -105,7 +105,7 @@ pub struct CampaignErrors(pub Vec<String>);
 
 /// The run key of a spec: SHA-256 of its canonical JSON.
 pub fn run_key(spec: &RunSpec) -> String {
-    hex(&spec_hash(&spec.canonical_json()))
+    hex(&sha256(&spec.canonical_json()))
 }
 
 /// Read, validate and expand a campaign file.
@@ -185,7 +185,7 @@ pub fn parse_campaign(text: &str, path: &Path) -> Result<Campaign, CampaignError
         max_worker_deaths: file.max_worker_deaths,
         threads_per_run: file.threads_per_run,
         source: text.to_string(),
-        source_hash: hex(&spec_hash(text.as_bytes())),
+        source_hash: hex(&sha256(text.as_bytes())),
         runs,
     })
 }

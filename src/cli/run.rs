@@ -39,8 +39,8 @@ pub(super) struct RunArgs {
     /// (default: 1).
     #[arg(long)]
     seed: Option<u64>,
-    /// Number of particles, or "auto" (default: auto; with the pour fill,
-    /// pour until the compressed packing is twice as high as wide).
+    /// Number of particles, or "auto" (default: auto; with the drop or pour
+    /// fill, fill until the compressed packing is twice as high as wide).
     #[arg(long)]
     n: Option<ParticleCount>,
     /// Box width or cylinder diameter over the nominal length L (default:

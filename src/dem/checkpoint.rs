@@ -29,18 +29,17 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
+use crate::atomic_file::write_bytes_atomically;
+use crate::digest::{hex, sha256};
 use bincode::Options;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
-use sha2::{Digest, Sha256};
-
-use crate::atomic_file::write_bytes_atomically;
 
 /// Format version written into every checkpoint; bump when the layout of any checkpointed state changes.
 pub const CHECKPOINT_VERSION: u32 = 1;
 
 /// 32-byte identity of the run spec a checkpoint belongs to (e.g. SHA-256 of its canonical JSON).
-pub type SpecHash = [u8; 32];
+pub type SpecHash = crate::digest::Digest;
 
 /// The first eight bytes of every checkpoint file.
 pub const MAGIC: [u8; 8] = *b"GCCKPT\0\x01";
@@ -53,18 +52,7 @@ const CHECKSUM_LEN: usize = 32;
 
 /// SHA-256 of `canonical` (e.g. the canonical JSON of a run spec).
 pub fn spec_hash(canonical: &[u8]) -> SpecHash {
-    Sha256::digest(canonical).into()
-}
-
-/// Lower-case hexadecimal form of a hash, 64 characters.
-pub fn hex(hash: &SpecHash) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::with_capacity(2 * hash.len());
-    for byte in hash {
-        // Writing to a String cannot fail.
-        let _ = write!(s, "{byte:02x}");
-    }
-    s
+    sha256(canonical)
 }
 
 /// Why a checkpoint could not be written or read.
@@ -156,7 +144,7 @@ pub fn write_checkpoint<T: Serialize>(
     bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     bytes.extend_from_slice(&payload);
     drop(payload);
-    let checksum: [u8; CHECKSUM_LEN] = Sha256::digest(&bytes).into();
+    let checksum: [u8; CHECKSUM_LEN] = sha256(&bytes);
     bytes.extend_from_slice(&checksum);
 
     write_bytes_atomically(path, &bytes).map_err(io_err(path))
@@ -230,7 +218,7 @@ pub fn read_checkpoint<T: DeserializeOwned>(
 
     // Checksum.
     let body_end = bytes.len() - CHECKSUM_LEN;
-    let computed: [u8; CHECKSUM_LEN] = Sha256::digest(&bytes[..body_end]).into();
+    let computed: [u8; CHECKSUM_LEN] = sha256(&bytes[..body_end]);
     if computed[..] != bytes[body_end..] {
         return Err(corrupt(
             "checksum mismatch: the file was damaged after it was written".to_owned(),
@@ -351,18 +339,6 @@ mod tests {
             msg.contains(&path.display().to_string()),
             "message does not name {}: {msg}",
             path.display()
-        );
-    }
-
-    #[test]
-    fn spec_hash_is_sha256_and_hex_is_lower_case() {
-        assert_eq!(
-            hex(&spec_hash(b"abc")),
-            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
-        );
-        assert_eq!(
-            hex(&spec_hash(b"")),
-            "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"
         );
     }
 
@@ -523,7 +499,7 @@ mod tests {
         bytes.extend_from_slice(&spec());
         bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
         bytes.extend_from_slice(payload);
-        let sum: [u8; 32] = Sha256::digest(&bytes).into();
+        let sum: [u8; 32] = sha256(&bytes);
         bytes.extend_from_slice(&sum);
         fs::write(&path, &bytes).unwrap();
         let err = read_checkpoint::<State>(&path, &spec()).unwrap_err();

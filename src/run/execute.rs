@@ -19,12 +19,13 @@ use super::series::{FrameSeries, write_collection};
 use super::spec::RunSpec;
 use crate::analysis::{Analysis, AnalysisInput, analyze};
 use crate::dem::checkpoint::{
-    CheckpointError, SpecHash, hex, read_checkpoint, spec_hash, write_checkpoint,
+    CheckpointError, SpecHash, read_checkpoint, spec_hash, write_checkpoint,
 };
 use crate::dem::output::{save_contacts_csv, save_contacts_vtp, save_packing_vtu};
 use crate::dem::packing::Packing;
 use crate::dem::scene::SimError;
 use crate::dem::stage_timer::StageSeconds;
+use crate::digest::{hex, sha256};
 
 /// Largest overlap the paper allows, over the element diameter (5 %).
 pub const PAPER_OVERLAP_BOUND: f64 = 0.05;
@@ -224,6 +225,17 @@ fn create_dir(dir: &Path) -> Result<(), RunError> {
     })
 }
 
+/// Why the checkpoint at `path` cannot resume `spec` (not a checkpoint,
+/// another format version, corrupt, another spec), or `None` when it can,
+/// or when it cannot be read at all (the run itself then says why).
+pub fn checkpoint_rejection(spec: &RunSpec, path: &Path) -> Option<String> {
+    let hash = spec_hash(&spec.canonical_json());
+    match read_checkpoint::<RunCheckpoint>(path, &hash) {
+        Ok(_) | Err(CheckpointError::Io { .. }) => None,
+        Err(e) => Some(format!("it failed verification: {e}")),
+    }
+}
+
 /// A fresh run, or the run of the existing checkpoint with its earlier
 /// wall time.
 fn start_or_resume(
@@ -263,7 +275,7 @@ pub fn final_state_hash(run: &PackingRun) -> String {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
     }
-    hex(&spec_hash(&bytes))
+    hex(&sha256(&bytes))
 }
 
 fn run_result(
@@ -305,7 +317,7 @@ fn run_result(
         analysis.notes.insert(
             "height_over_width".into(),
             format!(
-                "the compressed packing is {height_over_width:.3} widths high, below the paper's rule of {HEIGHT_RULE} (more particles: a larger n, or n = \"auto\" with the pour fill)"
+                "the compressed packing is {height_over_width:.3} widths high, below the paper's rule of {HEIGHT_RULE} (more particles: a larger n, or n = \"auto\" with the drop or pour fill)"
             ),
         );
     }

@@ -4,7 +4,6 @@
 pub mod dir;
 pub mod domain;
 pub mod execute;
-mod fill;
 pub mod plan;
 pub mod pour;
 pub mod progress;

@@ -61,7 +61,7 @@ impl MemberDigest {
 /// SHA-256 of `bytes`, lower-case hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {
     let digest: [u8; 32] = Sha256::digest(bytes).into();
-    crate::dem::checkpoint::hex(&digest)
+    crate::digest::hex(&digest)
 }
 
 /// A file of a run directory that an archive can carry.

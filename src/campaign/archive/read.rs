@@ -228,7 +228,7 @@ fn read_member(entry: &mut impl Read, name: &str, keep: bool) -> std::io::Result
         digest: MemberDigest {
             path: name.to_string(),
             bytes,
-            sha256: crate::dem::checkpoint::hex(&digest),
+            sha256: crate::digest::hex(&digest),
         },
         kept,
     })

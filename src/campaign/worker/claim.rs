@@ -121,7 +121,6 @@ pub(super) async fn fill(
 /// every attempt. One that cannot be read at all is left to the run, which
 /// reports why.
 fn prepare_checkpoint(claim: &ClaimedRun, dir: &Path) {
-    use crate::dem::checkpoint::{CheckpointError, read_checkpoint, spec_hash};
     let path = RunDir::new(dir).checkpoint();
     if !path.exists() {
         return;
@@ -129,10 +128,9 @@ fn prepare_checkpoint(claim: &ClaimedRun, dir: &Path) {
     let why = if claim.fresh {
         "campaign retry --fresh asked to start over".to_string()
     } else {
-        let hash = spec_hash(&claim.spec.canonical_json());
-        match read_checkpoint::<crate::run::protocol::RunCheckpoint>(&path, &hash) {
-            Ok(_) | Err(CheckpointError::Io { .. }) => return,
-            Err(e) => format!("it failed verification: {e}"),
+        match crate::run::execute::checkpoint_rejection(&claim.spec, &path) {
+            None => return,
+            Some(why) => why,
         }
     };
     let aside = dir.join(format!(

@@ -11,7 +11,6 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::domain::{BOTTOM, DomainGeometry, InitialDraw, TOP, auto_particle_count, draw_particle};
-use super::fill::fill_skin;
 use super::pour::{PourState, Slab, pour_batch};
 use super::spec::{
     Compression, Fill, GRAVITY, Measure, ParticleCount, REST_KINETIC_ENERGY, REST_UNBALANCED_FORCE,
@@ -22,16 +21,19 @@ use crate::dem::shape::ShapeTemplate;
 use crate::dem::walls::Wall;
 
 mod compression;
+mod fill;
 mod settle;
 mod state;
+
+use fill::fill_skin;
 
 pub use state::{ImpactState, MeasureState, Phase, ProtocolState, RunCheckpoint, SpecRefused};
 
 /// Steps between two checks of the settling rules.
 const SETTLE_CHECK_INTERVAL: u64 = 1000;
 
-/// `n = "auto"` with the pour fill: pour until the bed's highest point is
-/// this much above twice the width, relative to twice the width: the
+/// `n = "auto"` with the drop or pour fill: fill until the bed's surface
+/// is this much above twice the width, relative to twice the width: the
 /// compression and the relaxation under the load shorten the bed, and the
 /// paper's rule asks for at least twice the width after them.
 const HEIGHT_MARGIN: f64 = 0.08;
@@ -243,7 +245,7 @@ impl PackingRun {
         let width = self.geometry.width;
         let n = match (&self.state.pour, self.spec.n) {
             (Some(pour), ParticleCount::Auto) => format!(
-                "N = auto (pour until the bed top is {:.3} m = {:.2} widths high)",
+                "N = auto (fill until the bed's surface is {:.3} m = {:.2} widths high)",
                 pour.height_target.unwrap_or(f64::NAN),
                 pour.height_target.unwrap_or(f64::NAN) / width
             ),

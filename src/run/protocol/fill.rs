@@ -1,17 +1,17 @@
 //! The pour fill's side of the protocol (docs/physics.md, "Pour fill"):
 //! when the latest batch has landed, the next batch or the end of the fill,
 //! and the largest speed of particles at their first contact. The batches
-//! themselves are built by [`super::pour`].
+//! themselves are built by [`crate::run::pour`].
 
 use nalgebra::Vector3;
 
-use super::domain::{DomainGeometry, TOP};
-use super::pour::{Obstacle, Slab, pour_batch};
-use super::protocol::{PackingRun, Phase, bounds, largest_length, paper_settle_steps};
-use super::spec::{Domain, GRAVITY, ParticleCount};
+use super::{HEIGHT_RULE, PackingRun, Phase, bounds, largest_length, paper_settle_steps};
 use crate::dem::material::Material;
 use crate::dem::scene::{ParticleInit, SimError};
 use crate::dem::walls::Wall;
+use crate::run::domain::{DomainGeometry, TOP};
+use crate::run::pour::{self, Obstacle, Slab, pour_batch};
+use crate::run::spec::{Domain, GRAVITY, ParticleCount};
 
 /// Steps between two looks at whether the latest poured batch has landed.
 const FILL_CHECK_INTERVAL: u64 = 50;
@@ -181,11 +181,11 @@ impl PackingRun {
     /// the start of their fall (that ended pours after one batch).
     fn batch_fall_time(&self) -> f64 {
         let length = largest_length(&self.spec, &self.template);
-        let fall = super::pour::largest_fall(length, self.template.diameter, GRAVITY);
+        let fall = pour::largest_fall(length, self.template.diameter, GRAVITY);
         let v0 = self
             .spec
             .drop_speed()
-            .map_or(0.0, |v| super::pour::throw_speed(v, fall, GRAVITY));
+            .map_or(0.0, |v| pour::throw_speed(v, fall, GRAVITY));
         ((v0 * v0 + 2.0 * GRAVITY * fall).sqrt() - v0) / GRAVITY
     }
 
@@ -228,7 +228,7 @@ impl PackingRun {
     /// cent, still meets it. Below, the fill goes on: more batches, then
     /// settling again. Returns whether the fill was resumed.
     pub(super) fn pour_more_if_short(&mut self, step: u64) -> Result<bool, SimError> {
-        let rule = super::protocol::HEIGHT_RULE * self.geometry.width * (1.0 + SETTLED_MARGIN);
+        let rule = HEIGHT_RULE * self.geometry.width * (1.0 + SETTLED_MARGIN);
         let short = self.spec.n == ParticleCount::Auto
             && self.state.pour.is_some()
             && self.bed_surface() < rule;
@@ -238,7 +238,7 @@ impl PackingRun {
         tracing::info!(
             "the settled bed's surface is {:.4} m, below {rule:.4} m ({} widths with the margin): pouring more",
             self.bed_surface(),
-            super::protocol::HEIGHT_RULE * (1.0 + SETTLED_MARGIN)
+            HEIGHT_RULE * (1.0 + SETTLED_MARGIN)
         );
         if let Some(pour) = self.state.pour.as_mut() {
             pour.top_ups += 1;
@@ -384,7 +384,7 @@ impl PackingRun {
     pub(super) fn bed_top_estimate(&self) -> f64 {
         self.state.pour.as_ref().map_or(0.0, |p| {
             p.slab_top
-                - super::pour::slab_height(
+                - pour::slab_height(
                     largest_length(&self.spec, &self.template),
                     self.template.diameter,
                     GRAVITY,

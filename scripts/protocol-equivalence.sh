@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# Protocol equivalence (docs/physics.md, "Paper-scale protocol"): k of the
-# default protocol (pour, dt = auto, rest, equilibrium) against the paper's
-# literal protocol (lattice, dt = 2e-6 s, paper settling, first reach) for
-# two Ψ per shape, 3 seeds each, at the same N, domain and load.
+# Protocol equivalence (docs/physics.md, "Protocol equivalence"): k and φ of
+# one protocol against the paper's literal protocol (lattice, dt = 2e-6 s,
+# paper settling, first reach) at the same N, domain and load, per Ψ over
+# the files' seeds.
 #   scripts/protocol-equivalence.sh [WORKDIR [A B]]
 # A and B name campaign files scripts/equivalence/A.toml and B.toml
 # (campaigns equiv-A, equiv-B); the default pair is "new literal".
@@ -10,8 +10,9 @@
 # deep bed held during the pour, on beds tall enough for it to act (about
 # 20 min on 2 cores).
 # CAMPAIGN_BIN=path runs that binary instead of building target/release.
-# "drop literal" compares the drop fill with the literal recipe (5 seeds at
-# 2D Ψ = 0.754, 0.585 and 3D Ψ = 0.86, 0.702, 0.53, 0.419).
+# "drop-free literal" compares the default (the drop fill, every particle
+# free) with the literal recipe (5 seeds at 2D Ψ = 0.754, 0.585 and 3D
+# Ψ = 0.86, 0.702, 0.53, 0.419); "new literal" the pour.
 # Prints one line per (domain, Ψ, seed): k [95 % CI] of both protocols and
 # whether the intervals overlap; then one line per (domain, Ψ): mean φ and
 # mean k ± standard error over seeds of each, and whether A passes against

@@ -8,6 +8,7 @@ pub mod guard;
 pub mod layout;
 pub mod plan;
 pub mod queue;
+pub mod refine;
 pub mod report;
 pub mod slurm;
 pub mod spec;

@@ -190,6 +190,73 @@ pub fn parse_campaign(text: &str, path: &Path) -> Result<Campaign, CampaignError
     })
 }
 
+/// The spec of a run that campaign `text` does not list: Ψ `psi` and seed
+/// `seed` in the block of `domain` and `shape` (of several such blocks,
+/// the one with the Ψ nearest to `psi`), with that block's defaults and
+/// overrides, as if its Ψ list held `psi` (`campaign refine`).
+pub fn spec_beside(
+    text: &str,
+    domain: crate::geometry::Domain,
+    shape: crate::geometry::ShapeKind,
+    psi: f64,
+    seed: u64,
+) -> Result<RunSpec, String> {
+    let file: CampaignFile = toml::from_str(text).map_err(|e| {
+        format!(
+            "the campaign's file does not parse: {}",
+            one_line(&e.to_string())
+        )
+    })?;
+    let block_spec = |block: &DomainBlock, psi: f64, n: Option<toml::Value>| {
+        merged_table(&file.defaults, block, psi, seed, n)
+            .try_into::<RunSpec>()
+            .map_err(|e| one_line(&e.to_string()))
+    };
+    let nearest = file
+        .domains
+        .iter()
+        .filter(|b| {
+            b.psi.first().is_some_and(|&p| {
+                block_spec(b, p, None).is_ok_and(|s| s.domain == domain && s.shape() == shape)
+            })
+        })
+        .min_by(|a, b| {
+            let gap = |blk: &DomainBlock| {
+                blk.psi
+                    .iter()
+                    .map(|p| (p - psi).abs())
+                    .fold(f64::INFINITY, f64::min)
+            };
+            gap(a).total_cmp(&gap(b))
+        })
+        .ok_or_else(|| format!("the campaign has no {domain} {shape} block"))?;
+    let n = match &nearest.n {
+        None => None,
+        Some(BlockCount::One(v)) => Some(v.clone()),
+        Some(BlockCount::PerPsi(list)) => {
+            let at = nearest.psi.iter().position(|p| (p - psi).abs() < 1e-9);
+            match at.and_then(|k| list.get(k)) {
+                Some(v) => Some(v.clone()),
+                None => {
+                    return Err(format!(
+                        "the {domain} {shape} block gives one N per Ψ, so a new Ψ = {psi} has none: give the block a single n (or n = \"auto\") and submit it again"
+                    ));
+                }
+            }
+        }
+    };
+    let spec = block_spec(nearest, psi, n)?;
+    let mut problems = spec.problems();
+    if problems.is_empty() {
+        problems = guard::run_size_problems(&spec, false);
+    }
+    if problems.is_empty() {
+        Ok(spec)
+    } else {
+        Err(format!("Ψ = {psi}, seed {seed}: {}", problems.join("; ")))
+    }
+}
+
 /// A problem repeated for every seed is reported once.
 fn dedup_messages(problems: &mut Vec<String>) {
     let mut seen = BTreeSet::new();

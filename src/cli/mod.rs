@@ -8,6 +8,7 @@ mod logging;
 mod plan;
 mod plot;
 mod queue;
+mod refine;
 mod report;
 mod results;
 mod run;
@@ -82,6 +83,10 @@ enum Command {
     List(queue::ListArgs),
     /// k(Ψ) per domain with fits, Ψ_crit, figures and tables of a campaign.
     Report(report::ReportArgs),
+    /// Add runs where a campaign's study is least certain: new Ψ inside
+    /// Ψ_crit's interval, or further seeds where k's interval is widest;
+    /// one round, or rounds until the interval is narrow enough.
+    Refine(refine::RefineArgs),
     /// A campaign's runs as a table (CSV, JSON or Parquet), one row per run:
     /// spec and result fields.
     Results(results::ResultsArgs),
@@ -196,6 +201,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Retry(args) => queue::retry(args),
         Command::List(args) => queue::list(args),
         Command::Report(args) => report::report(args),
+        Command::Refine(args) => refine::refine(args),
         Command::Results(args) => results::results(args),
         Command::Plot(args) => plot::plot(args),
         Command::Slurm(args) => slurm::slurm(args),

@@ -134,7 +134,7 @@ fn stop_when_output_reader_leaves() {
     }
 }
 
-fn worker_config(pool: &PoolArgs, db: &DbLocation) -> Result<WorkerConfig> {
+pub(super) fn worker_config(pool: &PoolArgs, db: &DbLocation) -> Result<WorkerConfig> {
     // CAMPAIGN_RUN_BINARY (undocumented, for tests) runs the children
     // with a stand-in, to give them odd exits.
     let binary = match std::env::var_os("CAMPAIGN_RUN_BINARY") {

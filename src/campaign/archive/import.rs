@@ -78,14 +78,19 @@ pub async fn import(
     let wanted: HashSet<(String, RunFile)> = placements.keys().cloned().collect();
     let mut placed = Placed::default();
     let written = store
-        .add_runs(&archive.snapshot.campaign, &plan.new_runs, || {
-            archive.read_run_files(&wanted, |run_key, file, bytes| {
-                match placements.get(&(run_key.to_string(), file)) {
-                    Some(dest) => placed.write(dest, bytes),
-                    None => Ok(()),
-                }
-            })
-        })
+        .add_runs(
+            &archive.snapshot.campaign,
+            &plan.new_runs,
+            &archive.snapshot.refine_rounds,
+            || {
+                archive.read_run_files(&wanted, |run_key, file, bytes| {
+                    match placements.get(&(run_key.to_string(), file)) {
+                        Some(dest) => placed.write(dest, bytes),
+                        None => Ok(()),
+                    }
+                })
+            },
+        )
         .await;
     match written {
         Ok(Ok(())) => {

@@ -231,6 +231,7 @@ mod tests {
             started_at: Some(100),
             last_error: None,
             updated_at: 100,
+            refine_round: None,
             attempt_rows: vec![AttemptRow {
                 number: 1,
                 worker_id: "w".into(),
@@ -262,6 +263,7 @@ mod tests {
                 updated_at: 1,
             },
             runs,
+            refine_rounds: Vec::new(),
         }
     }
 

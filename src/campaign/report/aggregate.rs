@@ -82,6 +82,8 @@ pub struct PsiPoint {
     pub aspect_ratio: Option<f64>,
     /// Finished runs (results) at this Ψ.
     pub n_runs: usize,
+    /// Of them, runs added by `campaign refine` rounds.
+    pub refined_runs: usize,
     pub seeds: Vec<u64>,
     /// Mean number of particles.
     pub n_particles: Option<f64>,
@@ -383,6 +385,7 @@ pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
         protocol: runs.first().map(|r| r.protocol.clone()).unwrap_or_default(),
         aspect_ratio: ratio,
         n_runs: runs.len(),
+        refined_runs: 0,
         seeds,
         n_particles: mean(&collect(runs, |r| Some(r.n_particles as f64))),
         packing_fraction: mean(&phi),

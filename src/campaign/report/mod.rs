@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::queue::RunState;
-use super::store::{RunStatus, Store, StoreError, StoredResult};
+use super::store::{RefineRound, RunStatus, Store, StoreError, StoredResult};
 use crate::geometry::{Domain, ShapeKind};
 use crate::run::dir::RunDir;
 
@@ -34,6 +34,7 @@ pub mod fit_status;
 pub mod fits;
 pub mod paper;
 pub mod records;
+pub mod refinement;
 pub mod tables;
 #[cfg(test)]
 mod tests;
@@ -217,6 +218,8 @@ pub struct Report {
     pub below_height_rule: Vec<ShortRun>,
     /// Results that could not be read, with why.
     pub skipped: Vec<String>,
+    /// `campaign refine` rounds, each with Ψ_crit before and after.
+    pub refine_rounds: Vec<refinement::RoundSummary>,
 }
 
 /// Why [`report_campaign`] failed.
@@ -370,9 +373,23 @@ fn runs_without_k(records: &[RunRecord]) -> Vec<RunWithoutK> {
 /// values and the queue's run list (empty when unknown). Pure; never
 /// panics, never NaN: what cannot be computed is null with a reason.
 pub fn build_report(campaign: &str, results: &[StoredResult], runs: &[RunStatus]) -> Report {
+    build_refined_report(campaign, results, runs, &[])
+}
+
+/// [`build_report`] of a campaign with `campaign refine` rounds: its
+/// points count their refined runs, and each round gets Ψ_crit before and
+/// after it.
+pub fn build_refined_report(
+    campaign: &str,
+    results: &[StoredResult],
+    runs: &[RunStatus],
+    rounds: &[RefineRound],
+) -> Report {
     let (records, skipped) = read_records(results);
-    let domains = group_series(&records).iter().map(domain_report).collect();
+    let mut domains: Vec<DomainReport> = group_series(&records).iter().map(domain_report).collect();
+    refinement::count_refined_runs(&mut domains, &records, rounds);
     Report {
+        refine_rounds: refinement::round_summaries(&records, rounds),
         campaign: campaign.to_string(),
         counts: run_counts(runs, records.len()),
         domains,
@@ -411,7 +428,8 @@ pub async fn report_campaign_with_runs(
         .next()
         .map(|c| c.runs)
         .unwrap_or_default();
-    let report = build_report(name, &results, &runs);
+    let rounds = store.refine_rounds(name).await?;
+    let report = build_refined_report(name, &results, &runs, &rounds);
     let stress = runs_dir.and_then(|dir| stress_snapshot(dir, name, &results));
     files::write_report_with_packing(&report, &results, out_dir, stress.as_ref()).map_err(
         |source| ReportError::Write {

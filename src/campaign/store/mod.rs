@@ -17,6 +17,7 @@
 //! - [`views`]: campaign and run status, pending work, run times;
 //! - [`results`]: the typed results of done runs;
 //! - [`lookup`]: one run by key, prefix or `CAMPAIGN:domain:psi:seed`;
+//! - [`refine`]: `campaign refine`'s rounds and the runs they add;
 //! - [`snapshot`]: a whole campaign as rows, read for `campaign export`
 //!   and added by `campaign import`.
 
@@ -24,6 +25,7 @@ pub mod backend;
 #[cfg(test)]
 mod claim_tests;
 mod lookup;
+mod refine;
 mod results;
 mod snapshot;
 mod views;
@@ -36,6 +38,7 @@ use sqlx::{Any, AnyPool, Transaction};
 
 pub use backend::{Backend, DbLocation};
 pub use lookup::{AttemptRecord, RunRecord};
+pub use refine::{RecordedPick, RefineRound, RoundRecord};
 pub use snapshot::{AttemptRow, CampaignRow, CampaignSnapshot, ResultRow, RunRow};
 
 use super::queue::{Outcome, RunState, RunTicket, after_attempt};

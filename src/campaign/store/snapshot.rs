@@ -19,6 +19,23 @@ pub struct CampaignSnapshot {
     pub campaign: CampaignRow,
     /// In queue order.
     pub runs: Vec<RunRow>,
+    /// `campaign refine` rounds, in order (absent from archives of
+    /// campaigns without any, and from those of builds before them).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub refine_rounds: Vec<RefineRoundRow>,
+}
+
+/// A `refine_rounds` row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RefineRoundRow {
+    pub round: i64,
+    pub domain: String,
+    pub shape: String,
+    pub target: String,
+    /// The round's record (`RoundRecord` as JSON).
+    pub record_json: String,
+    /// [Unix ms].
+    pub created_at: i64,
 }
 
 /// The `campaigns` row.
@@ -76,6 +93,10 @@ pub struct RunRow {
     pub last_error: Option<String>,
     /// [Unix ms].
     pub updated_at: i64,
+    /// The `campaign refine` round that added it (`None`: the campaign
+    /// file's run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refine_round: Option<i64>,
     /// Its `attempts` rows, first first.
     pub attempt_rows: Vec<AttemptRow>,
     /// Its `results` row, once done.
@@ -159,7 +180,7 @@ impl Store {
             "SELECT id, run_key, spec_json, domain, shape, psi, seed, state, attempts, max_attempts,
                     worker_deaths, max_worker_deaths, fresh_start, lease_owner, lease_token,
                     lease_expires_at, next_attempt_at, phase, fraction, sim_time_s, started_at,
-                    last_error, updated_at
+                    last_error, updated_at, refine_round
              FROM runs WHERE campaign_id = $1 ORDER BY id",
         )
         .bind(id)
@@ -210,8 +231,30 @@ impl Store {
                 created_at: s.get("created_at"),
             });
         }
+        let refine_rounds = sqlx::query(
+            "SELECT round, domain, shape, target, record_json, created_at FROM refine_rounds
+             WHERE campaign_id = $1 ORDER BY round",
+        )
+        .bind(id)
+        .fetch_all(&mut *tx)
+        .await
+        .in_store(self)?
+        .iter()
+        .map(|r| RefineRoundRow {
+            round: r.get("round"),
+            domain: r.get("domain"),
+            shape: r.get("shape"),
+            target: r.get("target"),
+            record_json: r.get("record_json"),
+            created_at: r.get("created_at"),
+        })
+        .collect();
         tx.rollback().await.in_store(self)?;
-        Ok(Some(CampaignSnapshot { campaign, runs }))
+        Ok(Some(CampaignSnapshot {
+            campaign,
+            runs,
+            refine_rounds,
+        }))
     }
 
     /// Add `runs` (with their attempts and results) to campaign
@@ -225,6 +268,7 @@ impl Store {
         &self,
         campaign: &CampaignRow,
         runs: &[RunRow],
+        rounds: &[RefineRoundRow],
         before_commit: impl FnOnce() -> Result<(), E>,
     ) -> Result<Result<(), E>, StoreError> {
         crate::campaign::guard::check_name(&campaign.name).map_err(StoreError::InvalidName)?;
@@ -264,6 +308,23 @@ impl Store {
                     .in_store(self)?;
             }
         }
+        for round in rounds {
+            // Rounds already here (an earlier import) stay as they are.
+            sqlx::query(
+                "INSERT INTO refine_rounds (campaign_id, round, domain, shape, target, record_json, created_at)
+                 VALUES ($1, $2, $3, $4, $5, $6, $7) ON CONFLICT (campaign_id, round) DO NOTHING",
+            )
+            .bind(campaign_id)
+            .bind(round.round)
+            .bind(&round.domain)
+            .bind(&round.shape)
+            .bind(&round.target)
+            .bind(&round.record_json)
+            .bind(round.created_at)
+            .execute(&mut *tx)
+            .await
+            .in_store(self)?;
+        }
         if let Err(e) = before_commit() {
             tx.rollback().await.in_store(self)?;
             return Ok(Err(e));
@@ -301,6 +362,7 @@ fn run_row(r: &AnyRow) -> Result<RunRow, String> {
         started_at: r.get("started_at"),
         last_error: r.get("last_error"),
         updated_at: r.get("updated_at"),
+        refine_round: r.get("refine_round"),
         attempt_rows: Vec::new(),
         result: None,
     })
@@ -327,9 +389,10 @@ async fn insert_run(tx: &mut Tx, campaign_id: i64, r: &RunRow) -> Result<i64, sq
     sqlx::query_scalar(
         "INSERT INTO runs (campaign_id, run_key, spec_json, domain, shape, psi, seed, state, attempts,
             max_attempts, worker_deaths, max_worker_deaths, fresh_start, lease_owner, lease_token,
-            lease_expires_at, next_attempt_at, phase, fraction, sim_time_s, started_at, last_error, updated_at)
+            lease_expires_at, next_attempt_at, phase, fraction, sim_time_s, started_at, last_error, updated_at,
+            refine_round)
          VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19,
-            $20, $21, $22, $23) RETURNING id",
+            $20, $21, $22, $23, $24) RETURNING id",
     )
     .bind(campaign_id)
     .bind(&r.run_key)
@@ -354,6 +417,7 @@ async fn insert_run(tx: &mut Tx, campaign_id: i64, r: &RunRow) -> Result<i64, sq
     .bind(r.started_at)
     .bind(&r.last_error)
     .bind(r.updated_at)
+    .bind(r.refine_round)
     .fetch_one(&mut **tx)
     .await
 }

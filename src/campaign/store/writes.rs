@@ -32,7 +32,10 @@ impl Store {
         let id = match existing {
             Some(id) => {
                 let keys: Vec<String> =
-                    sqlx::query_scalar("SELECT run_key FROM runs WHERE campaign_id = $1")
+                    // Runs of refinement rounds are not in the file.
+                    sqlx::query_scalar(
+                        "SELECT run_key FROM runs WHERE campaign_id = $1 AND refine_round IS NULL",
+                    )
                         .bind(id)
                         .fetch_all(&mut *tx)
                         .await

@@ -75,3 +75,41 @@ pub fn below_height_rule_table(r: &Report) -> Table {
     }
     t
 }
+
+/// `campaign refine` rounds: what each added, and Ψ_crit before and after.
+pub fn refine_rounds_table(r: &Report) -> Table {
+    let mut t = Table::new(&[
+        "round",
+        "domain",
+        "shape",
+        "target",
+        "runs (finished)",
+        "Ψ added",
+        "Ψ_crit before [95 % CI]",
+        "Ψ_crit after [95 % CI]",
+    ]);
+    let crit = |v: Option<f64>, ci: Option<[f64; 2]>| match v {
+        Some(v) => format!("{v:.3} {}", interval(ci, 3)),
+        None => "not fitted".to_string(),
+    };
+    for s in &r.refine_rounds {
+        t.row(vec![
+            s.round.to_string(),
+            s.domain.to_string(),
+            s.shape.to_string(),
+            s.target.clone(),
+            format!("{} ({})", s.runs, s.finished),
+            s.psi
+                .iter()
+                .map(|p| format!("{p:.3}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            crit(s.psi_crit_before, s.ci95_before),
+            match (&s.after_note, s.psi_crit_after) {
+                (Some(why), None) => format!("not fitted: {why}"),
+                _ => crit(s.psi_crit_after, s.ci95_after),
+            },
+        ]);
+    }
+    t
+}

@@ -91,10 +91,15 @@ pub fn k_against_phi_table(d: &DomainReport) -> Table {
 
 /// "3" or "3 (k in 2)" when some runs have no k.
 pub(super) fn runs_cell(p: &PsiPoint) -> String {
-    if p.k_runs == p.n_runs {
+    let runs = if p.k_runs == p.n_runs {
         p.n_runs.to_string()
     } else {
         format!("{} (k in {})", p.n_runs, p.k_runs)
+    };
+    if p.refined_runs > 0 {
+        format!("{runs}, {} refined", p.refined_runs)
+    } else {
+        runs
     }
 }
 

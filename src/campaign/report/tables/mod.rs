@@ -8,7 +8,10 @@ mod fit_tables;
 mod overview;
 mod summary;
 
-pub use campaign::{below_height_rule_table, depth_gradient_table, missing_table, without_k_table};
+pub use campaign::{
+    below_height_rule_table, depth_gradient_table, missing_table, refine_rounds_table,
+    without_k_table,
+};
 pub use entry::{estimators_table, k_against_phi_table, points_table, rdf_table};
 pub use fit_tables::{comparison_table, fits_table};
 pub use overview::{overview_table, psi_crit_overview_table};
@@ -227,6 +230,15 @@ pub fn campaign_tables(r: &Report) -> Vec<(String, Table)> {
                 r.below_height_rule.len()
             ),
             below_height_rule_table(r),
+        ));
+    }
+    if !r.refine_rounds.is_empty() {
+        out.push((
+            format!(
+                "Refinement rounds ({}): runs added by campaign refine, and Ψ_crit refitted after each",
+                r.refine_rounds.len()
+            ),
+            refine_rounds_table(r),
         ));
     }
     if !r.skipped.is_empty() {

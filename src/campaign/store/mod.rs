@@ -24,6 +24,8 @@ pub mod backend;
 #[cfg(test)]
 mod claim_tests;
 mod lookup;
+#[cfg(test)]
+mod result_tests;
 mod results;
 mod snapshot;
 mod views;
@@ -111,6 +113,13 @@ pub enum StoreError {
     },
     #[error("cannot use the database {db}: {source}")]
     Sql { db: DbLocation, source: sqlx::Error },
+    /// A result the database would not store, with the field it named.
+    #[error("the database {db} refused the result's {field}: {source}")]
+    ResultRefused {
+        db: DbLocation,
+        field: String,
+        source: sqlx::Error,
+    },
     #[error("cannot migrate the database {db}: {source}")]
     Migrate {
         db: DbLocation,
@@ -124,6 +133,22 @@ fn known_names(known: &[String]) -> String {
     } else {
         format!(": known campaigns are {}", known.join(", "))
     }
+}
+
+/// A statement that binds an optional float (`Option<f64>`), prepared
+/// anew at each execution instead of cached on its connection. sqlx 0.8.6's
+/// `Any` driver sends a NULL `f64` to PostgreSQL as a `real` (4-byte)
+/// parameter: its `AnyArguments::convert_into` swaps the two float kinds
+/// of a NULL (sqlx issue 4284). PostgreSQL fixes a prepared statement's
+/// parameter types at its first execution, and sqlx caches the statement
+/// per connection by its text, so once a statement had run with a NULL
+/// there, the next run on that connection binding a present float sent 8
+/// bytes for a 4-byte parameter and was refused: "incorrect binary data
+/// format in bind parameter 6" (a result whose k is defined, after one
+/// whose k was not). An uncached statement takes the types of each
+/// execution's own values; a NULL `real` is cast to the column's type.
+fn nullable_floats(sql: &str) -> sqlx::query::Query<'_, Any, sqlx::any::AnyArguments<'_>> {
+    sqlx::query(sql).persistent(false)
 }
 
 /// Current time in Unix milliseconds.

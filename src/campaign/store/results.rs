@@ -28,46 +28,130 @@ impl Store {
     }
 }
 
-/// Store a run's result (replacing an earlier one of the same run).
+/// The typed columns of a stored result, in the order they are bound
+/// after `run_id` (`$2`, `$3`, …), each with the [`RunResult`] field it
+/// holds: messages about a refused result name the field.
+const RESULT_COLUMNS: [(&str, &str); 19] = [
+    ("n_particles", "n_particles"),
+    ("steps", "steps"),
+    ("packing_fraction", "packing_fraction"),
+    ("coordination_number", "coordination_number"),
+    ("k", "k"),
+    ("k_ci_low", "k_ci95[0]"),
+    ("k_ci_high", "k_ci95[1]"),
+    ("k_mle", "k_mle"),
+    ("shape_type", "shape_type"),
+    ("top_wall_force_n", "top_wall_force_n"),
+    ("bottom_wall_force_n", "bottom_wall_force_n"),
+    ("side_wall_force_n", "side_wall_force_n"),
+    ("height_over_width", "height_over_width"),
+    ("max_overlap_over_d", "max_overlap_over_d"),
+    ("final_state_hash", "final_state_hash"),
+    ("wall_time_s", "wall_time_s"),
+    ("sim_time_s", "sim_time_s"),
+    ("particle_steps_per_s", "particle_steps_per_s"),
+    ("result_json", "the whole result (result_json)"),
+];
+
+/// A float for a typed column: a non-finite value is stored as NULL, as
+/// the result's JSON holds it (JSON has no NaN or infinity: `result.json`
+/// and `result_json` write them as `null`), so both engines store the
+/// same (PostgreSQL would keep NaN and ±∞, SQLite turns NaN into NULL).
+fn finite(x: Option<f64>) -> Option<f64> {
+    x.filter(|v| v.is_finite())
+}
+
+/// Which field of the result a refused insert names: PostgreSQL names a
+/// bind parameter ("… in bind parameter 6") or a column ("null value in
+/// column \"k\" …"), SQLite a column ("NOT NULL constraint failed:
+/// results.final_state_hash").
+fn field_of(e: &sqlx::Error) -> String {
+    let Some(d) = e.as_database_error() else {
+        return "the result's row".into();
+    };
+    let msg = d.message();
+    let parameter = msg
+        .split("parameter ")
+        .nth(1)
+        .and_then(|rest| rest.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse::<usize>().ok());
+    let column = match parameter {
+        Some(1) => return "run_id".into(),
+        Some(n) => RESULT_COLUMNS.get(n.wrapping_sub(2)).copied(),
+        None => RESULT_COLUMNS
+            .iter()
+            .find(|(c, _)| {
+                names(msg, &format!("results.{c}")) || msg.contains(&format!("column \"{c}\""))
+            })
+            .copied(),
+    };
+    match column {
+        Some((column, field)) => format!("field {field} (column {column})"),
+        None => "the result's row".into(),
+    }
+}
+
+/// Whether `msg` has `name` as a whole word (`results.k` is not in
+/// `results.k_mle`).
+fn names(msg: &str, name: &str) -> bool {
+    msg.match_indices(name).any(|(at, _)| {
+        !msg[at + name.len()..].starts_with(|c: char| c.is_ascii_alphanumeric() || c == '_')
+    })
+}
+
+/// Store a run's result (replacing an earlier one of the same run). An
+/// error names the field the database refused
+/// ([`StoreError::ResultRefused`]).
 pub(super) async fn insert_result(
+    store: &Store,
     tx: &mut Tx,
     run_id: i64,
     r: &RunResult,
     now: i64,
-) -> Result<(), sqlx::Error> {
+) -> Result<(), StoreError> {
     let a = &r.analysis;
     sqlx::query("DELETE FROM results WHERE run_id = $1")
         .bind(run_id)
         .execute(&mut **tx)
-        .await?;
-    sqlx::query(
-        "INSERT INTO results (run_id, n_particles, steps, packing_fraction, coordination_number, k, k_ci_low,
-            k_ci_high, k_mle, shape_type, top_wall_force_n, bottom_wall_force_n, side_wall_force_n, height_over_width,
-            max_overlap_over_d, final_state_hash, wall_time_s, sim_time_s, particle_steps_per_s, result_json, created_at)
-         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, $21)",
-    )
-    .bind(run_id)
-    .bind(r.n_particles as i64)
-    .bind(r.steps as i64)
-    .bind(a.packing_fraction)
-    .bind(a.coordination_number)
-    .bind(a.k)
-    .bind(a.k_ci95.map(|c| c[0]))
-    .bind(a.k_ci95.map(|c| c[1]))
-    .bind(a.k_mle)
-    .bind(a.shape_type.map(|t| t.name()))
-    .bind(r.top_wall_force_n)
-    .bind(r.bottom_wall_force_n)
-    .bind(r.side_wall_force_n)
-    .bind(r.height_over_width)
-    .bind(r.max_overlap_over_d)
-    .bind(&r.final_state_hash)
-    .bind(r.wall_time_s)
-    .bind(r.sim_time_s)
-    .bind(r.particle_steps_per_s)
-    .bind(r.to_value().to_string())
-    .bind(now)
-    .execute(&mut **tx)
-    .await?;
+        .await
+        .in_store(store)?;
+    let columns: Vec<&str> = RESULT_COLUMNS.iter().map(|(c, _)| *c).collect();
+    let placeholders: Vec<String> = (1..=RESULT_COLUMNS.len() + 2)
+        .map(|k| format!("${k}"))
+        .collect();
+    let sql = format!(
+        "INSERT INTO results (run_id, {}, created_at) VALUES ({})",
+        columns.join(", "),
+        placeholders.join(", ")
+    );
+    nullable_floats(&sql)
+        .bind(run_id)
+        .bind(r.n_particles as i64)
+        .bind(r.steps as i64)
+        .bind(finite(a.packing_fraction))
+        .bind(finite(a.coordination_number))
+        .bind(finite(a.k))
+        .bind(finite(a.k_ci95.map(|c| c[0])))
+        .bind(finite(a.k_ci95.map(|c| c[1])))
+        .bind(finite(a.k_mle))
+        .bind(a.shape_type.map(|t| t.name()))
+        .bind(finite(Some(r.top_wall_force_n)))
+        .bind(finite(Some(r.bottom_wall_force_n)))
+        .bind(finite(Some(r.side_wall_force_n)))
+        .bind(finite(Some(r.height_over_width)))
+        .bind(finite(Some(r.max_overlap_over_d)))
+        .bind(&r.final_state_hash)
+        .bind(finite(Some(r.wall_time_s)))
+        .bind(finite(Some(r.sim_time_s)))
+        .bind(finite(Some(r.particle_steps_per_s)))
+        .bind(r.to_value().to_string())
+        .bind(now)
+        .execute(&mut **tx)
+        .await
+        .map_err(|source| StoreError::ResultRefused {
+            db: store.db.clone(),
+            field: field_of(&source),
+            source,
+        })?;
     Ok(())
 }

@@ -259,9 +259,7 @@ impl Store {
                 insert_attempt(&mut tx, run_id, a).await.in_store(self)?;
             }
             if let (Some(result), Some(stored)) = (result, &run.result) {
-                insert_result(&mut tx, run_id, result, stored.created_at)
-                    .await
-                    .in_store(self)?;
+                insert_result(self, &mut tx, run_id, result, stored.created_at).await?;
             }
         }
         if let Err(e) = before_commit() {
@@ -324,6 +322,8 @@ async fn insert_campaign(tx: &mut Tx, c: &CampaignRow) -> Result<i64, sqlx::Erro
 }
 
 async fn insert_run(tx: &mut Tx, campaign_id: i64, r: &RunRow) -> Result<i64, sqlx::Error> {
+    // Not cached: binds the optional floats fraction and sim_time_s (see
+    // `nullable_floats`).
     sqlx::query_scalar(
         "INSERT INTO runs (campaign_id, run_key, spec_json, domain, shape, psi, seed, state, attempts,
             max_attempts, worker_deaths, max_worker_deaths, fresh_start, lease_owner, lease_token,
@@ -331,6 +331,7 @@ async fn insert_run(tx: &mut Tx, campaign_id: i64, r: &RunRow) -> Result<i64, sq
          VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19,
             $20, $21, $22, $23) RETURNING id",
     )
+    .persistent(false)
     .bind(campaign_id)
     .bind(&r.run_key)
     .bind(&r.spec_json)

@@ -221,7 +221,7 @@ impl Store {
     ) -> Result<bool, StoreError> {
         let now = now_ms();
         let mut tx = self.begin().await?;
-        let done = sqlx::query(
+        let done = nullable_floats(
             "UPDATE runs SET lease_expires_at = $1, phase = COALESCE($2, phase), fraction = COALESCE($3, fraction),
                     sim_time_s = COALESCE($4, sim_time_s), updated_at = $5
              WHERE id = $6 AND lease_token = $7 AND state = 'running'",
@@ -315,9 +315,7 @@ impl Store {
         .await
         .in_store(self)?;
         if let Some(result) = result {
-            insert_result(&mut tx, run_id, result, now)
-                .await
-                .in_store(self)?;
+            insert_result(self, &mut tx, run_id, result, now).await?;
         }
         tx.commit().await.in_store(self)?;
         Ok(true)

@@ -130,7 +130,7 @@ pub(super) async fn reap(
         };
         // Stored before the child is forgotten: if the database fails
         // here, the next round stores it.
-        let kept = store
+        let stored = store
             .finish(
                 a.claim.id,
                 &a.claim.lease_token,
@@ -138,7 +138,24 @@ pub(super) async fn reap(
                 result.as_ref(),
                 config.backoff_base_ms,
             )
-            .await?;
+            .await;
+        let (outcome, kept) = match stored {
+            Ok(kept) => (outcome, kept),
+            Err(e @ StoreError::ResultRefused { .. }) if !super::is_transient(&e) => {
+                let failed = result_refused(&a.claim, &a.dir, &e);
+                let kept = store
+                    .finish(
+                        a.claim.id,
+                        &a.claim.lease_token,
+                        &failed,
+                        None,
+                        config.backoff_base_ms,
+                    )
+                    .await?;
+                (failed, kept)
+            }
+            Err(e) => return Err(e),
+        };
         let a = active.swap_remove(k);
         match (&outcome, kept && !a.lease_lost) {
             (_, false) => summary.lost += 1,
@@ -155,6 +172,25 @@ pub(super) async fn reap(
         }
     }
     Ok(())
+}
+
+/// A result the database refused for good (not an outage): say which run
+/// and which field, keep result.json where it is, and end the attempt as
+/// failed with that reason, so that it is not left open and the run is
+/// retried (with backoff, or by `campaign retry` once its attempts are
+/// spent) and stored once the cause is gone.
+fn result_refused(claim: &ClaimedRun, dir: &Path, e: &StoreError) -> Outcome {
+    let why = format!(
+        "the result of {} {} Ψ={} seed {} (run {}) could not be stored: {e}; its result.json is kept in {}",
+        claim.campaign,
+        claim.spec.domain,
+        claim.spec.psi,
+        claim.spec.seed,
+        claim.run_key,
+        dir.display()
+    );
+    eprintln!("{why}");
+    Outcome::Failed(why)
 }
 
 fn outcome_of(status: std::process::ExitStatus, dir: &Path) -> Outcome {

@@ -12,9 +12,9 @@ use crate::campaign::store::{Store, StoreError};
 /// database is busy. Errors of the data or the schema are not.
 pub fn is_transient(e: &StoreError) -> bool {
     match e {
-        StoreError::Sql { source, .. } | StoreError::Unreachable { source, .. } => {
-            transient_sqlx(source)
-        }
+        StoreError::Sql { source, .. }
+        | StoreError::Unreachable { source, .. }
+        | StoreError::ResultRefused { source, .. } => transient_sqlx(source),
         _ => false,
     }
 }

@@ -113,7 +113,9 @@ pub const APPLICATION_ID: i32 = 0x4743_4d50;
 
 /// Look at a SQLite file before anything is allowed to change it, within
 /// about two seconds: a file that is not SQLite, is truncated, malformed or
-/// unreadable is refused with the real cause; so is a database that is not
+/// unreadable is refused with the real cause (a main file shorter than its
+/// header says is truncated only when SQLite cannot read it whole: in WAL
+/// mode the missing pages may be in the -wal file); so is a database that is not
 /// empty and not this program's (another `application_id`, or tables but
 /// no campaign queue). The file is only read (a read-only connection), so
 /// a refused file is left byte-identical. A missing or empty file passes.
@@ -142,16 +144,42 @@ pub async fn inspect_sqlite(path: &Path) -> Result<(), String> {
         tokio::time::sleep(TRUNCATION_RECHECK_INTERVAL).await;
         looks = read_header_and_length(path)?;
     }
-    if let Some(expected) = looks.missing_bytes() {
-        return Err(format!(
-            "it is truncated: the file has {} bytes, its header says {} pages of {} bytes ({expected} bytes); restore it from a copy",
-            looks.length, looks.pages, looks.page_size
-        ));
-    }
     let options = SqliteConnectOptions::new()
         .filename(path)
         .read_only(true)
         .busy_timeout(Duration::from_secs(2));
+    if let Some(expected) = looks.missing_bytes() {
+        // The main file alone is not the database: in WAL mode its pages
+        // may be in the -wal file, as after a checkpoint that a full disk
+        // cut short (page 1 written with the new page count, the file not
+        // grown). Only what SQLite itself cannot read is truncated; without
+        // a WAL nothing can hold the missing pages, and SQLite is not asked
+        // (it would create an empty WAL beside the refused file).
+        let wal = wal_path(path);
+        let wal_bytes = std::fs::metadata(&wal).map(|m| m.len()).unwrap_or(0);
+        let truncated = |why: String| {
+            format!(
+                "it is truncated: the file has {} bytes, its header says {} pages of {} bytes ({expected} bytes), {why}; restore it from a copy",
+                looks.length, looks.pages, looks.page_size
+            )
+        };
+        if wal_bytes == 0 {
+            return Err(truncated(format!(
+                "and there is no WAL ({}) that could hold the rest",
+                wal.display()
+            )));
+        }
+        if let Err(why) = sqlite_checks_clean(&options).await {
+            return Err(truncated(format!(
+                "and SQLite cannot read it whole with its WAL ({why})"
+            )));
+        }
+        tracing::debug!(
+            "{}: {} bytes, its header says {expected}: the rest is in its WAL, and SQLite checks it clean",
+            path.display(),
+            looks.length
+        );
+    }
     let mut conn = tokio::time::timeout(
         Duration::from_secs(2),
         sqlx::SqliteConnection::connect_with(&options),
@@ -191,6 +219,46 @@ pub async fn inspect_sqlite(path: &Path) -> Result<(), String> {
     }
     Ok(())
 }
+
+/// The -wal file of a SQLite database.
+fn wal_path(path: &Path) -> PathBuf {
+    let mut wal = path.as_os_str().to_owned();
+    wal.push("-wal");
+    PathBuf::from(wal)
+}
+
+/// Ask SQLite whether a database reads whole: a read-only connection (the
+/// file and its WAL are left as they are) and `PRAGMA quick_check`, within
+/// [`QUICK_CHECK_LIMIT`]. `Err` says what SQLite answered.
+async fn sqlite_checks_clean(options: &SqliteConnectOptions) -> Result<(), String> {
+    use sqlx::Connection;
+    let checked = async {
+        let mut conn = sqlx::SqliteConnection::connect_with(options).await?;
+        let lines: Vec<String> = sqlx::query_scalar("PRAGMA quick_check")
+            .fetch_all(&mut conn)
+            .await?;
+        let _ = conn.close().await;
+        Ok::<_, sqlx::Error>(lines)
+    };
+    match tokio::time::timeout(QUICK_CHECK_LIMIT, checked).await {
+        Err(_) => Err(format!(
+            "its check did not end within {} s",
+            QUICK_CHECK_LIMIT.as_secs()
+        )),
+        Ok(Err(e)) => Err(e.to_string()),
+        Ok(Ok(lines)) if lines.len() == 1 && lines[0] == "ok" => Ok(()),
+        Ok(Ok(lines)) => Err(format!(
+            "quick_check: {}",
+            crate::campaign::guard::cut(&lines.join("; "), 300)
+        )),
+    }
+}
+
+/// How long SQLite's check of a file that looks truncated may take: the
+/// check reads every page (a 10,000-run campaign's database in well under
+/// a second); a larger limit than the 2 s of the rest of the inspection,
+/// which it needs only after a full disk or a damaged copy.
+const QUICK_CHECK_LIMIT: Duration = Duration::from_secs(20);
 
 /// How often, and how far apart, a file that looks shorter than its header
 /// says is read again before it is called truncated: 6 × 50 ms outlasts any

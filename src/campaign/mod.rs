@@ -6,6 +6,7 @@ pub mod display;
 pub mod eta;
 pub mod guard;
 pub mod layout;
+pub mod per_spec;
 pub mod plan;
 pub mod queue;
 pub mod report;

@@ -5,6 +5,7 @@
 use serde::Serialize;
 
 use super::guard::cores;
+use super::per_spec::PerSpec;
 use super::spec::Campaign;
 use crate::geometry::ShapeKind;
 use crate::run::plan::{RunPlan, plan, rate, rate_two_threads};
@@ -108,13 +109,19 @@ pub fn plan_campaign(
 ) -> Result<CampaignPlan, String> {
     let threads = pool.threads_per_run;
     let mut runs = Vec::with_capacity(campaign.runs.len());
+    // The seeds of one Ψ share their model.
+    let mut models = PerSpec::new();
     for r in &campaign.runs {
-        let p = plan(&r.spec, threads).map_err(|e| {
-            format!(
-                "{} Ψ = {} seed {}: {e}",
-                r.spec.domain, r.spec.psi, r.spec.seed
-            )
-        })?;
+        let p = models
+            .get(&r.spec, |spec| {
+                plan(spec, threads).map_err(|e| e.to_string())
+            })
+            .map_err(|e| {
+                format!(
+                    "{} Ψ = {} seed {}: {e}",
+                    r.spec.domain, r.spec.psi, r.spec.seed
+                )
+            })?;
         runs.push(PlannedRunCost {
             domain: r.spec.domain,
             shape: r.spec.shape(),

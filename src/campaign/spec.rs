@@ -10,6 +10,7 @@ use serde::Deserialize;
 use toml::de::{DeTable, DeValue};
 
 use super::guard;
+use super::per_spec::{PerSpec, Resolved};
 use crate::dem::checkpoint::{hex, spec_hash};
 use crate::run::spec::RunSpec;
 
@@ -108,6 +109,15 @@ pub fn run_key(spec: &RunSpec) -> String {
     hex(&spec_hash(&spec.canonical_json()))
 }
 
+/// The run key of a spec from its resolved form (`spec.resolved()`):
+/// [`run_key`] without resolving again.
+fn resolved_key(resolved: &RunSpec) -> String {
+    // Serialising plain data to JSON cannot fail.
+    hex(&spec_hash(
+        &serde_json::to_vec(resolved).expect("RunSpec serialises"),
+    ))
+}
+
 /// Read, validate and expand a campaign file.
 pub fn load_campaign(path: &Path) -> Result<Campaign, CampaignErrors> {
     let text = std::fs::read_to_string(path)
@@ -134,6 +144,9 @@ pub fn parse_campaign(text: &str, path: &Path) -> Result<Campaign, CampaignError
     }
     let mut runs = Vec::new();
     let mut seen = BTreeSet::new();
+    // The seeds of one Ψ share their checks and resolved spec.
+    let mut checks = PerSpec::new();
+    let mut resolved = Resolved::new();
     for (b, block) in file.domains.iter().enumerate() {
         for (k, psi) in block.psi.iter().enumerate() {
             let n = block_count(block, k, b, &locate, &mut problems);
@@ -148,19 +161,21 @@ pub fn parse_campaign(text: &str, path: &Path) -> Result<Campaign, CampaignError
                         ));
                     }
                     Ok(spec) => {
-                        let size = if spec.problems().is_empty() {
-                            guard::run_size_problems(&spec, false)
-                        } else {
-                            Vec::new()
-                        };
-                        for p in spec.problems().into_iter().chain(size) {
+                        let found = checks.get(&spec, |spec| {
+                            let mut found = spec.problems();
+                            if found.is_empty() {
+                                found = guard::run_size_problems(spec, false);
+                            }
+                            found
+                        });
+                        for p in found {
                             problems.push(format!(
                                 "{}: domain[{b}].psi[{k}] = {} (seed {seed}): {p}",
                                 locate.at(&["domain".into(), b.into(), "psi".into(), k.into()]),
                                 guard::num(*psi)
                             ));
                         }
-                        let key = run_key(&spec);
+                        let key = resolved_key(&resolved.of(&spec));
                         if !seen.insert(key.clone()) {
                             problems.push(format!(
                                 "{}: domain[{b}].psi[{k}] = {} (seed {seed}) repeats a run already in the campaign: remove the duplicate",

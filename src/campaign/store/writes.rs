@@ -7,6 +7,11 @@ use sqlx::any::AnyRow;
 
 use super::results::insert_result;
 use super::*;
+use crate::campaign::per_spec::Resolved;
+
+/// Runs inserted by one statement of [`Store::submit`]: 10 parameters each,
+/// 5,000 a statement, well inside SQLite's 32,766 and PostgreSQL's 65,535.
+const SUBMIT_BATCH: usize = 500;
 
 impl Store {
     /// Insert a campaign and its runs idempotently: runs already present
@@ -73,25 +78,52 @@ impl Store {
             .in_store(self)?,
         };
         let mut added = 0;
-        for run in &campaign.runs {
-            let spec = run.spec.resolved();
-            let done = sqlx::query(
+        // One statement per batch of runs, all in the one transaction: a
+        // statement per run took ~4 ms each on PostgreSQL (10,000 runs:
+        // 41 s with the resolving below).
+        let mut resolved = Resolved::new();
+        for batch in campaign.runs.chunks(SUBMIT_BATCH) {
+            let rows: Vec<String> = (0..batch.len())
+                .map(|k| {
+                    let p = |j: usize| format!("${}", k * 10 + j);
+                    format!(
+                        "({}, {}, {}, {}, {}, {}, {}, {}, {}, {})",
+                        p(1),
+                        p(2),
+                        p(3),
+                        p(4),
+                        p(5),
+                        p(6),
+                        p(7),
+                        p(8),
+                        p(9),
+                        p(10)
+                    )
+                })
+                .collect();
+            let sql = format!(
                 "INSERT INTO runs (campaign_id, run_key, spec_json, domain, shape, psi, seed, max_attempts, updated_at, max_worker_deaths)
-                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10) ON CONFLICT (campaign_id, run_key) DO NOTHING",
-            )
-            .bind(id)
-            .bind(&run.key)
-            .bind(String::from_utf8_lossy(&spec.canonical_json()).to_string())
-            .bind(spec.domain.name())
-            .bind(spec.shape().name())
-            .bind(spec.psi)
-            .bind(spec.seed as i64)
-            .bind(campaign.max_attempts as i64)
-            .bind(now)
-            .bind(campaign.max_worker_deaths as i64)
-            .execute(&mut *tx)
-            .await
-            .in_store(self)?;
+                 VALUES {} ON CONFLICT (campaign_id, run_key) DO NOTHING",
+                rows.join(", ")
+            );
+            let mut insert = sqlx::query(&sql);
+            for run in batch {
+                let spec = resolved.of(&run.spec);
+                // `spec.canonical_json()`, its second resolving shared too.
+                let canonical = resolved.of(&spec);
+                insert = insert
+                    .bind(id)
+                    .bind(&run.key)
+                    .bind(serde_json::to_string(&canonical).expect("RunSpec serialises"))
+                    .bind(spec.domain.name())
+                    .bind(spec.shape().name())
+                    .bind(spec.psi)
+                    .bind(spec.seed as i64)
+                    .bind(campaign.max_attempts as i64)
+                    .bind(now)
+                    .bind(campaign.max_worker_deaths as i64);
+            }
+            let done = insert.execute(&mut *tx).await.in_store(self)?;
             added += done.rows_affected() as usize;
         }
         tx.commit().await.in_store(self)?;

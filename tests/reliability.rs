@@ -23,6 +23,7 @@ on_both_backends!(
     upgrade_from_schema_2_counts_expired_leases_as_worker_deaths,
     report_without_name_reports_every_campaign_it_can,
     retry_fresh_moves_the_checkpoint_aside,
+    a_refused_result_names_its_run_and_field_and_is_stored_once_allowed,
 );
 
 fn campaign_bin() -> PathBuf {
@@ -1062,4 +1063,307 @@ fn os_errors_are_printed_once() {
         .failure();
     let err = stderr_of(&out);
     assert_eq!(err.matches("os error 20").count(), 1, "{err}");
+}
+
+/// Issue 31 (1): the first 100 bytes of a SQLite file, as (page size,
+/// page count, whether the count is valid), and the file's length.
+fn sqlite_header(path: &Path) -> (u64, u64, bool, u64) {
+    let bytes = std::fs::read(path).unwrap();
+    let page_size = match u16::from_be_bytes([bytes[16], bytes[17]]) {
+        1 => 65_536,
+        n => n as u64,
+    };
+    let pages = u32::from_be_bytes([bytes[28], bytes[29], bytes[30], bytes[31]]) as u64;
+    (
+        page_size,
+        pages,
+        bytes[92..96] == bytes[24..28],
+        bytes.len() as u64,
+    )
+}
+
+/// Whether SQLite reads the database whole (`PRAGMA quick_check` says ok),
+/// through a read-only connection.
+fn sqlite_checks_ok(path: &Path) -> bool {
+    use sqlx::Connection;
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+        .block_on(async {
+            let options = sqlx::sqlite::SqliteConnectOptions::new()
+                .filename(path)
+                .read_only(true);
+            let Ok(mut conn) = sqlx::SqliteConnection::connect_with(&options).await else {
+                return false;
+            };
+            let answer: Result<String, _> = sqlx::query_scalar("PRAGMA quick_check")
+                .fetch_one(&mut conn)
+                .await;
+            let _ = conn.close().await;
+            answer.is_ok_and(|a| a == "ok")
+        })
+}
+
+/// A full disk cut short the checkpoint of a WAL database: page 1 was
+/// written with the new page count, the file could not grow, the pages
+/// stayed in its -wal. SQLite checked it clean, yet every command refused
+/// it as "truncated … restore it from a copy". Built here without a full
+/// disk: a reader holds the WAL, a second submission writes into it, the
+/// copy of the main file gets the WAL's newest page 1. It opens, and its
+/// runs read back; without its WAL the same file is refused as truncated,
+/// and left untouched.
+#[test]
+fn a_database_whose_pages_are_in_its_wal_opens_and_reads_its_runs() {
+    use sqlx::Connection;
+    let dir = support::scratch("wal-pages");
+    let db = TestDb::Sqlite(dir.join("c.db"));
+    submit_detached(&db, &dir, &tiny_campaign(&dir, "first", 2, ""));
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    // A read transaction keeps the checkpoints from copying the second
+    // submission's pages into the main file.
+    let mut reader = rt.block_on(async {
+        let options = sqlx::sqlite::SqliteConnectOptions::new().filename(dir.join("c.db"));
+        let mut conn = sqlx::SqliteConnection::connect_with(&options)
+            .await
+            .unwrap();
+        sqlx::query("BEGIN").execute(&mut conn).await.unwrap();
+        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM runs")
+            .fetch_one(&mut conn)
+            .await
+            .unwrap();
+        assert_eq!(n, 2);
+        conn
+    });
+    submit_detached(&db, &dir, &tiny_campaign(&dir, "second", 80, ""));
+    let copy = dir.join("copy.db");
+    std::fs::copy(dir.join("c.db"), &copy).unwrap();
+    let wal = std::fs::read(dir.join("c.db-wal")).unwrap();
+    rt.block_on(async {
+        sqlx::query("ROLLBACK").execute(&mut reader).await.unwrap();
+        reader.close().await.unwrap();
+    });
+    // The checkpoint's first write: the WAL's newest page 1 over the main
+    // file's (frames: a 24-byte header, its page number first, then the
+    // page; after the WAL's 32-byte header).
+    let (page_size, _, _, _) = sqlite_header(&copy);
+    let frame = 24 + page_size as usize;
+    let newest_page_1 = (0..(wal.len() - 32) / frame)
+        .rev()
+        .map(|k| 32 + k * frame)
+        .find(|at| wal[*at..*at + 4] == 1u32.to_be_bytes())
+        .expect("the second submission wrote page 1 into the WAL");
+    let mut main = std::fs::read(&copy).unwrap();
+    main[..page_size as usize].copy_from_slice(&wal[newest_page_1 + 24..newest_page_1 + frame]);
+    std::fs::write(&copy, &main).unwrap();
+    std::fs::write(dir.join("copy.db-wal"), &wal).unwrap();
+    // The situation of the issue: shorter than its header says, and sound.
+    let (page_size, pages, valid, length) = sqlite_header(&copy);
+    assert!(
+        valid && length < pages * page_size,
+        "premise: {length} bytes, header {pages} × {page_size} (valid: {valid})"
+    );
+    assert!(
+        sqlite_checks_ok(&copy),
+        "premise: SQLite reads the copy whole"
+    );
+    let copied = TestDb::Sqlite(copy.clone());
+    let s = status(&copied, &dir);
+    let runs: Vec<i64> = s["campaigns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["total"].as_i64().unwrap())
+        .collect();
+    assert_eq!(runs, vec![2, 80], "{s}");
+    // The tool's own writes go on, and its close checkpoints the file whole.
+    campaign(&copied, &dir)
+        .args(["cancel", "second"])
+        .assert()
+        .success();
+    let (page_size, pages, _, length) = sqlite_header(&copy);
+    assert!(
+        length >= pages * page_size,
+        "{length} < {pages} × {page_size}"
+    );
+    assert_eq!(
+        copied.count("SELECT COUNT(*) FROM runs WHERE state = 'cancelled'"),
+        80
+    );
+
+    // Without its WAL nothing holds the missing pages: refused, untouched.
+    let alone = dir.join("alone.db");
+    std::fs::write(&alone, &main).unwrap();
+    let out = Command::cargo_bin("campaign")
+        .unwrap()
+        .args(["status", "--db"])
+        .arg(&alone)
+        .assert()
+        .code(2);
+    let err = stderr_of(&out);
+    assert!(err.contains("it is truncated"), "{err}");
+    assert!(err.contains("restore it from a copy"), "{err}");
+    assert_eq!(std::fs::read(&alone).unwrap(), main);
+    assert!(!dir.join("alone.db-wal").exists());
+    // With a WAL that does not hold them: SQLite says so, and so do we.
+    let short = dir.join("short.db");
+    std::fs::write(&short, &main).unwrap();
+    std::fs::write(dir.join("short.db-wal"), &wal[..32]).unwrap();
+    let out = Command::cargo_bin("campaign")
+        .unwrap()
+        .args(["status", "--db"])
+        .arg(&short)
+        .assert()
+        .code(2);
+    let err = stderr_of(&out);
+    assert!(err.contains("SQLite cannot read it whole"), "{err}");
+    assert!(err.contains("restore it from a copy"), "{err}");
+    assert_eq!(std::fs::read(&short).unwrap(), main);
+}
+
+/// The df of a folder's file system: free KiB.
+fn free_kib(at: &Path) -> u64 {
+    let out = Process::new("df")
+        .args(["-k", "--output=avail"])
+        .arg(at)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    text.lines().last().unwrap().trim().parse::<u64>().unwrap()
+}
+
+/// The database on a 400 KB file system: a submission that fits in its
+/// WAL but whose checkpoint cannot grow the main file left the file
+/// shorter than its header says, and once the file system was grown every
+/// command refused it ("truncated … restore it from a copy"). Now the
+/// commands open it, `retry` and `worker` resume the campaign, and the
+/// file is whole again after them.
+#[test]
+fn a_full_disk_under_the_database_leaves_it_usable_once_the_disk_is_grown() {
+    let dir = support::scratch("disk-grown");
+    let Some(fs) = Tmpfs::mount(&dir.join("fs"), "400k") else {
+        return;
+    };
+    let db = TestDb::Sqlite(fs.0.join("c.db"));
+    submit_detached(&db, &dir, &tiny_campaign(&dir, "small", 2, ""));
+    // Room for the next submission's WAL (~100 KB), not for its checkpoint.
+    let filler = fs.0.join("filler");
+    let free = free_kib(&fs.0);
+    std::fs::write(&filler, vec![0u8; ((free - 150) * 1024) as usize]).unwrap();
+    let out = campaign(&db, &dir)
+        .args(["submit", "--detach", "--db-outage-seconds", "5"])
+        .arg(tiny_campaign(&dir, "big", 80, ""))
+        .assert();
+    let err = stderr_of(&out);
+    let (page_size, pages, valid, length) = sqlite_header(&fs.0.join("c.db"));
+    let cut_short = valid && length < pages * page_size;
+    eprintln!(
+        "after the full disk: submit exited {:?}, c.db has {length} bytes, its header says {pages} × {page_size}{}",
+        out.get_output().status.code(),
+        if cut_short { " (cut short)" } else { "" }
+    );
+    assert!(
+        cut_short,
+        "premise: the checkpoint was cut short by the full disk ({err})"
+    );
+    // The file system grows.
+    let grown = Process::new("mount")
+        .args(["-o", "remount,size=4m"])
+        .arg(&fs.0)
+        .status()
+        .unwrap();
+    assert!(grown.success());
+    let runs = dir.join("runs-elsewhere");
+    let s = status(&db, &dir);
+    assert_eq!(s["campaigns"].as_array().unwrap().len(), 2, "{s}");
+    campaign(&db, &dir)
+        .args(["cancel", "big"])
+        .assert()
+        .success();
+    campaign(&db, &dir)
+        .args(["retry", "small"])
+        .assert()
+        .success();
+    let err = finish(worker(&db, &dir, &["--runs-dir", runs.to_str().unwrap()]));
+    assert!(err.contains("done small"), "{err}");
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM runs WHERE state = 'done'"),
+        2
+    );
+    campaign(&db, &dir)
+        .args(["retry", "big"])
+        .assert()
+        .success();
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM runs WHERE state = 'queued'"),
+        80
+    );
+    let (page_size, pages, _, length) = sqlite_header(&fs.0.join("c.db"));
+    assert!(
+        length >= pages * page_size,
+        "{length} < {pages} × {page_size}"
+    );
+    std::fs::remove_file(&filler).unwrap();
+}
+
+/// Issue 31 (2): a result the database refused for good (not an outage)
+/// made the worker exit 1 and left the run's attempt open. Here the
+/// database refuses results whose k has no interval: the worker names the
+/// run and the field, keeps result.json, ends each attempt as failed; once
+/// the refusal is gone, `retry` and a worker store the result.
+fn a_refused_result_names_its_run_and_field_and_is_stored_once_allowed(db: &TestDb, dir: &Path) {
+    submit_detached(db, dir, &tiny_campaign(dir, "refused", 1, ""));
+    let (refuse, allow) = match db {
+        TestDb::Sqlite(_) => (
+            "CREATE TRIGGER refuse BEFORE INSERT ON results WHEN NEW.k_ci_low IS NULL
+             BEGIN SELECT RAISE(ABORT, 'this test refuses results.k_ci_low'); END",
+            "DROP TRIGGER refuse",
+        ),
+        TestDb::Postgres(_) => (
+            "ALTER TABLE results ALTER COLUMN k_ci_low SET NOT NULL",
+            "ALTER TABLE results ALTER COLUMN k_ci_low DROP NOT NULL",
+        ),
+    };
+    db.execute(refuse);
+    let err = finish(worker(db, dir, &["--retry-backoff", "0.1"]));
+    assert!(err.contains("could not store"), "{err}");
+    assert!(err.contains("refused 2d Ψ=1 seed 1"), "{err}");
+    assert!(err.contains("k_ci95[0]"), "{err}");
+    assert!(err.contains("result.json is kept"), "{err}");
+    let run_dir = the_run_dir(dir, "refused");
+    let kept: Value =
+        serde_json::from_str(&std::fs::read_to_string(run_dir.join("result.json")).unwrap())
+            .unwrap();
+    assert!(
+        kept["k_ci95"].is_null(),
+        "premise: k has no interval: {kept}"
+    );
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM attempts WHERE ended_at IS NULL"),
+        0
+    );
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM attempts WHERE outcome = 'failed'"),
+        2
+    );
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM runs WHERE state = 'failed'"),
+        1
+    );
+    assert_eq!(db.count("SELECT COUNT(*) FROM results"), 0);
+    db.execute(allow);
+    campaign(db, dir)
+        .args(["retry", "refused"])
+        .assert()
+        .success();
+    let err = finish(worker(db, dir, &[]));
+    assert!(err.contains("done refused"), "{err}");
+    assert_eq!(db.count("SELECT COUNT(*) FROM results"), 1);
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM attempts WHERE ended_at IS NULL"),
+        0
+    );
 }

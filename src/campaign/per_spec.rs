@@ -118,7 +118,8 @@ polydispersity = 0.1
             assert_eq!(r.key, run_key(&r.spec), "{r:?}");
             assert_eq!(resolved.of(&r.spec), r.spec.resolved());
             // What submit stores as the run's spec_json.
-            let twice = resolved.of(&resolved.of(&r.spec));
+            let once = resolved.of(&r.spec);
+            let twice = resolved.of(&once);
             assert_eq!(
                 serde_json::to_vec(&twice).unwrap(),
                 r.spec.resolved().canonical_json()

@@ -349,9 +349,13 @@ fn flatten(prefix: &str, obj: &Map<String, Value>, row: &mut Map<String, Value>)
 /// Queue columns, then every other column in the order first seen.
 fn columns(rows: &[Map<String, Value>]) -> Vec<String> {
     let mut out: Vec<String> = QUEUE_COLUMNS.iter().map(|c| c.to_string()).collect();
+    // A set beside the list: searching the list for each key of each row
+    // took 10 s for 10,000 runs of ~100 columns.
+    let mut seen: std::collections::HashSet<String> = out.iter().cloned().collect();
     for row in rows {
         for key in row.keys() {
-            if !out.contains(key) {
+            if !seen.contains(key) {
+                seen.insert(key.clone());
                 out.push(key.clone());
             }
         }

@@ -1329,7 +1329,7 @@ fn a_refused_result_names_its_run_and_field_and_is_stored_once_allowed(db: &Test
     };
     db.execute(refuse);
     let err = finish(worker(db, dir, &["--retry-backoff", "0.1"]));
-    assert!(err.contains("could not store"), "{err}");
+    assert!(err.contains("could not be stored"), "{err}");
     assert!(err.contains("refused 2d Ψ=1 seed 1"), "{err}");
     assert!(err.contains("k_ci95[0]"), "{err}");
     assert!(err.contains("result.json is kept"), "{err}");

@@ -128,7 +128,10 @@ async fn every_result_is_stored(db: &DbLocation) {
         pid: 1,
         slurm_job: None,
     };
-    let claimed = store.claim(&worker, 1000, 60_000, None).await.unwrap();
+    let mut claimed = store.claim(&worker, 1000, 60_000, None).await.unwrap();
+    // PostgreSQL returns the claimed rows in no particular order; results
+    // come back in queue (id) order.
+    claimed.sort_by_key(|c| c.id);
     assert_eq!(claimed.len(), results.len());
     let progress: RunProgress = serde_json::from_str(
         r#"{"phase": "compress", "fraction": 0.5, "sim_time_s": 0.25, "step": 10}"#,
@@ -156,13 +159,19 @@ async fn every_result_is_stored(db: &DbLocation) {
     let back = store.results("results").await.unwrap();
     assert_eq!(back.len(), results.len());
     for (k, (b, r)) in back.iter().zip(&results).enumerate() {
-        let expected = RunResult::from_json(&r.to_value().to_string()).unwrap();
-        assert_eq!(
-            b.result.as_ref(),
-            Ok(&expected),
-            "result {k} ({})",
-            describe(r)
-        );
+        // As its result.json would read: a non-finite end of k_ci95 is
+        // written as null, and such a file does not read as a result (a
+        // worker records the run as failed, "result.json is unreadable");
+        // the stored row says so too, and keeps the text.
+        match RunResult::from_json(&r.to_value().to_string()) {
+            Ok(expected) => assert_eq!(
+                b.result.as_ref(),
+                Ok(&expected),
+                "result {k} ({})",
+                describe(r)
+            ),
+            Err(_) => assert!(b.result.is_err(), "result {k} ({})", describe(r)),
+        }
     }
     // The typed columns hold the finite values only.
     let rows: Vec<(

@@ -174,13 +174,7 @@ async fn every_result_is_stored(db: &DbLocation) {
         }
     }
     // The typed columns hold the finite values only.
-    let rows: Vec<(
-        Option<f64>,
-        Option<f64>,
-        Option<f64>,
-        Option<f64>,
-        Option<f64>,
-    )> = sqlx::query_as(
+    let rows: Vec<TypedColumns> = sqlx::query_as(
         "SELECT s.packing_fraction, s.coordination_number, s.k, s.k_ci_low, s.k_mle
              FROM results s JOIN runs r ON r.id = s.run_id ORDER BY r.id",
     )
@@ -205,6 +199,15 @@ async fn every_result_is_stored(db: &DbLocation) {
     }
     store.close().await;
 }
+
+/// packing_fraction, coordination_number, k, k_ci_low, k_mle of a row.
+type TypedColumns = (
+    Option<f64>,
+    Option<f64>,
+    Option<f64>,
+    Option<f64>,
+    Option<f64>,
+);
 
 /// The optional fields of a result, for messages.
 fn describe(r: &RunResult) -> String {

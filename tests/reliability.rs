@@ -690,7 +690,7 @@ fn upgrade_from_schema_2_counts_expired_leases_as_worker_deaths(db: &TestDb, dir
         stderr_of(&out)
     );
     campaign(db, dir).args(["cancel", "old"]).assert().success();
-    assert_eq!(db.count("SELECT MAX(version) FROM _sqlx_migrations"), 3);
+    assert_eq!(db.count("SELECT MAX(version) FROM _sqlx_migrations"), 4);
     assert_eq!(db.count("SELECT worker_deaths FROM runs"), 1);
     assert_eq!(db.count("SELECT attempts FROM runs"), 1);
     assert_eq!(db.count("SELECT max_worker_deaths FROM runs"), 10);

@@ -1,14 +1,19 @@
-//! The ETA of a whole campaign, from the measured wall times of its
-//! finished runs: per domain, the mean wall time of its finished runs
-//! times the runs left (a running run counts for what its progress says is
-//! left), divided by the runs going at once — at least the longest single
-//! run left.
+//! The ETA of a whole campaign from the same per-run remainders as each
+//! running run's ETA ([`super::run_eta`]): a running run counts for the
+//! work its plan leaves after where it is, over its own measured rate; a
+//! queued run for its planned work, over the rate the plan uses on this
+//! machine ([`super::rates`]). The runs left then go, in queue order, to
+//! the first of the slots to free (the running runs hold theirs), as
+//! workers claim them.
 
-use super::queue::RunState;
-use std::collections::BTreeMap;
-
-use super::display::duration;
-use super::store::RunStatus;
+/// One run left: running (its slot is taken until it ends) or queued.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunLeft {
+    pub running: bool,
+    /// Wall time it still needs [s]; `None` where it cannot be told (its
+    /// spec does not plan).
+    pub seconds: Option<f64>,
+}
 
 /// A campaign's ETA and what it is based on.
 #[derive(Debug, Clone, PartialEq)]
@@ -20,63 +25,18 @@ pub struct CampaignEta {
     pub basis: String,
 }
 
-/// The ETA of a campaign whose runs are `runs`, whose finished runs took
-/// `finished` (domain, wall time over all attempts [s]), with `slots` runs
-/// at once in live workers (used when none of its runs is running now).
-pub fn estimate(runs: &[RunStatus], finished: &[(String, f64)], slots: usize) -> CampaignEta {
-    let left: Vec<&RunStatus> = runs
-        .iter()
-        .filter(|r| matches!(r.state, RunState::Queued | RunState::Running))
-        .collect();
+/// The ETA of the runs `left` (queue order) with `slots` runs at once in
+/// live workers (at least the runs running now); `rates` says in words
+/// which rates the queued runs' hours take.
+pub fn estimate(left: &[RunLeft], slots: usize, rates: &str) -> CampaignEta {
     if left.is_empty() {
         return CampaignEta {
             eta_s: Some(0.0),
             basis: "no run is queued or running".into(),
         };
     }
-    let finished: Vec<&(String, f64)> = finished
-        .iter()
-        .filter(|(_, t)| t.is_finite() && *t >= 0.0)
-        .collect();
-    if finished.is_empty() {
-        return CampaignEta {
-            eta_s: None,
-            basis: format!(
-                "ETA unknown: no run of the campaign has finished yet ({} left)",
-                left.len()
-            ),
-        };
-    }
-    let mut per_domain: BTreeMap<&str, (f64, usize)> = BTreeMap::new();
-    for (d, t) in &finished {
-        let e = per_domain.entry(d.as_str()).or_default();
-        e.0 += t;
-        e.1 += 1;
-    }
-    let overall = finished.iter().map(|(_, t)| t).sum::<f64>() / finished.len() as f64;
-    let mut assumed: Vec<&str> = Vec::new();
-    let mut work = 0.0;
-    let mut longest: f64 = 0.0;
-    for r in &left {
-        let mean = match per_domain.get(r.domain.name()) {
-            Some((sum, n)) => sum / *n as f64,
-            None => {
-                if !assumed.contains(&r.domain.name()) {
-                    assumed.push(r.domain.name());
-                }
-                overall
-            }
-        };
-        let part = if r.state == RunState::Running {
-            1.0 - r.fraction.unwrap_or(0.0).clamp(0.0, 1.0)
-        } else {
-            1.0
-        };
-        work += mean * part;
-        longest = longest.max(mean * part);
-    }
-    let running = left.iter().filter(|r| r.state == RunState::Running).count();
-    let at_once = if running > 0 { running } else { slots };
+    let running = left.iter().filter(|r| r.running).count();
+    let at_once = slots.max(running);
     if at_once == 0 {
         return CampaignEta {
             eta_s: None,
@@ -86,35 +46,47 @@ pub fn estimate(runs: &[RunStatus], finished: &[(String, f64)], slots: usize) ->
             ),
         };
     }
-    let means: Vec<String> = per_domain
-        .iter()
-        .map(|(d, (sum, n))| {
-            format!(
-                "{d} {} over {n} run{}",
-                duration(sum / *n as f64),
-                if *n == 1 { "" } else { "s" }
-            )
-        })
-        .collect();
+    let unknown = left.iter().filter(|r| r.seconds.is_none()).count();
+    if unknown == left.len() {
+        return CampaignEta {
+            eta_s: None,
+            basis: format!(
+                "ETA unknown: none of the {} runs left has a plan",
+                left.len()
+            ),
+        };
+    }
+    let mut free_at = vec![0.0f64; at_once];
+    for (k, r) in left.iter().filter(|r| r.running).enumerate() {
+        free_at[k] = r.seconds.unwrap_or(0.0).max(0.0);
+    }
+    for r in left.iter().filter(|r| !r.running) {
+        let Some(s) = r.seconds else { continue };
+        let slot = free_at
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(b.1))
+            .map_or(0, |(k, _)| k);
+        free_at[slot] += s.max(0.0);
+    }
     let mut basis = format!(
-        "mean wall time of the finished runs per domain ({}) × {} runs left / {at_once} at once{}",
-        means.join(", "),
+        "{} run{} left, {at_once} at once: {}each running run's work left in its plan over its own rate so far, each queued run's planned work over {rates}",
         left.len(),
+        if left.len() == 1 { "" } else { "s" },
         if running > 0 {
-            " (the runs running now)"
+            format!("{running} running, ")
         } else {
-            " (the live workers' slots)"
-        }
+            String::new()
+        },
     );
-    if !assumed.is_empty() {
+    if unknown > 0 {
         basis.push_str(&format!(
-            "; {} has no finished run yet: the campaign's mean {} is assumed",
-            assumed.join(", "),
-            duration(overall)
+            "; {unknown} run{} without a plan not counted",
+            if unknown == 1 { "" } else { "s" }
         ));
     }
     CampaignEta {
-        eta_s: Some((work / at_once as f64).max(longest)),
+        eta_s: Some(free_at.into_iter().fold(0.0, f64::max)),
         basis,
     }
 }
@@ -122,90 +94,60 @@ pub fn estimate(runs: &[RunStatus], finished: &[(String, f64)], slots: usize) ->
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::ShapeKind;
 
-    fn run(domain: &str, state: &str, fraction: Option<f64>) -> RunStatus {
-        RunStatus {
-            id: 0,
-            run_key: String::new(),
-            domain: domain.parse().unwrap(),
-            shape: ShapeKind::Star,
-            psi: 0.5,
-            seed: 1,
-            state: RunState::parse(state).unwrap(),
-            attempts: 0,
-            max_attempts: 1,
-            phase: None,
-            fraction,
-            sim_time_s: None,
-            eta_s: None,
-            lease_owner: None,
-            host: None,
-            slurm_job: None,
-            last_error: None,
+    fn running(s: f64) -> RunLeft {
+        RunLeft {
+            running: true,
+            seconds: Some(s),
         }
     }
 
+    fn queued(s: f64) -> RunLeft {
+        RunLeft {
+            running: false,
+            seconds: Some(s),
+        }
+    }
+
+    /// Running runs hold their slots; queued runs go, in order, to the
+    /// slot that frees first.
     #[test]
-    fn mean_per_domain_times_runs_left_over_runs_at_once() {
-        let runs = [
-            run("3d", "done", None),
-            run("2d", "done", None),
-            run("3d", "running", Some(0.5)),
-            run("3d", "queued", None),
-            run("3d", "queued", None),
-            run("2d", "queued", None),
-        ];
-        let finished = [("3d".to_string(), 100.0), ("2d".to_string(), 10.0)];
-        // Work left: 3d 0.5·100 + 2·100, 2d 10 = 260 s, one at a time.
-        let eta = estimate(&runs, &finished, 4);
-        assert_eq!(eta.eta_s, Some(260.0));
+    fn queued_runs_follow_the_running_ones_in_the_first_free_slot() {
+        // Slots free at 10 and 40; queued 30 → slot 1 (ends 40), 5 → slot 1
+        // or 2 … : 10+30 = 40, then 40+5 = 45 vs 40: ends at 45.
+        let left = [running(10.0), running(40.0), queued(30.0), queued(5.0)];
+        let eta = estimate(&left, 2, "R");
+        assert_eq!(eta.eta_s, Some(45.0));
         assert!(
-            eta.basis.contains("3d 1 min 40 s over 1 run"),
+            eta.basis.contains("4 runs left, 2 at once"),
             "{}",
             eta.basis
         );
-        assert!(
-            eta.basis.contains("4 runs left / 1 at once"),
-            "{}",
-            eta.basis
-        );
-        // Nothing running: the live workers' slots, but not shorter than
-        // the longest run left.
-        let queued: Vec<RunStatus> = runs
-            .iter()
-            .cloned()
-            .map(|mut r| {
-                if r.state == RunState::Running {
-                    r.state = RunState::Queued;
-                }
-                r
-            })
-            .collect();
-        let eta = estimate(&queued, &finished, 2);
-        assert_eq!(eta.eta_s, Some(310.0 / 2.0));
-        let eta = estimate(&queued, &finished, 100);
-        assert_eq!(eta.eta_s, Some(100.0));
+        assert!(eta.basis.contains("over R"), "{}", eta.basis);
+        // More live slots than running runs: the queued runs start now.
+        let eta = estimate(&left, 4, "R");
+        assert_eq!(eta.eta_s, Some(40.0));
+        // Nothing running: the live workers' slots.
+        let eta = estimate(&[queued(10.0), queued(10.0), queued(10.0)], 2, "R");
+        assert_eq!(eta.eta_s, Some(20.0));
     }
 
     #[test]
-    fn unknown_until_a_run_finishes_and_without_workers() {
-        let runs = [run("3d", "queued", None), run("2d", "queued", None)];
-        let eta = estimate(&runs, &[], 2);
-        assert_eq!(eta.eta_s, None);
-        assert!(eta.basis.starts_with("ETA unknown"), "{}", eta.basis);
-        let eta = estimate(&runs, &[("3d".into(), 50.0)], 0);
+    fn unknown_without_workers_or_plans() {
+        let eta = estimate(&[queued(10.0)], 0, "R");
         assert_eq!(eta.eta_s, None);
         assert!(eta.basis.contains("campaign worker"), "{}", eta.basis);
-        // A domain without a finished run takes the campaign's mean.
-        let eta = estimate(&runs, &[("3d".into(), 50.0)], 1);
-        assert_eq!(eta.eta_s, Some(100.0));
-        assert!(
-            eta.basis.contains("2d has no finished run"),
-            "{}",
-            eta.basis
-        );
-        let done = [run("3d", "done", None)];
-        assert_eq!(estimate(&done, &[], 0).eta_s, Some(0.0));
+        // A running run counts as a slot even if no worker is heard from.
+        assert_eq!(estimate(&[running(7.0)], 0, "R").eta_s, Some(7.0));
+        let none = RunLeft {
+            running: false,
+            seconds: None,
+        };
+        let eta = estimate(&[none], 1, "R");
+        assert_eq!(eta.eta_s, None);
+        let eta = estimate(&[none, queued(3.0)], 1, "R");
+        assert_eq!(eta.eta_s, Some(3.0));
+        assert!(eta.basis.contains("1 run without a plan"), "{}", eta.basis);
+        assert_eq!(estimate(&[], 0, "R").eta_s, Some(0.0));
     }
 }

@@ -5,9 +5,10 @@
 use serde::Serialize;
 
 use super::guard::cores;
+use super::rates::{RateUsed, Rates, describe};
 use super::spec::Campaign;
 use crate::geometry::ShapeKind;
-use crate::run::plan::{RunPlan, plan, rate, rate_two_threads};
+use crate::run::plan::{RunPlan, plan};
 use crate::run::spec::Domain;
 
 /// One run of the plan.
@@ -70,8 +71,11 @@ pub struct CampaignPlan {
     pub one_thread_per_run: Option<OneThreadPerRun>,
     /// Warnings about the campaign as a whole (e.g. runs over --max-hours).
     pub warnings: Vec<String>,
-    /// Where the rates and models come from.
+    /// Where the rates and models come from, in words.
     pub basis: String,
+    /// The rates the hours divide by, per shape, with their source and
+    /// when they were measured.
+    pub rates: Vec<RateUsed>,
 }
 
 /// The wall time of the campaign worked off with one thread per run and as
@@ -99,22 +103,36 @@ pub fn wall_hours(hours: &[f64], jobs: usize) -> f64 {
     free_at.into_iter().fold(0.0, f64::max)
 }
 
-/// Plan every run of `campaign` for `pool`; runs longer than `max_hours`
-/// are named in the warnings.
+/// Plan every run of `campaign` for `pool`, its hours at `rates`
+/// (finished runs here, this host's calibration, the built-in rates, in
+/// that order); runs longer than `max_hours` are named in the warnings.
 pub fn plan_campaign(
     campaign: &Campaign,
     max_hours: Option<f64>,
     pool: PlanPool,
+    rates: &Rates,
 ) -> Result<CampaignPlan, String> {
     let threads = pool.threads_per_run;
     let mut runs = Vec::with_capacity(campaign.runs.len());
+    let mut used: Vec<RateUsed> = Vec::new();
     for r in &campaign.runs {
-        let p = plan(&r.spec, threads).map_err(|e| {
+        let mut p = plan(&r.spec, threads).map_err(|e| {
             format!(
                 "{} Ψ = {} seed {}: {e}",
                 r.spec.domain, r.spec.psi, r.spec.seed
             )
         })?;
+        let shape = r.spec.shape();
+        let rate = match used.iter().find(|u| u.shape == shape) {
+            Some(u) => u.particle_steps_per_s,
+            None => {
+                let u = rates.rate(shape, threads);
+                let rate = u.particle_steps_per_s;
+                used.push(u);
+                rate
+            }
+        };
+        p.hours = p.hours_at(rate);
         runs.push(PlannedRunCost {
             domain: r.spec.domain,
             shape: r.spec.shape(),
@@ -132,10 +150,18 @@ pub fn plan_campaign(
     // One thread per run scales by runs, not by threads: on a machine with
     // spare cores per run the same campaign may end sooner that way.
     let one_thread_per_run = (threads > 1 || pool.jobs != cores).then(|| {
+        let rate_of = |shape, t| {
+            used.iter()
+                .find(|u| u.shape == shape && u.threads == t)
+                .map_or_else(
+                    || rates.rate(shape, t).particle_steps_per_s,
+                    |u| u.particle_steps_per_s,
+                )
+        };
         let one: Vec<f64> = runs
             .iter()
             .zip(&hours)
-            .map(|(r, h)| h * rate(r.shape, threads) / rate(r.shape, 1))
+            .map(|(r, h)| h * rate_of(r.shape, threads) / rate_of(r.shape, 1))
             .collect();
         OneThreadPerRun {
             jobs: cores,
@@ -188,14 +214,10 @@ pub fn plan_campaign(
         one_thread_per_run,
         warnings,
         basis: format!(
-            "hours = predicted particle-steps / measured rate (this project's 2-core VM, 2 threads: crosses {:.1}, stars {:.1}, spheres {:.0} M particle-steps/s; 1 thread beside another run: {:.1}, {:.1}, {:.0}); N, fill, settling and measurement times from models calibrated on measured runs (docs/performance.md, \"Predicting a run\")",
-            rate_two_threads(ShapeKind::Cross) / 1e6,
-            rate_two_threads(ShapeKind::Star) / 1e6,
-            rate_two_threads(ShapeKind::Sphere) / 1e6,
-            rate(ShapeKind::Cross, 1) / 1e6,
-            rate(ShapeKind::Star, 1) / 1e6,
-            rate(ShapeKind::Sphere, 1) / 1e6
+            "hours = predicted particle-steps (the fill's counted as the slower steps they are) / the rate of the dense phases: {}; N, fill, settling and measurement times from models calibrated on measured runs (docs/performance.md, \"Predicting a run\")",
+            describe(&used)
         ),
+        rates: used,
     })
 }
 

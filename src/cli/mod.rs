@@ -1,6 +1,7 @@
 //! Subcommands of `campaign`, mapped onto library calls. Errors a user can
 //! fix (bad input) exit with code 2, failures of a run with code 1.
 
+mod calibrate;
 mod export;
 mod import;
 mod inspect;
@@ -62,8 +63,12 @@ enum Command {
     /// Queue a campaign file's runs and (unless --detach) work them off.
     Submit(submit::SubmitArgs),
     /// The runs of a campaign file and their predicted cost (N, dt, steps,
-    /// hours), without touching any database.
+    /// hours at this machine's rates: the database's finished runs on this
+    /// host, else `campaign calibrate`'s, else built-in), writing nothing.
     Plan(plan::PlanArgs),
+    /// Measure this machine's particle-step rates (spheres, crosses, stars
+    /// on 1 and 2 threads, at most about a minute) for plans and ETAs.
+    Calibrate(calibrate::CalibrateArgs),
     /// Progress of campaigns: counts, running runs, failures, ETA.
     Status(status::StatusArgs),
     /// One run: spec, state, attempts, directory, wall time and key
@@ -188,6 +193,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Analyze(args) => run::analyze(args),
         Command::Submit(args) => submit::submit(args),
         Command::Plan(args) => plan::plan(args),
+        Command::Calibrate(args) => calibrate::calibrate(args),
         Command::Status(args) => status::status(args),
         Command::Show(args) => inspect::show(args),
         Command::Logs(args) => inspect::logs(args),

@@ -186,7 +186,9 @@ pub fn submit(args: SubmitArgs) -> Result<ExitCode> {
             args.pool.threads_per_run,
             args.pool.jobs,
         );
-        let plan = crate::campaign::plan::plan_campaign(&campaign, None, pool).map_err(usage)?;
+        let rates = super::plan::rates_for(&args.db.db)?;
+        let plan =
+            crate::campaign::plan::plan_campaign(&campaign, None, pool, &rates).map_err(usage)?;
         print!("{}", crate::campaign::plan::render_plan(&plan));
         return Ok(ExitCode::SUCCESS);
     }

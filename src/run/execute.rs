@@ -150,7 +150,7 @@ pub fn execute(
             break;
         }
         let wall = previous_wall + started.elapsed().as_secs_f64();
-        write_progress(&options.out_dir, &run);
+        write_progress(&options.out_dir, &run, wall);
         let orphaned = options
             .parent_pid
             .is_some_and(|p| std::os::unix::process::parent_id() != p);
@@ -192,9 +192,7 @@ pub fn execute(
     let done = RunProgress {
         phase: Phase::Done,
         fraction: 1.0,
-        sim_time_s: run.sim.time,
-        step: run.sim.step,
-        n_particles: Some(run.sim.len()),
+        ..progress_of(&run, previous_wall)
     };
     let _ = done.write(&RunDir::new(&options.out_dir));
     progress.finish("done");
@@ -422,8 +420,9 @@ pub fn write_analysis_outputs(
 }
 
 /// `progress.json` in the run directory, for workers: phase, fraction,
-/// simulated time, step. Written at most every two seconds.
-fn write_progress(dir: &Path, run: &PackingRun) {
+/// simulated time, step, particle-steps and wall time `wall` [s] so far.
+/// Written at most every two seconds.
+fn write_progress(dir: &Path, run: &PackingRun, wall: f64) {
     use std::sync::Mutex;
     static LAST: Mutex<Option<Instant>> = Mutex::new(None);
     let Ok(mut last) = LAST.lock() else { return };
@@ -431,15 +430,39 @@ fn write_progress(dir: &Path, run: &PackingRun) {
         return;
     }
     *last = Some(Instant::now());
-    let progress = RunProgress {
-        phase: run.state.phase,
+    // Progress is advisory: a failed write must not stop the run.
+    let _ = progress_of(run, wall).write(&RunDir::new(dir));
+}
+
+/// Where `run` is, with `wall` [s] of wall time spent on it so far. Once
+/// the fill is over every particle moves each step, so the fill's
+/// particle-steps are the total less N per step since.
+fn progress_of(run: &PackingRun, wall: f64) -> RunProgress {
+    let state = &run.state;
+    let n = run.sim.len() as u64;
+    let since_fill = run.sim.step.saturating_sub(state.settle_start);
+    let phase_start_step = match state.phase {
+        Phase::Fill => 0,
+        Phase::Settle => state.settle_start,
+        Phase::Compress => state.compress_start.unwrap_or(state.settle_start),
+        Phase::Equilibrate | Phase::Hold | Phase::Done => state
+            .target_reached
+            .or(state.compress_start)
+            .unwrap_or(state.settle_start),
+    };
+    RunProgress {
+        phase: state.phase,
         fraction: run.progress(),
         sim_time_s: run.sim.time,
         step: run.sim.step,
         n_particles: Some(run.sim.len()),
-    };
-    // Progress is advisory: a failed write must not stop the run.
-    let _ = progress.write(&RunDir::new(dir));
+        particle_steps: Some(state.particle_steps),
+        fill_particle_steps: (state.phase != Phase::Fill)
+            .then(|| state.particle_steps.saturating_sub(n * since_fill)),
+        wall_time_s: Some(wall),
+        phase_start_step: Some(phase_start_step),
+        threads: Some(run.sim.settings.threads),
+    }
 }
 
 /// Write JSON atomically (`atomic_file`): readers never see half a file.

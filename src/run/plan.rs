@@ -129,7 +129,7 @@ fn released_settle_time_per_metre(shape: ShapeKind) -> f64 {
 /// particle-steps in 416 s (1.69 M/s) against 1.99 M/s for the rest of
 /// the run, 0.85; 2D crosses, 3.15 against 3.96 M/s, 0.79 (0.53 before the
 /// packed held flags: the 2D bed is deep, most of it held).
-fn fill_rate_factor(shape: ShapeKind) -> f64 {
+pub fn fill_rate_factor(shape: ShapeKind) -> f64 {
     match shape {
         ShapeKind::Star => 0.85,
         ShapeKind::Cross | ShapeKind::Sphere => 0.79,
@@ -161,13 +161,19 @@ fn present_over_mean(shape: ShapeKind) -> f64 {
 /// free, as is the batch itself.
 fn free_fraction(batches: f64, bed: f64, free_depth: f64) -> f64 {
     let b = batches.max(1.0) as u64;
-    let rise = bed / batches.max(1.0);
-    let free_batches = if free_depth > 0.0 {
-        1.0 + free_depth / rise
+    let free_batches = free_batches(batches, bed, free_depth);
+    (1..=b).map(|k| (k as f64).min(free_batches)).sum::<f64>() / (b * b) as f64
+}
+
+/// Batches that move while one lands: those within `free_depth` [m] of the
+/// top of a bed `bed` [m] high built by `batches`, and the batch itself;
+/// infinite where nothing is held (`free_depth` 0).
+fn free_batches(batches: f64, bed: f64, free_depth: f64) -> f64 {
+    if free_depth > 0.0 {
+        1.0 + free_depth / (bed / batches.max(1.0))
     } else {
         f64::INFINITY
-    };
-    (1..=b).map(|k| (k as f64).min(free_batches)).sum::<f64>() / (b * b) as f64
+    }
 }
 
 /// The equilibrium servo until the packing is static [s] (measured 0.36 s
@@ -185,7 +191,11 @@ pub struct RunPlan {
     pub compress_steps: u64,
     pub measure_steps: u64,
     pub particle_steps: f64,
-    /// Wall time on this project's machine with `threads` threads [h].
+    /// Of `particle_steps`, the fill's (free particles only) [-].
+    pub fill_particle_steps: f64,
+    /// Wall time with `threads` threads [h]: [`RunPlan::work`] over the
+    /// built-in rate ([`rate`]); `campaign plan` puts this machine's rate
+    /// in its place ([`crate::campaign::rates`]).
     pub hours: f64,
     /// Height of the fill [m] (the lattice, or the bed the pour builds).
     pub fill_height_m: f64,
@@ -196,6 +206,48 @@ pub struct RunPlan {
     /// Particle weight over the target force [-].
     pub weight_over_load: f64,
     pub warnings: Vec<String>,
+    /// The fill's batches in the model [-] (1 without a fill).
+    #[serde(skip)]
+    pub fill_batches: f64,
+    /// Batches that move while the next one lands (infinite: every
+    /// particle free) [-].
+    #[serde(skip)]
+    pub fill_free_batches: f64,
+    /// [`fill_rate_factor`] of the run's shape [-].
+    #[serde(skip)]
+    pub fill_rate_factor: f64,
+}
+
+impl RunPlan {
+    /// The run's cost in particle-steps of the dense phases [-]: the
+    /// fill's particle-steps count `1 / fill_rate_factor` each, as they go
+    /// slower. Hours are this over a rate of the dense phases.
+    pub fn work(&self) -> f64 {
+        self.particle_steps - self.fill_particle_steps
+            + self.fill_particle_steps / self.fill_rate_factor
+    }
+
+    /// Hours at `rate` [particle-steps/s of the dense phases] [h].
+    pub fn hours_at(&self, rate: f64) -> f64 {
+        self.work() / rate / 3600.0
+    }
+
+    /// The share of the fill's particle-steps done once a fraction
+    /// `fraction` of its batches has landed, in the model (batch `k` moves
+    /// `min(k, free batches)` batches) [-].
+    pub fn fill_share_done(&self, fraction: f64) -> f64 {
+        let b = self.fill_batches.max(1.0);
+        let f = self.fill_free_batches.max(1.0);
+        // Σ_{k ≤ m} min(k, f), continuous in m.
+        let sum = |m: f64| {
+            if m <= f {
+                0.5 * m * (m + 1.0)
+            } else {
+                0.5 * f * (f + 1.0) + f * (m - f)
+            }
+        };
+        (sum(fraction.clamp(0.0, 1.0) * b) / sum(b)).clamp(0.0, 1.0)
+    }
 }
 
 /// Predict a run on `threads` threads.
@@ -219,6 +271,8 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
     };
     let per_height = g.cross_section() * phi / (particle_measure(spec.domain, &t) * mean_scale);
     let steps = |seconds: f64| (seconds / dt).ceil() as u64;
+    let mut fill_batches = 1.0;
+    let mut fill_free_batches = f64::INFINITY;
     let (n, bed_height, fill_height, fill_steps, fill_particle_steps, impact) = match spec.fill {
         Fill::Pour | Fill::Drop => {
             let bed = match spec.n {
@@ -234,10 +288,13 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
             let fill_steps = steps(batches * batch_period(slab));
             // The bed grows batch by batch; with the deep bed held fixed,
             // only the batches within the freeze depth of the top move.
+            let free_depth = spec.freeze_depth() * largest;
             let fill_ps = present_over_mean(shape)
-                * free_fraction(batches, bed, spec.freeze_depth() * largest)
+                * free_fraction(batches, bed, free_depth)
                 * n as f64
                 * fill_steps as f64;
+            fill_batches = batches;
+            fill_free_batches = free_batches(batches, bed, free_depth);
             let top = bed + slab;
             (
                 n,
@@ -316,6 +373,7 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
         compress_steps,
         measure_steps,
         particle_steps,
+        fill_particle_steps,
         hours: (particle_steps - fill_particle_steps
             + fill_particle_steps / fill_rate_factor(shape))
             / rate
@@ -325,5 +383,8 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
         impact_overlap_over_d: overlap,
         weight_over_load,
         warnings,
+        fill_batches,
+        fill_free_batches,
+        fill_rate_factor: fill_rate_factor(shape),
     })
 }

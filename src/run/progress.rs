@@ -21,6 +21,22 @@ pub struct RunProgress {
     /// Particles in the domain (the pour adds them).
     #[serde(default)]
     pub n_particles: Option<usize>,
+    /// Particle-steps done so far, over all attempts (each step counts
+    /// the particles that moved) [-]. Absent from older runs' files.
+    #[serde(default)]
+    pub particle_steps: Option<u64>,
+    /// Of those, the fill's, once the fill is over [-].
+    #[serde(default)]
+    pub fill_particle_steps: Option<u64>,
+    /// Wall time of the run so far, over all attempts [s].
+    #[serde(default)]
+    pub wall_time_s: Option<f64>,
+    /// Step at which the current phase began [-].
+    #[serde(default)]
+    pub phase_start_step: Option<u64>,
+    /// Threads the run steps on.
+    #[serde(default)]
+    pub threads: Option<usize>,
 }
 
 impl RunProgress {

@@ -5,6 +5,9 @@ use sqlx::Row;
 use sqlx::any::AnyRow;
 
 use super::*;
+use crate::campaign::eta::{RunLeft, estimate};
+use crate::campaign::rates::{FinishedSample, Rates, describe};
+use crate::campaign::run_eta::{RunRemainder, run_remainder};
 
 impl Store {
     /// Whether any run (of the campaign, if given) is queued or running.
@@ -46,20 +49,6 @@ impl Store {
         } else {
             0.5 * (times[m - 1] + times[m])
         }))
-    }
-
-    /// Domain and wall time over all attempts [s] of each done run of a
-    /// campaign.
-    pub async fn finished_wall_times(&self, name: &str) -> Result<Vec<(String, f64)>, StoreError> {
-        sqlx::query_as(
-            "SELECT r.domain, s.wall_time_s FROM results s JOIN runs r ON r.id = s.run_id
-             JOIN campaigns c ON c.id = r.campaign_id
-             WHERE c.name = $1 AND r.state = 'done' AND s.wall_time_s IS NOT NULL ORDER BY r.id",
-        )
-        .bind(name)
-        .fetch_all(&self.pool())
-        .await
-        .in_store(self)
     }
 
     /// Runs at once (`--jobs`) of the workers that have not stopped and
@@ -110,8 +99,49 @@ impl Store {
         Ok(t.max(1) as usize)
     }
 
-    /// Status of one campaign or of all.
+    /// Status of one campaign or of all, with the rates of [`Store::rates`].
     pub async fn status(&self, name: Option<&str>) -> Result<Vec<CampaignStatus>, StoreError> {
+        let rates = self.rates().await?;
+        self.status_with(name, &rates).await
+    }
+
+    /// The rates a plan or ETA made here uses: this database's finished
+    /// runs on this host, this host's calibration, the built-in rates
+    /// ([`crate::campaign::rates`]).
+    pub async fn rates(&self) -> Result<Rates, StoreError> {
+        let host = crate::campaign::worker::this_host();
+        Ok(Rates {
+            finished: self.finished_samples(&host).await?,
+            calibration: crate::campaign::calibration::load(Some(&self.db), &host),
+            host,
+        })
+    }
+
+    /// A rate sample of each done run whose finished attempt ran on `host`.
+    pub async fn finished_samples(&self, host: &str) -> Result<Vec<FinishedSample>, StoreError> {
+        let rows: Vec<(String, Option<i64>)> = sqlx::query_as(
+            "SELECT s.result_json, a.ended_at FROM results s JOIN runs r ON r.id = s.run_id
+             JOIN attempts a ON a.id = (SELECT MAX(b.id) FROM attempts b WHERE b.run_id = r.id AND b.outcome = 'done')
+             WHERE r.state = 'done' AND a.host = $1 ORDER BY r.id",
+        )
+        .bind(host)
+        .fetch_all(&self.pool())
+        .await
+        .in_store(self)?;
+        Ok(rows
+            .iter()
+            .filter_map(|(json, ended)| {
+                FinishedSample::of(&RunResult::from_json(json).ok()?, ended.unwrap_or(0))
+            })
+            .collect())
+    }
+
+    /// Status of one campaign or of all, the ETAs from `rates`.
+    pub async fn status_with(
+        &self,
+        name: Option<&str>,
+        rates: &Rates,
+    ) -> Result<Vec<CampaignStatus>, StoreError> {
         let names = match name {
             Some(n) => {
                 self.campaign_id(n).await?;
@@ -126,7 +156,7 @@ impl Store {
             let rows = sqlx::query(
                 "SELECT r.id, r.run_key, r.domain, r.shape, r.psi, r.seed, r.state, r.attempts, r.max_attempts,
                         r.phase, r.fraction, r.sim_time_s, r.started_at, r.lease_owner, r.last_error,
-                        a.host, w.slurm_job
+                        r.spec_json, r.progress_json, c.threads_per_run, a.host, w.slurm_job
                  FROM runs r JOIN campaigns c ON c.id = r.campaign_id
                  LEFT JOIN attempts a ON a.id = (SELECT MAX(b.id) FROM attempts b WHERE b.run_id = r.id)
                  LEFT JOIN workers w ON w.id = a.worker_id
@@ -136,22 +166,33 @@ impl Store {
             .fetch_all(&self.pool())
             .await
             .in_store(self)?;
-            let runs: Vec<RunStatus> = rows
-                .iter()
-                .map(|r| run_status(r, now).map_err(|why| self.refused(why)))
-                .collect::<Result<_, _>>()?;
+            let mut runs: Vec<RunStatus> = Vec::with_capacity(rows.len());
+            let mut left: Vec<RunLeft> = Vec::new();
+            for row in &rows {
+                let mut run = run_status(row).map_err(|why| self.refused(why))?;
+                if matches!(run.state, RunState::Queued | RunState::Running) {
+                    let seconds = remainder_of(row, run.state, rates).map(|r| r.eta_s);
+                    if run.state == RunState::Running {
+                        run.eta_s = seconds;
+                    }
+                    left.push(RunLeft {
+                        running: run.state == RunState::Running,
+                        seconds,
+                    });
+                }
+                runs.push(run);
+            }
             let count = |s: RunState| runs.iter().filter(|r| r.state == s).count();
             let slurm_jobs = self.slurm_jobs(&name).await?;
-            let eta = if runs
-                .iter()
-                .any(|r| matches!(r.state, RunState::Queued | RunState::Running))
-            {
-                let finished = self.finished_wall_times(&name).await?;
-                let slots = self.live_worker_slots(now).await?;
-                crate::campaign::eta::estimate(&runs, &finished, slots)
+            let slots = if left.is_empty() {
+                0
             } else {
-                crate::campaign::eta::estimate(&runs, &[], 0)
+                self.live_worker_slots(now).await?
             };
+            let threads = rows
+                .first()
+                .map_or(1, |r| r.get::<i64, _>("threads_per_run").max(1) as usize);
+            let eta = estimate(&left, slots, &rates_in_words(&runs, threads, rates));
             out.push(CampaignStatus {
                 eta_s: eta.eta_s,
                 eta_basis: eta.basis,
@@ -194,11 +235,38 @@ impl Store {
     }
 }
 
+/// What is left of a queued or running run's row: its spec planned, its
+/// stored progress (running runs) — `None` where the spec does not read or
+/// plan.
+fn remainder_of(r: &AnyRow, state: RunState, rates: &Rates) -> Option<RunRemainder> {
+    let spec: RunSpec = serde_json::from_str(&r.get::<String, _>("spec_json")).ok()?;
+    let progress: Option<RunProgress> = match state {
+        RunState::Running => r
+            .get::<Option<String>, _>("progress_json")
+            .and_then(|p| serde_json::from_str(&p).ok()),
+        _ => None,
+    };
+    let threads: i64 = r.get("threads_per_run");
+    run_remainder(&spec, threads.max(1) as usize, progress.as_ref(), rates)
+}
+
+/// The rates the campaign's runs' shapes take, in words.
+fn rates_in_words(runs: &[RunStatus], threads: usize, rates: &Rates) -> String {
+    let mut shapes: Vec<ShapeKind> = runs
+        .iter()
+        .filter(|r| matches!(r.state, RunState::Queued | RunState::Running))
+        .map(|r| r.shape)
+        .collect();
+    shapes.sort_by_key(|s| s.name());
+    shapes.dedup();
+    let used: Vec<_> = shapes.into_iter().map(|s| rates.rate(s, threads)).collect();
+    describe(&used)
+}
+
 /// A run's row, or why its domain, shape or state does not read (a
 /// database edited by hand or written by another version).
-fn run_status(r: &AnyRow, now: i64) -> Result<RunStatus, String> {
+fn run_status(r: &AnyRow) -> Result<RunStatus, String> {
     let fraction: Option<f64> = r.get("fraction");
-    let started: Option<i64> = r.get("started_at");
     let id: i64 = r.get("id");
     let state: String = r.get("state");
     let state = RunState::parse(&state)
@@ -207,12 +275,6 @@ fn run_status(r: &AnyRow, now: i64) -> Result<RunStatus, String> {
     let domain: Domain = domain.parse().map_err(|e| format!("run {id}: {e}"))?;
     let shape: String = r.get("shape");
     let shape: ShapeKind = shape.parse().map_err(|e| format!("run {id}: {e}"))?;
-    let eta_s = match (state, fraction, started) {
-        (RunState::Running, Some(f), Some(t0)) if f > 0.01 => {
-            Some((now - t0) as f64 / 1000.0 * (1.0 - f) / f)
-        }
-        _ => None,
-    };
     Ok(RunStatus {
         id,
         run_key: r.get("run_key"),
@@ -226,7 +288,8 @@ fn run_status(r: &AnyRow, now: i64) -> Result<RunStatus, String> {
         phase: r.get("phase"),
         fraction,
         sim_time_s: r.get("sim_time_s"),
-        eta_s,
+        // Set by the caller, from the plan's model of the run.
+        eta_s: None,
         lease_owner: r.get("lease_owner"),
         host: r.get("host"),
         slurm_job: r.get("slurm_job"),

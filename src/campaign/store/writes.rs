@@ -121,7 +121,7 @@ impl Store {
                     attempts = CASE WHEN state = 'running' THEN attempts ELSE attempts + 1 END,
                     worker_deaths = CASE WHEN state = 'running' THEN worker_deaths + 1 ELSE worker_deaths END,
                     lease_token = $2 || '-' || CAST(id AS TEXT), lease_expires_at = $3 + $4, started_at = $3,
-                    phase = NULL, fraction = NULL, updated_at = $3
+                    phase = NULL, fraction = NULL, progress_json = NULL, updated_at = $3
              WHERE id IN (
                 SELECT r.id FROM runs r JOIN campaigns c ON c.id = r.campaign_id
                 WHERE ((r.state = 'queued' AND r.next_attempt_at <= $3)
@@ -223,7 +223,7 @@ impl Store {
         let mut tx = self.begin().await?;
         let done = sqlx::query(
             "UPDATE runs SET lease_expires_at = $1, phase = COALESCE($2, phase), fraction = COALESCE($3, fraction),
-                    sim_time_s = COALESCE($4, sim_time_s), updated_at = $5
+                    sim_time_s = COALESCE($4, sim_time_s), progress_json = COALESCE($8, progress_json), updated_at = $5
              WHERE id = $6 AND lease_token = $7 AND state = 'running'",
         )
         .bind(now + lease_ms)
@@ -233,6 +233,7 @@ impl Store {
         .bind(now)
         .bind(run_id)
         .bind(token)
+        .bind(progress.and_then(|p| serde_json::to_string(p).ok()))
         .execute(&mut *tx)
         .await
         .in_store(self)?;

@@ -247,7 +247,7 @@ async fn recv(s: &mut Option<tokio::signal::unix::Signal>) {
 /// array task it is, from the environment Slurm gives a batch job.
 fn identity() -> WorkerIdentity {
     let env = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
-    let host = env("SLURMD_NODENAME").unwrap_or_else(hostname);
+    let host = this_host();
     let slurm_job = match (env("SLURM_ARRAY_JOB_ID"), env("SLURM_ARRAY_TASK_ID")) {
         (Some(job), Some(task)) => Some(format!("{job}_{task}")),
         _ => env("SLURM_JOB_ID"),
@@ -262,6 +262,15 @@ fn identity() -> WorkerIdentity {
         pid: std::process::id(),
         slurm_job,
     }
+}
+
+/// This host as workers record it: the Slurm node name under Slurm, else
+/// the host name.
+pub fn this_host() -> String {
+    std::env::var("SLURMD_NODENAME")
+        .ok()
+        .filter(|v| !v.is_empty())
+        .unwrap_or_else(hostname)
 }
 
 fn hostname() -> String {

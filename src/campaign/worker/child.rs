@@ -148,10 +148,13 @@ pub(super) async fn reap(
         }
         if config.verbose {
             let wall_s = a.started.elapsed().map(|d| d.as_secs_f64()).unwrap_or(0.0);
-            eprintln!(
-                "{}",
-                finished_line(&a.claim, &outcome, result.as_ref(), kept, wall_s)
-            );
+            super::live::say(&finished_line(
+                &a.claim,
+                &outcome,
+                result.as_ref(),
+                kept,
+                wall_s,
+            ));
         }
     }
     Ok(())

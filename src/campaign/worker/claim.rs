@@ -82,7 +82,7 @@ pub(super) async fn fill(
         match spawn_run(config, &claim, &dir) {
             Ok(child) => {
                 if config.verbose {
-                    eprintln!(
+                    super::live::say(&format!(
                         "started {} {} Ψ={} seed {} (attempt {}/{})",
                         claim.campaign,
                         claim.spec.domain,
@@ -90,7 +90,7 @@ pub(super) async fn fill(
                         claim.spec.seed,
                         claim.attempt,
                         claim.max_attempts
-                    );
+                    ));
                 }
                 let (id, token, fresh) = (claim.id, claim.lease_token.clone(), claim.fresh);
                 active.push(Active {

@@ -9,6 +9,7 @@ mod child;
 mod claim;
 mod heartbeat;
 mod lines;
+mod live;
 mod outage;
 
 use std::path::PathBuf;
@@ -22,6 +23,7 @@ use crate::run::progress::RunProgress;
 use child::{reap, terminate};
 use claim::{fill, time_for_another_run};
 use heartbeat::{PROGRESS_EVERY, heartbeat, report_progress};
+use live::Live;
 use outage::{Outage, poisoned};
 
 use crate::campaign::layout::checked_run_dir;
@@ -123,6 +125,16 @@ pub async fn run_worker(store: &Store, config: &WorkerConfig) -> Result<WorkerSu
         registered: false,
         last_heartbeat: Instant::now(),
         last_progress: Instant::now(),
+        // The rates stand in for a run's own until it has one; a database
+        // that cannot give them leaves the calibration and built-in ones.
+        live: Live::new(
+            config.verbose,
+            store.rates().await.unwrap_or_else(|_| super::rates::Rates {
+                calibration: super::calibration::load(Some(store.location()), &this_host()),
+                host: this_host(),
+                ..super::rates::Rates::built_in()
+            }),
+        ),
     };
     let mut outage = Outage::new(config.db_outage);
     loop {
@@ -154,9 +166,13 @@ pub async fn run_worker(store: &Store, config: &WorkerConfig) -> Result<WorkerSu
                     }
                 }
             }
-            Err(e) => return Err(e),
+            Err(e) => {
+                w.live.clear();
+                return Err(e);
+            }
         }
     }
+    w.live.clear();
     // Best effort: a worker row left open only looks like a silent worker.
     let _ = store.worker_stopped(&identity).await;
     Ok(w.summary)
@@ -174,6 +190,8 @@ struct Loop {
     registered: bool,
     last_heartbeat: Instant,
     last_progress: Instant,
+    /// The live lines on a terminal.
+    live: Live,
 }
 
 impl Loop {
@@ -229,6 +247,9 @@ impl Loop {
         } else if self.last_progress.elapsed() >= PROGRESS_EVERY {
             report_progress(store, config, &mut self.active).await?;
             self.last_progress = Instant::now();
+            self.live
+                .update(store, &self.active, config.campaign.as_deref())
+                .await;
         }
         Ok(false)
     }

@@ -32,6 +32,7 @@ fn every_shipped_campaign_plans_without_a_database() {
         let table = Command::cargo_bin("campaign")
             .unwrap()
             .current_dir(&cwd)
+            .env("XDG_CACHE_HOME", cwd.join("cache"))
             .args(["plan"])
             .arg(&file)
             .assert()
@@ -41,6 +42,7 @@ fn every_shipped_campaign_plans_without_a_database() {
         let json = Command::cargo_bin("campaign")
             .unwrap()
             .current_dir(&cwd)
+            .env("XDG_CACHE_HOME", cwd.join("cache"))
             .args(["plan", "--json"])
             .arg(&file)
             .assert()
@@ -87,6 +89,7 @@ fn literal_protocol_warns_about_impacts_and_dry_run_writes_nothing() {
     let literal = Command::cargo_bin("campaign")
         .unwrap()
         .current_dir(&cwd)
+        .env("XDG_CACHE_HOME", cwd.join("cache"))
         .arg("plan")
         .arg(root.join("campaigns/paper-literal.toml"))
         .assert()
@@ -97,6 +100,7 @@ fn literal_protocol_warns_about_impacts_and_dry_run_writes_nothing() {
     let dry = Command::cargo_bin("campaign")
         .unwrap()
         .current_dir(&cwd)
+        .env("XDG_CACHE_HOME", cwd.join("cache"))
         .args(["submit", "--dry-run", "--db"])
         .arg(&db)
         .arg(root.join("campaigns/smoke.toml"))
@@ -121,6 +125,7 @@ fn the_plan_counts_runs_at_once() {
         let out = Command::cargo_bin("campaign")
             .unwrap()
             .current_dir(&cwd)
+            .env("XDG_CACHE_HOME", cwd.join("cache"))
             .args(["plan", "--json"])
             .args(args)
             .arg(root.join("campaigns/paper.toml"))
@@ -154,6 +159,7 @@ fn the_plan_counts_runs_at_once() {
         let out = Command::cargo_bin("campaign")
             .unwrap()
             .current_dir(&cwd)
+            .env("XDG_CACHE_HOME", cwd.join("cache"))
             .arg("plan")
             .args(&flags)
             .arg(root.join("campaigns/paper.toml"))
@@ -176,4 +182,123 @@ fn the_plan_counts_runs_at_once() {
     assert!(w.contains(&format!("give --jobs {cores}")), "{w}");
     let left: Vec<_> = std::fs::read_dir(&cwd).unwrap().collect();
     assert!(left.is_empty(), "plan wrote {left:?}");
+}
+
+/// The plan's rates come from this machine: with the finished runs of a
+/// database on this host (an archive of the equivalence campaign, run on
+/// host `vm` with one thread per run, imported), each shape's hours are its
+/// planned work over the measured rate — the runs' particle-steps, the
+/// fill's counted `1 / fill_rate_factor` each (stars 0.85, crosses 0.79),
+/// over their wall time — and the plan says so; without the database, the
+/// built-in rates (the cache directory holds no calibration here).
+#[test]
+fn finished_runs_on_this_host_give_the_plan_its_rates() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cwd = scratch("finished");
+    let db = cwd.join("c.db");
+    let archive = root.join("docs/results/equivalence/equiv-drop-free.tar.gz");
+    let file = root.join("scripts/equivalence/drop-free.toml");
+    Command::cargo_bin("campaign")
+        .unwrap()
+        .current_dir(&cwd)
+        .env("XDG_CACHE_HOME", cwd.join("cache"))
+        .args(["import", "--db"])
+        .arg(&db)
+        .arg(&archive)
+        .assert()
+        .success();
+    let plan_of = |with_db: bool, host: &str| -> Value {
+        let mut cmd = Command::cargo_bin("campaign").unwrap();
+        cmd.current_dir(&cwd)
+            .env("XDG_CACHE_HOME", cwd.join("cache"))
+            .env("SLURMD_NODENAME", host)
+            .args(["plan", "--json", "--threads-per-run", "1", "--db"]);
+        if with_db {
+            cmd.arg(&db);
+        } else {
+            cmd.arg(cwd.join("absent.db"));
+        }
+        let out = cmd.arg(&file).assert().success();
+        serde_json::from_slice(&out.get_output().stdout).unwrap()
+    };
+    let built_in = plan_of(false, "vm");
+    let measured = plan_of(true, "vm");
+    let elsewhere = plan_of(true, "another-host");
+    // The measured rates, from the archive's result.json files.
+    let unpacked = cwd.join("unpacked");
+    std::fs::create_dir_all(&unpacked).unwrap();
+    let gz = flate2::read::GzDecoder::new(std::fs::File::open(&archive).unwrap());
+    tar::Archive::new(gz).unpack(&unpacked).unwrap();
+    let mut sums: std::collections::BTreeMap<String, (f64, f64, usize)> = Default::default();
+    for entry in std::fs::read_dir(unpacked.join("runs")).unwrap() {
+        let r: Value = serde_json::from_slice(
+            &std::fs::read(entry.unwrap().path().join("result.json")).unwrap(),
+        )
+        .unwrap();
+        let shape = r["shape"].as_str().unwrap().to_string();
+        let factor = if shape == "star" { 0.85 } else { 0.79 };
+        let total = r["particle_steps"].as_f64().unwrap();
+        let later = (r["steps"].as_f64().unwrap() - r["phase_steps"]["fill"].as_f64().unwrap())
+            * r["n_particles"].as_f64().unwrap();
+        let fill = (total - later).max(0.0);
+        let e = sums.entry(shape).or_default();
+        e.0 += later + fill / factor;
+        e.1 += r["wall_time_s"].as_f64().unwrap();
+        e.2 += 1;
+    }
+    let rate_of = |plan: &Value, shape: &str| -> Value {
+        plan["rates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["shape"] == shape)
+            .unwrap()
+            .clone()
+    };
+    for (shape, (work, wall, runs)) in &sums {
+        let expected = work / wall;
+        let m = rate_of(&measured, shape);
+        assert_eq!(m["source"], "finished-runs", "{m}");
+        assert_eq!(m["runs"], *runs as u64, "{m}");
+        assert_eq!(m["host"], "vm", "{m}");
+        let got = m["particle_steps_per_s"].as_f64().unwrap();
+        assert!(
+            (got - expected).abs() <= 1e-9 * expected,
+            "{shape}: {got} {expected}"
+        );
+        let b = rate_of(&built_in, shape);
+        assert_eq!(b["source"], "built-in", "{b}");
+        assert_eq!(rate_of(&elsewhere, shape)["source"], "built-in");
+        let built_rate = b["particle_steps_per_s"].as_f64().unwrap();
+        // Each run's hours scale by the built-in over the measured rate.
+        let runs_of = |plan: &Value| -> Vec<f64> {
+            plan["runs"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|r| r["shape"] == shape.as_str())
+                .map(|r| r["hours"].as_f64().unwrap())
+                .collect()
+        };
+        let (before, after) = (runs_of(&built_in), runs_of(&measured));
+        assert!(!before.is_empty());
+        for (b, a) in before.iter().zip(&after) {
+            let scaled = b * built_rate / expected;
+            assert!((a - scaled).abs() <= 1e-9 * scaled, "{shape}: {a} {scaled}");
+        }
+    }
+    let basis = measured["basis"].as_str().unwrap();
+    assert!(
+        basis.contains("finished runs of this database on vm"),
+        "{basis}"
+    );
+    assert!(
+        built_in["basis"]
+            .as_str()
+            .unwrap()
+            .contains("campaign calibrate"),
+        "{}",
+        built_in["basis"]
+    );
+    let _ = std::fs::remove_dir_all(&cwd);
 }

@@ -23,7 +23,7 @@ pub struct StatusArgs {
     #[command(flatten)]
     pub db: DbArgs,
     /// One JSON object instead of tables (with --watch, one per refresh,
-    /// a line each).
+    /// a line each, with its time `now_ms`, Unix ms).
     #[arg(long)]
     pub json: bool,
     /// Refresh every two seconds until no run is queued or running (then
@@ -83,9 +83,17 @@ pub fn status(args: StatusArgs) -> Result<ExitCode> {
             .await
             .map_err(store_error)?;
         let mut first = true;
+        // The rates (finished runs, calibration) change slowly: read again
+        // every 30 s, not at each refresh.
+        let mut rates = store.rates().await.map_err(store_error)?;
+        let mut rates_read = std::time::Instant::now();
         loop {
+            if rates_read.elapsed() >= std::time::Duration::from_secs(30) {
+                rates = store.rates().await.map_err(store_error)?;
+                rates_read = std::time::Instant::now();
+            }
             let mut status = store
-                .status(args.name.as_deref())
+                .status_with(args.name.as_deref(), &rates)
                 .await
                 .map_err(store_error)?;
             ask_squeue(&mut status);
@@ -99,7 +107,10 @@ pub fn status(args: StatusArgs) -> Result<ExitCode> {
                 for c in &status {
                     campaigns.push(status_json(&store, c, &runs_dir).await?);
                 }
-                println!("{}", json!({ "campaigns": campaigns }));
+                println!(
+                    "{}",
+                    json!({ "campaigns": campaigns, "now_ms": crate::campaign::store::now_ms() })
+                );
             } else {
                 if args.watch && terminal {
                     print!("\x1b[2J\x1b[H");

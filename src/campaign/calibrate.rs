@@ -57,6 +57,7 @@ pub fn calibrate(host: &str, say: &mut dyn FnMut(&str)) -> Result<Calibration, S
             bed.advance(500)
                 .map_err(|e| format!("the {} scene failed while settling: {e}", shape.name()))?;
         }
+        let settled = bed.state.compress_start.is_some();
         let state = bed.sim.dynamic_state();
         let particles = bed.sim.len();
         for threads in [1usize, 2] {
@@ -98,8 +99,13 @@ pub fn calibrate(host: &str, say: &mut dyn FnMut(&str)) -> Result<Calibration, S
                 / seconds.len() as f64;
             let slowest = seconds.iter().cloned().fold(0.0, f64::max);
             say(&format!(
-                "{}s: {particles} particles, {TIMED_STEPS} steps on {threads} thread{} ({at_once} at once): {:.2} M particle-steps/s each",
+                "{}: {particles} particles{}, {TIMED_STEPS} steps on {threads} thread{} ({at_once} at once): {:.2} M particle-steps/s each",
                 shape.name(),
+                if settled {
+                    ", settled"
+                } else {
+                    " (settling cut at its wall-time limit)"
+                },
                 if threads == 1 { "" } else { "s" },
                 mean_rate / 1e6
             ));
@@ -108,6 +114,7 @@ pub fn calibrate(host: &str, say: &mut dyn FnMut(&str)) -> Result<Calibration, S
                 threads,
                 runs_at_once: at_once,
                 particles,
+                settled,
                 steps: TIMED_STEPS,
                 seconds: slowest,
                 particle_steps_per_s: mean_rate,

@@ -22,6 +22,10 @@ pub struct CalibratedRate {
     pub runs_at_once: usize,
     /// Particles of the scene.
     pub particles: usize,
+    /// Whether the scene came to rest before it was timed (else its
+    /// settling was cut at `SETTLE_WALL_S`).
+    #[serde(default)]
+    pub settled: bool,
     /// Steps timed.
     pub steps: u64,
     /// Wall time of those steps [s] (the slowest of the scenes at once).
@@ -138,6 +142,7 @@ mod tests {
                 threads: 2,
                 runs_at_once: 1,
                 particles: 300,
+                settled: true,
                 steps: 1000,
                 seconds: 0.5,
                 particle_steps_per_s: 6e5,

@@ -164,8 +164,12 @@ pub fn describe(used: &[RateUsed]) -> String {
         .iter()
         .map(|u| {
             let what = format!(
-                "{}s on {} thread{} {:.2} M/s",
-                u.shape.name(),
+                "{} on {} thread{} {:.2} M/s",
+                match u.shape {
+                    ShapeKind::Sphere => "spheres",
+                    ShapeKind::Cross => "crosses",
+                    ShapeKind::Star => "stars",
+                },
                 u.threads,
                 if u.threads == 1 { "" } else { "s" },
                 u.particle_steps_per_s / 1e6
@@ -212,6 +216,7 @@ mod tests {
             threads,
             runs_at_once: 1,
             particles: 300,
+            settled: true,
             steps: 1000,
             seconds: 1.0,
             particle_steps_per_s: r,

@@ -60,7 +60,7 @@ with tempfile.TemporaryDirectory() as tmp:
     env = dict(os.environ, XDG_CACHE_HOME=os.path.join(tmp, 'cache'))
     db = os.path.join(tmp, 'scratch.db')
     for archive in args:
-        subprocess.run([C, 'import', '-q', '--db', db, archive], check=True, env=env)
+        subprocess.run([C, 'import', '-q', '--db', db, archive], check=True, env=env, stdout=subprocess.DEVNULL)
         with tarfile.open(archive) as t:
             whole = json.load(t.extractfile('campaign.json'))
         camp, runs = whole['campaign'], [json.loads(r['spec_json']) for r in whole['runs']]
@@ -85,6 +85,7 @@ with tempfile.TemporaryDirectory() as tmp:
                 **{ph: [p[k], ps[ph]] for ph, k in PHASES},
                 'particle_steps': [p['particle_steps'], r['particle_steps']],
                 'error': p['particle_steps'] / r['particle_steps'] - 1,
+                'plan': p,
             })
 
 if fmt == 'json':

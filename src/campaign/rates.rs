@@ -48,7 +48,7 @@ impl FinishedSample {
         Some(FinishedSample {
             shape: result.shape,
             threads: result.threads.max(1),
-            work: total - fill + fill / fill_rate_factor(result.shape),
+            work: total - fill + fill / fill_rate_factor(result.shape, result.fill),
             wall_s,
             ended_ms,
         })
@@ -290,7 +290,7 @@ mod tests {
         let later = (result.steps - result.phase_steps.fill) as f64 * result.n_particles as f64;
         let fill = total - later;
         assert!(fill >= 0.0);
-        let expected = later + fill / fill_rate_factor(result.shape);
+        let expected = later + fill / fill_rate_factor(result.shape, result.fill);
         assert!((s.work - expected).abs() <= 1e-9 * expected);
         assert_eq!(s.wall_s, result.wall_time_s);
         assert_eq!(s.threads, result.threads.max(1));

@@ -7,7 +7,7 @@ use serde::Serialize;
 
 use super::domain::{DomainGeometry, auto_particle_count, particle_measure};
 use super::pour::{
-    LARGEST_DRAWN_SPEED, impact_speed, largest_fall, slab_height, slab_solid_fraction,
+    LARGEST_DRAWN_SPEED, impact_speed, largest_fall, slab_height, slab_solid_fraction, throw_speed,
 };
 use super::protocol::{HEIGHT_RULE, SpecRefused};
 use super::spec::{Domain, Fill, GRAVITY, Measure, ParticleCount, RunSpec, SettleRule};
@@ -84,30 +84,112 @@ pub fn bed_packing_fraction(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
     }
 }
 
+/// Packing fraction of the compressed bed the drop and the lattice build
+/// (both by single impacts at 4–7 m/s, denser than the pour's bed in 2D),
+/// under the load: the median `packing_fraction` of the finished runs of
+/// docs/results/equivalence/ (drop, held drop, lattice defaults and the
+/// literal recipe, 2026-12-19): 3D stars (D = 6 L) 0.146, 0.293, 0.468,
+/// 0.579 at Ψ = 0.419, 0.53, 0.702, 0.86 (11–20 runs each, all within
+/// ±0.01), interpolated linearly in Ψ and extended along the end segments;
+/// 2D crosses (W = 15 L) 0.594 at Ψ = 0.585 and 0.771 at 0.754, linear,
+/// at most 0.84. The plan's bed height from it came within 4 % of the
+/// runs' compressed heights (86 runs). Pseudo-2D boxes and spheres were not
+/// measured: the pour's ([`bed_packing_fraction`]).
+pub fn dense_bed_packing_fraction(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
+    const STARS_3D: [(f64, f64); 4] =
+        [(0.419, 0.146), (0.53, 0.293), (0.702, 0.468), (0.86, 0.579)];
+    match (domain, shape) {
+        (Domain::TwoD, ShapeKind::Cross) => {
+            (0.594 + (0.771 - 0.594) / (0.754 - 0.585) * (psi - 0.585)).clamp(0.2, 0.84)
+        }
+        (Domain::ThreeD, ShapeKind::Star | ShapeKind::Cross) => {
+            let i = STARS_3D
+                .windows(2)
+                .position(|w| psi <= w[1].0)
+                .unwrap_or(STARS_3D.len() - 2);
+            let ((x0, y0), (x1, y1)) = (STARS_3D[i], STARS_3D[i + 1]);
+            (y0 + (y1 - y0) * (psi - x0) / (x1 - x0)).clamp(0.05, 0.64)
+        }
+        _ => bed_packing_fraction(domain, shape, psi),
+    }
+}
+
 /// Solid fraction the placer reaches in a slab before a particle fails its
 /// tries (random sequential addition saturates), measured: 3D stars 0.042
 /// at Ψ = 0.419 and 0.077 at Ψ = 0.53, i.e. `0.38 Ψ^2.5` (0.38 the jamming
 /// limit of random sequential addition of spheres), ×0.72 in the thin
-/// pseudo-2D boxes (measured 0.031 at Ψ = 0.419, T = 2L); 2D crosses 0.173
-/// at Ψ = 0.473, `0.55 Ψ^1.55` (0.55 for discs).
-fn slab_fill_reached(domain: Domain, psi: f64) -> f64 {
-    match domain {
-        Domain::TwoD => 0.55 * psi.powf(1.55),
-        Domain::ThreeD => 0.38 * psi.powf(2.5),
-        Domain::Pseudo2dT1 | Domain::Pseudo2dT2 => 0.72 * 0.38 * psi.powf(2.5),
+/// pseudo-2D boxes (measured 0.031 at Ψ = 0.419, T = 2L); 2D crosses
+/// 0.175, whatever Ψ: 0.173 at Ψ = 0.473 (pour, W = 30 L), and the drop's
+/// batches at W = 15 L (docs/results/equivalence/): 8 batches of 730 at
+/// Ψ = 0.754, where the lattice's solid fraction (0.203) would give 7,
+/// i.e. 0.16–0.185, and at least 0.17 at Ψ = 0.585 (the former
+/// `0.55 Ψ^1.55` gave 0.355 at 0.754). Discs: 0.55, assumed (the jamming
+/// limit of random sequential addition of discs).
+fn slab_fill_reached(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
+    match (domain, shape) {
+        (Domain::TwoD, ShapeKind::Sphere) => 0.55,
+        (Domain::TwoD, _) => 0.175,
+        (Domain::ThreeD, _) => 0.38 * psi.powf(2.5),
+        (Domain::Pseudo2dT1 | Domain::Pseudo2dT2, _) => 0.72 * 0.38 * psi.powf(2.5),
     }
 }
 
-/// Time from one batch to the next [s]: the free fall through the slab
-/// (measured 0.23 s for a 0.25 m slab: the batch lands as its top particles
-/// leave the slab).
+/// Pour: time from one batch to the next [s]: the free fall through the
+/// slab (measured 0.23 s for a 0.25 m slab: the batch lands as its top
+/// particles leave the slab).
 fn batch_period(slab: f64) -> f64 {
     (2.0 * slab / GRAVITY).sqrt() + 0.01
 }
 
-/// Settling to rest after the last batch [s] (rest rule; the paper's time
-/// caps it).
+/// Drop: time a particle thrown from the top of the slab takes to reach
+/// the lowest point of the bed below it, at `drop_speed` [s] (the fill's
+/// own `batch_fall_time`: `h = v₀ t + ½ g t²` over the largest fall `h`,
+/// `v₀` the throw speed). 0.088 s at the equivalence sizes.
+fn drop_fall_time(largest: f64, d: f64, drop_speed: f64) -> f64 {
+    let fall = largest_fall(largest, d, GRAVITY);
+    let v0 = throw_speed(drop_speed, fall, GRAVITY);
+    ((v0 * v0 + 2.0 * GRAVITY * fall).sqrt() - v0) / GRAVITY
+}
+
+/// Drop: steps from the end of a batch's fall to the next batch [-]: the
+/// fill looks every 50 steps whether the batch has landed (every particle
+/// touched, none faster than 1 m/s). Measured over the 60 drop runs of
+/// docs/results/equivalence/ (2026-12-19): each run's fill time over its
+/// batches less [`drop_fall_time`], median 2.9 looks (quartiles 1.1 and
+/// 8.4), so 3 looks; the period is then within 1 % of the measured for
+/// 27 of the runs, within 5 % for 53, and at most 13 % short.
+const DROP_LANDING_STEPS: u64 = 150;
+
+/// Pour: settling to rest after the last batch [s] (rest rule; the paper's
+/// time caps it). The pour's, unchanged (no pour in the archives of
+/// 2026-12-19 to check it on).
 const REST_SETTLE_TIME: f64 = 0.3;
+
+/// Drop and lattice: settling to rest after the last impact, over the
+/// time `v/g` of the impact speed `v` [-] (a bouncing particle's rebounds
+/// last about `v/g`, and with the contacts' damping the bed comes to rest
+/// within a fraction of it). Measured on the runs of
+/// docs/results/equivalence/ that came to rest (2026-12-19): the free
+/// drop's settle time over `(4 + 0.25 m/s)/g` and the lattice's (the
+/// default's, lattice5) after the top layer's fall, over `√(2 g h)/g`:
+/// median 0.40 (quartiles 0.38 and 0.48; 37 runs: 0.17 s after a drop,
+/// 0.28 s after the lattice's 6.9 m/s impacts). A run whose bed never
+/// comes to rest runs to the paper's time (4 of the 70 runs with the
+/// rest rule; the plan cannot tell them beforehand).
+const REST_AFTER_IMPACT: f64 = 0.40;
+
+/// Drop with the deep bed held (`freeze_depth` > 0): settling after the
+/// release, per metre of bed height, on top of [`REST_AFTER_IMPACT`]
+/// [s/m]. Measured on the held drop's runs (equiv-drop, 2026-12-19): 2D
+/// crosses 0.14 s/m (median of 10, quartiles 0.075 and 0.163; beds of
+/// 0.48 and 0.72 m); 3D stars 0.01 s/m, nil within the scatter (15
+/// runs, beds of 0.14 m), so 0.
+fn drop_released_settle_per_metre(shape: ShapeKind) -> f64 {
+    match shape {
+        ShapeKind::Star => 0.0,
+        ShapeKind::Cross | ShapeKind::Sphere => 0.14,
+    }
+}
 
 /// Settling after a fill that held the deep bed, per metre of fill
 /// height [s/m]: released, the deep bed compacts under the weight poured
@@ -122,26 +204,53 @@ fn released_settle_time_per_metre(shape: ShapeKind) -> f64 {
     }
 }
 
-/// Rate of the pour's fill over the dense rate, per free particle-step:
-/// falling batches rebuild the neighbour list often, and the held particles
-/// still cost a byte each in the passes. Measured within the runs of
+/// Rate of the fill over the dense rate, per free particle-step: falling
+/// batches rebuild the neighbour list often, and the held particles still
+/// cost a byte each in the passes. The pour, measured within the runs of
 /// [`rate_two_threads`]: 3D stars, the fill's 7.0 × 10⁸ free
 /// particle-steps in 416 s (1.69 M/s) against 1.99 M/s for the rest of
 /// the run, 0.85; 2D crosses, 3.15 against 3.96 M/s, 0.79 (0.53 before the
-/// packed held flags: the 2D bed is deep, most of it held).
-pub fn fill_rate_factor(shape: ShapeKind) -> f64 {
-    match shape {
-        ShapeKind::Star => 0.85,
-        ShapeKind::Cross | ShapeKind::Sphere => 0.79,
+/// packed held flags: the 2D bed is deep, most of it held). The drop,
+/// from the run logs of docs/results/equivalence/ (the wall time at the
+/// fill's end interpolated between the 10 s progress lines; one thread
+/// each, two runs at once on a loaded 2-core VM, so only the ratio within
+/// a run counts): free drop, 3D stars median 0.87 (20 runs, 0.69–1.07),
+/// the pour's 0.85 kept; 2D crosses 1.05 (10 runs, 0.86–1.68): 1 (a
+/// shallow bed of few particles, none held).
+pub fn fill_rate_factor(shape: ShapeKind, fill: Fill) -> f64 {
+    match (shape, fill) {
+        (ShapeKind::Star, _) => 0.85,
+        (ShapeKind::Cross | ShapeKind::Sphere, Fill::Drop) => 1.0,
+        (ShapeKind::Cross | ShapeKind::Sphere, Fill::Pour | Fill::Lattice) => 0.79,
     }
 }
 
-/// Compression: the wall travels the gap and the bed's compaction,
-/// measured as 3.6 % of the bed height (3D stars, Ψ = 0.53, 180 N).
-const COMPACTION: f64 = 0.036;
+/// Compression: besides the gap (0.1 d), the top wall travels the
+/// compaction of the bed under the load, this fraction of the bed height
+/// [-], and [`WALL_ROUGHNESS`]. Fitted (relative least squares, the
+/// roughness fixed) to the compression time × speed of the 81 finished
+/// runs of docs/results/equivalence/ (2026-12-19; the time counts the
+/// slowed wall as the full speed would): 3D stars 0.038 (61 runs: drop,
+/// held drop, lattice, literal; the fit's error median −7 %, −46 % to
+/// +53 %), 2D crosses 0.054 (20 drop runs; −3 %, −31 % to +34 %).
+/// Pseudo-2D boxes were not measured: the 3D value. (0.036 before, from
+/// one 3D pour at Ψ = 0.53.)
+fn compaction(domain: Domain) -> f64 {
+    match domain {
+        Domain::TwoD => 0.054,
+        Domain::ThreeD | Domain::Pseudo2dT1 | Domain::Pseudo2dT2 => 0.038,
+    }
+}
 
-/// Particles stepped during the fill over the mean of the free fraction's
-/// model. Crosses: without freezing, `(B + 1)/(2B)` ≈ 0.5 of the final N
+/// Compression: the top wall starts at the bed's highest point, which a
+/// particle standing proud of the surface sets; the wall travels this
+/// many largest particle lengths before it presses on the bed [-]. The
+/// 3D fit of [`compaction`] with both free gave 0.15 (the 2D fit cannot
+/// resolve it: its beds are 30 lengths high).
+const WALL_ROUGHNESS: f64 = 0.15;
+
+/// Pour: particles stepped during the fill over the mean of the free
+/// fraction's model. Crosses: without freezing, `(B + 1)/(2B)` ≈ 0.5 of the final N
 /// against a measured 0.57 (a batch also waits on the bed's settling; 2D,
 /// Ψ = 0.473, W = 30 L), so 1.14. Stars, from the two paper-size pours
 /// with the deep bed held (Ψ = 0.419): the model at 1.14 gave free
@@ -155,8 +264,8 @@ fn present_over_mean(shape: ShapeKind) -> f64 {
     }
 }
 
-/// Mean over the `batches` of the fraction of the final N that moves while
-/// a batch lands: batch `k` lands on `k − 1` batches, of which those within
+/// Pour: mean over the `batches` of the fraction of the final N that moves
+/// while a batch lands: batch `k` lands on `k − 1` batches, of which those within
 /// `free_depth` [m] of the top of a bed `bed` [m] high (in the end) are
 /// free, as is the batch itself.
 fn free_fraction(batches: f64, bed: f64, free_depth: f64) -> f64 {
@@ -176,9 +285,60 @@ fn free_batches(batches: f64, bed: f64, free_depth: f64) -> f64 {
     }
 }
 
-/// The equilibrium servo until the packing is static [s] (measured 0.36 s
-/// for 1,831 stars; the cap bounds it).
-const EQUILIBRIUM_TIME: f64 = 0.35;
+/// Drop: the mean over its `b = ⌈batches⌉` batches of the fraction of the
+/// final N that moves while a batch lands [-]: batch `k` brings the
+/// present particles to `min(k / batches, 1)` of N (the last batch is
+/// the part left), of which those of the `k − free` deepest batches are
+/// held. Measured on the free drop (docs/results/equivalence/): the
+/// fill's particle-steps over N × its steps came within 3 % of this for
+/// 21 of the 30 runs, within 10 % for all.
+fn drop_present_fraction(batches: f64, free: f64) -> f64 {
+    let b = batches.max(1.0);
+    let n = b.ceil() as u64;
+    (1..=n)
+        .map(|k| {
+            let k = k as f64;
+            ((k / b).min(1.0) - (k - free).max(0.0) / b).max(0.0)
+        })
+        .sum::<f64>()
+        / n as f64
+}
+
+/// Drop with the deep bed held: the particles the fill holds are those
+/// whose highest point lies `freeze_depth` largest lengths below the bed's
+/// highest point, which stands above the batches' layers; the held depth
+/// counts from this many largest lengths lower [-]. Fitted to the held
+/// drop's fill particle-steps (equiv-drop, 2026-12-19, 25 runs; not
+/// Ψ = 0.419, whose bed of 3 lengths never held a particle): 0.7 (the
+/// error's median −0.3 %, rms 7 %).
+const DROP_TOP_ABOVE_LAYERS: f64 = 0.7;
+
+/// Drop: batches that move while one lands (infinite: every particle
+/// free) [-]: the landing one and those within the held depth.
+fn drop_free_batches(batches: f64, bed: f64, freeze_depth: f64, largest: f64) -> f64 {
+    if freeze_depth > 0.0 {
+        1.0 + (freeze_depth - DROP_TOP_ABOVE_LAYERS * largest).max(0.0) / (bed / batches.max(1.0))
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The equilibrium servo until the packing is static, in collision times
+/// of the lightest pair (the time step's unit: with `dt = "auto"` a
+/// collision time is 25 steps) [-]; the cap bounds it. The servo ends
+/// when the unbalanced force has relaxed, a matter of elastic waves, so
+/// its length follows the contact time, not seconds. Measured on the 70
+/// runs of docs/results/equivalence/ that measured the equilibrium
+/// (2026-12-19): 3D stars median 96 (50 runs, quartiles 80 and 154), 2D
+/// crosses 46 (20 runs, 28 and 168); pseudo-2D boxes not measured, the
+/// 3D value. (Before: 0.35 s, from one run of 1,831 stars; these runs
+/// took 1.4–145 ms.)
+fn equilibrium_collision_times(domain: Domain) -> f64 {
+    match domain {
+        Domain::TwoD => 46.0,
+        Domain::ThreeD | Domain::Pseudo2dT1 | Domain::Pseudo2dT2 => 96.0,
+    }
+}
 
 /// The prediction for one run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -263,7 +423,10 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
     let p = spec.polydispersity();
     let d = t.diameter;
     let largest = (1.0 + p) * t.length();
-    let phi = bed_packing_fraction(spec.domain, shape, t.psi);
+    let phi = match spec.fill {
+        Fill::Pour => bed_packing_fraction(spec.domain, shape, t.psi),
+        Fill::Drop | Fill::Lattice => dense_bed_packing_fraction(spec.domain, shape, t.psi),
+    };
     let mean_scale = if spec.domain.is_planar() {
         1.0 + p * p / 3.0
     } else {
@@ -282,19 +445,32 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
             let n = (bed * per_height).ceil().max(1.0) as u64;
             let slab = slab_height(largest, d, GRAVITY);
             let slab_phi =
-                slab_solid_fraction(spec, &t, &g).min(slab_fill_reached(spec.domain, t.psi));
-            let batches = (bed * phi / (slab * slab_phi)).ceil().max(1.0);
+                slab_solid_fraction(spec, &t, &g).min(slab_fill_reached(spec.domain, shape, t.psi));
+            let exact_batches = (bed * phi / (slab * slab_phi)).max(1.0);
+            let batches = exact_batches.ceil();
             let fall = largest_fall(largest, d, GRAVITY);
-            let fill_steps = steps(batches * batch_period(slab));
             // The bed grows batch by batch; with the deep bed held fixed,
             // only the batches within the freeze depth of the top move.
             let free_depth = spec.freeze_depth() * largest;
-            let fill_ps = present_over_mean(shape)
-                * free_fraction(batches, bed, free_depth)
-                * n as f64
-                * fill_steps as f64;
+            let (fill_steps, present, free) = match spec.drop_speed() {
+                Some(v) => {
+                    let period = steps(drop_fall_time(largest, d, v)) + DROP_LANDING_STEPS;
+                    let free = drop_free_batches(exact_batches, bed, free_depth, largest);
+                    (
+                        batches as u64 * period,
+                        drop_present_fraction(exact_batches, free),
+                        free,
+                    )
+                }
+                None => (
+                    steps(batches * batch_period(slab)),
+                    present_over_mean(shape) * free_fraction(batches, bed, free_depth),
+                    free_batches(batches, bed, free_depth),
+                ),
+            };
+            let fill_ps = present * n as f64 * fill_steps as f64;
             fill_batches = batches;
-            fill_free_batches = free_batches(batches, bed, free_depth);
+            fill_free_batches = free;
             let top = bed + slab;
             (
                 n,
@@ -326,20 +502,44 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
     let paper_settle = 3.0 * (2.0 * fill_height / GRAVITY).sqrt();
     let settle_time = match spec.settle {
         SettleRule::Paper => paper_settle,
-        SettleRule::Rest | SettleRule::EarlyStop => {
-            let released = match spec.fill {
-                Fill::Pour | Fill::Drop if spec.freeze_depth() > 0.0 => {
-                    released_settle_time_per_metre(spec.shape()) * fill_height
-                }
-                _ => 0.0,
-            };
-            REST_SETTLE_TIME.max(released).min(paper_settle)
+        SettleRule::Rest | SettleRule::EarlyStop => match spec.fill {
+            Fill::Pour => {
+                let released = if spec.freeze_depth() > 0.0 {
+                    released_settle_time_per_metre(shape) * fill_height
+                } else {
+                    0.0
+                };
+                REST_SETTLE_TIME.max(released)
+            }
+            // The fill ends once the last batch has landed.
+            Fill::Drop => {
+                let released = if spec.freeze_depth() > 0.0 {
+                    drop_released_settle_per_metre(shape) * bed_height
+                } else {
+                    0.0
+                };
+                REST_AFTER_IMPACT * impact / GRAVITY + released
+            }
+            // The top layer falls onto the bed first.
+            Fill::Lattice => {
+                (2.0 * (fill_height - bed_height).max(0.0) / GRAVITY).sqrt()
+                    + REST_AFTER_IMPACT * impact / GRAVITY
+            }
         }
+        .min(paper_settle),
     };
     let settle_steps = steps(settle_time);
-    let compress_steps = steps((COMPACTION * bed_height + 0.1 * d) / spec.compression_speed);
+    let compress_steps = steps(
+        (0.1 * d + compaction(spec.domain) * bed_height + WALL_ROUGHNESS * largest)
+            / spec.compression_speed,
+    );
     let measure_steps = match spec.measure {
-        Measure::Equilibrium => steps(EQUILIBRIUM_TIME.min(spec.equilibrium_cap)),
+        Measure::Equilibrium => {
+            // The collision time of the lightest pair: 20 of the largest
+            // time step.
+            let collision = 20.0 * spec.largest_time_step(&t);
+            steps((equilibrium_collision_times(spec.domain) * collision).min(spec.equilibrium_cap))
+        }
         Measure::FirstReach => steps(spec.hold_time),
     };
     let particle_steps =
@@ -375,7 +575,7 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
         particle_steps,
         fill_particle_steps,
         hours: (particle_steps - fill_particle_steps
-            + fill_particle_steps / fill_rate_factor(shape))
+            + fill_particle_steps / fill_rate_factor(shape, spec.fill))
             / rate
             / 3600.0,
         fill_height_m: fill_height,
@@ -385,6 +585,142 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
         warnings,
         fill_batches,
         fill_free_batches,
-        fill_rate_factor: fill_rate_factor(shape),
+        fill_rate_factor: fill_rate_factor(shape, spec.fill),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::result::RunResult;
+
+    fn drop_spec(domain: Domain, psi: f64) -> RunSpec {
+        let mut spec = RunSpec::paper(domain, psi, 1);
+        spec.fill = Fill::Drop;
+        spec.n = ParticleCount::Count(700);
+        spec.width_over_length = Some(if domain == Domain::TwoD { 15.0 } else { 6.0 });
+        spec
+    }
+
+    /// The drop's batches bring N/batches each (the last the part left);
+    /// the held ones drop out of the count.
+    #[test]
+    fn the_drops_present_fraction_counts_whole_batches() {
+        let free = drop_present_fraction(4.0, f64::INFINITY);
+        assert!((free - (0.25 + 0.5 + 0.75 + 1.0) / 4.0).abs() < 1e-12);
+        let partial = drop_present_fraction(3.5, f64::INFINITY);
+        assert!((partial - (1.0 / 3.5 + 2.0 / 3.5 + 3.0 / 3.5 + 1.0) / 4.0).abs() < 1e-12);
+        // Two batches free: the third and fourth move two batches' worth.
+        let held = drop_present_fraction(4.0, 2.0);
+        assert!((held - (0.25 + 0.5 + 0.5 + 0.5) / 4.0).abs() < 1e-12);
+        assert_eq!(drop_present_fraction(1.0, f64::INFINITY), 1.0);
+        // A held depth shallower than the top's stand: one batch moves.
+        assert_eq!(drop_free_batches(10.0, 1.0, 0.5 * 0.1, 0.1), 1.0);
+        assert_eq!(drop_free_batches(10.0, 1.0, 0.0, 0.1), f64::INFINITY);
+        let f = drop_free_batches(10.0, 1.0, 3.0 * 0.1, 0.1);
+        assert!((f - (1.0 + (0.3 - DROP_TOP_ABOVE_LAYERS * 0.1) / 0.1)).abs() < 1e-12);
+    }
+
+    /// The free drop's fill: whole batches of the thrown fall plus the
+    /// landing looks, the present fraction of N each step; settling
+    /// `REST_AFTER_IMPACT` of v/g; the measurement in collision times.
+    #[test]
+    fn the_drops_phases_follow_the_model() {
+        let spec = drop_spec(Domain::ThreeD, 0.702);
+        let p = plan(&spec, 1).unwrap();
+        let t = spec.template().unwrap();
+        let dt = spec.time_step();
+        let largest = t.length();
+        let period = (drop_fall_time(largest, t.diameter, 4.0) / dt).ceil() as u64 + 150;
+        assert_eq!(p.fill_steps, p.fill_batches as u64 * period);
+        assert!(p.fill_free_batches.is_infinite());
+        let present = p.fill_particle_steps / (700.0 * p.fill_steps as f64);
+        assert!(present > 0.5 && present < 0.7, "{present}");
+        assert_eq!(p.impact_speed_m_s, 4.25);
+        let settle = REST_AFTER_IMPACT * 4.25 / GRAVITY;
+        assert_eq!(p.settle_steps, (settle / dt).ceil() as u64);
+        // dt = "auto" is 0.8 × t_col/20: 25 steps a collision time.
+        assert!(
+            (p.measure_steps as f64 - 96.0 * 25.0).abs() <= 1.0,
+            "{}",
+            p.measure_steps
+        );
+        let bed = p.fill_height_m - slab_height(largest, t.diameter, GRAVITY);
+        let travel = 0.1 * t.diameter + 0.038 * bed + WALL_ROUGHNESS * largest;
+        assert_eq!(
+            p.compress_steps,
+            (travel / spec.compression_speed / dt).ceil() as u64
+        );
+        let dense = 700.0 * (p.settle_steps + p.compress_steps + p.measure_steps) as f64;
+        assert!((p.particle_steps - p.fill_particle_steps - dense).abs() < 1e-6 * dense);
+    }
+
+    /// Held, the drop moves fewer particles for as many steps, and the
+    /// released 2D bed settles longer.
+    #[test]
+    fn a_held_drop_moves_fewer_particles_and_settles_longer() {
+        let free = plan(&drop_spec(Domain::TwoD, 0.754), 1).unwrap();
+        let mut held_spec = drop_spec(Domain::TwoD, 0.754);
+        held_spec.freeze_depth = Some(3.0);
+        let held = plan(&held_spec, 1).unwrap();
+        assert_eq!(held.fill_steps, free.fill_steps);
+        assert!(held.fill_particle_steps < 0.6 * free.fill_particle_steps);
+        assert!(held.fill_free_batches.is_finite());
+        assert!(held.settle_steps > free.settle_steps);
+    }
+
+    /// The lattice's top layer falls onto the bed, then the bed comes to
+    /// rest; the paper's rule waits its three fall times.
+    #[test]
+    fn the_lattice_settles_after_its_fall() {
+        let mut spec = drop_spec(Domain::ThreeD, 0.86);
+        spec.fill = Fill::Lattice;
+        let p = plan(&spec, 1).unwrap();
+        let h = p.fill_height_m;
+        let v = (2.0 * GRAVITY * h).sqrt();
+        assert!((p.impact_speed_m_s - v).abs() < 1e-12);
+        let dt = spec.time_step();
+        let settle = p.settle_steps as f64 * dt;
+        let fall_of_all = (2.0 * h / GRAVITY).sqrt();
+        let rest = REST_AFTER_IMPACT * v / GRAVITY;
+        assert!(settle < fall_of_all + rest + dt && settle > 0.9 * fall_of_all + rest);
+        assert_eq!(p.fill_steps, 0);
+        assert_eq!(p.fill_particle_steps, 0.0);
+        spec.settle = SettleRule::Paper;
+        let paper = plan(&spec, 1).unwrap();
+        assert_eq!(paper.settle_steps, (3.0 * fall_of_all / dt).ceil() as u64);
+    }
+
+    /// The dense bed's packing fraction runs through the measured points.
+    #[test]
+    fn the_dense_bed_runs_through_its_measurements() {
+        let star = |psi| dense_bed_packing_fraction(Domain::ThreeD, ShapeKind::Star, psi);
+        assert!((star(0.53) - 0.293).abs() < 1e-12);
+        assert!((star(0.86) - 0.579).abs() < 1e-12);
+        assert!((star(0.616) - 0.5 * (0.293 + 0.468)).abs() < 1e-9);
+        assert!(star(0.3) >= 0.05 && star(1.0) <= 0.64);
+        let cross = |psi| dense_bed_packing_fraction(Domain::TwoD, ShapeKind::Cross, psi);
+        assert!((cross(0.585) - 0.594).abs() < 1e-12);
+        assert!((cross(0.754) - 0.771).abs() < 1e-12);
+        assert_eq!(cross(1.0), 0.84);
+    }
+
+    /// A recorded run (the free drop, 3D stars Ψ = 0.53, N = 700,
+    /// docs/results/equivalence/): the plan of its own spec comes within
+    /// the model's stated errors of what it took.
+    #[test]
+    fn the_plan_of_a_recorded_drop_comes_near_it() {
+        let text = include_str!("../../tests/snapshots/result-drop-3d-star.json");
+        let r = RunResult::from_json(text).unwrap();
+        let p = plan(&r.spec, 1).unwrap();
+        assert_eq!(p.n, r.n_particles as u64);
+        let fill = p.fill_steps as f64 / r.phase_steps.fill as f64;
+        assert!((fill - 1.0).abs() < 0.05, "fill steps {fill}");
+        let n = r.n_particles as f64;
+        let fill_ps = r.particle_steps as f64 - n * (r.steps - r.phase_steps.fill) as f64;
+        let ratio = p.fill_particle_steps / fill_ps;
+        assert!((ratio - 1.0).abs() < 0.05, "fill particle-steps {ratio}");
+        let total = p.particle_steps / r.particle_steps as f64;
+        assert!((total - 1.0).abs() < 0.25, "particle-steps {total}");
+    }
 }

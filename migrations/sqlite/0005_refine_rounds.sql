@@ -1,4 +1,4 @@
--- Version 4: `campaign refine` rounds. Each round of a campaign adds runs
+-- Version 5: `campaign refine` rounds. Each round of a campaign adds runs
 -- where the study is least certain (a Ψ inside Ψ_crit's interval, or more
 -- seeds where k's interval is widest); the round is recorded with why, and
 -- its runs carry the round's number, so that resubmitting the campaign's

@@ -2,6 +2,8 @@
 //! Slurm job arrays of workers, campaign archives (export and import).
 
 pub mod archive;
+pub mod calibrate;
+pub mod calibration;
 pub mod display;
 pub mod eta;
 pub mod guard;
@@ -9,8 +11,10 @@ pub mod layout;
 pub mod per_spec;
 pub mod plan;
 pub mod queue;
+pub mod rates;
 pub mod refine;
 pub mod report;
+pub mod run_eta;
 pub mod slurm;
 pub mod spec;
 pub mod store;

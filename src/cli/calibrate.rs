@@ -22,8 +22,9 @@ pub struct CalibrateArgs {
     pub beside_db: bool,
     #[command(flatten)]
     pub db: DbArgs,
-    /// Write it to this file instead (read back only from the two places
-    /// above).
+    /// Write it to this file instead; it is read back only from the two
+    /// places above (default: the cache directory, or beside the database
+    /// with --beside-db).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Print the calibration as JSON.

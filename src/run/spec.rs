@@ -707,7 +707,8 @@ mod tests {
     fn the_drop_speed_is_part_of_drop_runs_only() {
         // Pour and lattice specs keep the canonical form (and so the run
         // keys) they had before the drop fill existed.
-        let pour = RunSpec::paper(Domain::ThreeD, 0.702, 1);
+        let mut pour = RunSpec::paper(Domain::ThreeD, 0.702, 1);
+        pour.fill = Fill::Pour;
         let text = String::from_utf8(pour.canonical_json()).unwrap();
         assert!(!text.contains("drop_speed"), "{text}");
         let mut drop = pour.clone();
@@ -726,7 +727,8 @@ mod tests {
 
     #[test]
     fn the_drop_fill_keeps_every_particle_free_by_default_and_other_keys_stay() {
-        let pour = RunSpec::paper(Domain::TwoD, 0.754, 1);
+        let mut pour = RunSpec::paper(Domain::TwoD, 0.754, 1);
+        pour.fill = Fill::Pour;
         let literal = RunSpec::paper_literal(Domain::TwoD, 0.754, 1);
         // The canonical forms of pour and lattice runs still carry the
         // freeze depth of 3 they had as a plain number.

@@ -83,7 +83,10 @@ pub fn remainder(plan: &RunPlan, progress: Option<&RunProgress>, plan_rate: f64)
     let done = p.particle_steps.map(|d| d as f64);
     let (fill_left, dense_left) = match p.phase {
         Phase::Fill => {
-            let share = plan.fill_share_done(p.fraction);
+            let into_fill = p
+                .phase_start_step
+                .map(|start| p.step.saturating_sub(start) as f64);
+            let share = plan.fill_share_done(plan.fill_periods_done(p.fraction, into_fill));
             let predicted = plan.fill_particle_steps;
             let scale = match done {
                 Some(d) if share >= MIN_FILL_SHARE && predicted > 0.0 => d / (predicted * share),
@@ -222,8 +225,9 @@ mod tests {
     #[test]
     fn the_fill_is_scaled_by_what_it_has_shown() {
         let p = drop_plan();
-        let mut q = at(Phase::Fill, 0.5, 50_000, 0);
-        let share = p.fill_share_done(0.5);
+        let half = p.fill_steps / 2;
+        let mut q = at(Phase::Fill, 0.5, half, 0);
+        let share = p.fill_share_done(p.fill_periods_done(0.5, Some(half as f64)));
         // Every particle free: the fill's work grows as the bed, about f².
         assert!(share > 0.2 && share < 0.3, "{share}");
         let predicted_so_far = p.fill_particle_steps * share;
@@ -243,29 +247,48 @@ mod tests {
         early.particle_steps = Some(1);
         early.wall_time_s = Some(30.0);
         let r = remainder(&p, Some(&early), 5e6);
-        let share = p.fill_share_done(0.1);
+        let share = p.fill_share_done(p.fill_periods_done(0.1, Some(5_000.0)));
         assert!(share < MIN_FILL_SHARE);
         let expected = p.fill_particle_steps * (1.0 - share) / p.fill_rate_factor + dense;
         assert!((r.work_left - expected).abs() <= 1e-6 * expected);
     }
 
-    /// The model's share of the fill: all of it at the end, f² without a
-    /// held bed, linear once the held depth is reached.
+    /// The model's share of the fill: all of it at the end, about f²
+    /// without a held bed, linear once the held depth is reached.
     #[test]
     fn the_fill_share_follows_the_free_batches() {
         let mut p = drop_plan();
         p.fill_batches = 100.0;
         p.fill_free_batches = f64::INFINITY;
-        assert_eq!(p.fill_share_done(1.0), 1.0);
+        assert_eq!(p.fill_share_done(100.0), 1.0);
         assert_eq!(p.fill_share_done(0.0), 0.0);
-        let half = p.fill_share_done(0.5);
+        let half = p.fill_share_done(50.0);
         assert!(
             (half - 50.0 * 51.0 / (100.0 * 101.0)).abs() < 1e-12,
             "{half}"
         );
+        // Half a period: half of that period's particle-steps.
+        let between = p.fill_share_done(50.5) - half;
+        assert!((between - 0.5 * 51.0 / (50.0 * 101.0)).abs() < 1e-12);
         p.fill_free_batches = 10.0;
-        let a = p.fill_share_done(0.5) - p.fill_share_done(0.4);
-        let b = p.fill_share_done(0.9) - p.fill_share_done(0.8);
+        let a = p.fill_share_done(50.0) - p.fill_share_done(40.0);
+        let b = p.fill_share_done(90.0) - p.fill_share_done(80.0);
         assert!((a - b).abs() < 1e-12, "{a} {b}");
+    }
+
+    /// The periods gone by: the drop's from its steps, the pour's from its
+    /// batches inserted, the latest half gone.
+    #[test]
+    fn the_fill_periods_come_from_the_steps_where_they_are_even() {
+        let mut p = drop_plan();
+        p.fill_batches = 6.5;
+        p.fill_steps = 7_000;
+        assert!(p.fill_even_periods);
+        assert_eq!(p.fill_periods_done(0.9, Some(2_500.0)), 2.5);
+        assert_eq!(p.fill_periods_done(0.9, Some(9_000.0)), 7.0);
+        assert_eq!(p.fill_periods_done(0.5, None), 0.5 * 6.5 - 0.5);
+        p.fill_even_periods = false;
+        assert_eq!(p.fill_periods_done(0.5, Some(2_500.0)), 0.5 * 6.5 - 0.5);
+        assert_eq!(p.fill_periods_done(0.0, Some(2_500.0)), 0.0);
     }
 }

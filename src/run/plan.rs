@@ -295,13 +295,7 @@ fn free_batches(batches: f64, bed: f64, free_depth: f64) -> f64 {
 fn drop_present_fraction(batches: f64, free: f64) -> f64 {
     let b = batches.max(1.0);
     let n = b.ceil() as u64;
-    (1..=n)
-        .map(|k| {
-            let k = k as f64;
-            ((k / b).min(1.0) - (k - free).max(0.0) / b).max(0.0)
-        })
-        .sum::<f64>()
-        / n as f64
+    (1..=n).map(|j| fill_present(j, b, free)).sum::<f64>() / n as f64
 }
 
 /// Drop with the deep bed held: the particles the fill holds are those
@@ -366,13 +360,18 @@ pub struct RunPlan {
     /// Particle weight over the target force [-].
     pub weight_over_load: f64,
     pub warnings: Vec<String>,
-    /// The fill's batches in the model [-] (1 without a fill).
-    #[serde(skip)]
+    /// The fill's batches in the model [-] (1 without a fill): N over the
+    /// particles of one batch, so the last batch is the part left; the
+    /// fill has `⌈fill_batches⌉` of them.
     pub fill_batches: f64,
     /// Batches that move while the next one lands (infinite: every
     /// particle free) [-].
     #[serde(skip)]
     pub fill_free_batches: f64,
+    /// Whether the fill's batch periods are even (the drop's), so that its
+    /// steps tell the periods gone by ([`RunPlan::fill_periods_done`]).
+    #[serde(skip)]
+    pub fill_even_periods: bool,
     /// [`fill_rate_factor`] of the run's shape [-].
     #[serde(skip)]
     pub fill_rate_factor: f64,
@@ -392,22 +391,45 @@ impl RunPlan {
         self.work() / rate / 3600.0
     }
 
-    /// The share of the fill's particle-steps done once a fraction
-    /// `fraction` of its batches has landed, in the model (batch `k` moves
-    /// `min(k, free batches)` batches) [-].
-    pub fn fill_share_done(&self, fraction: f64) -> f64 {
+    /// The fill's batch periods gone by [-] at `fraction` of its particles
+    /// inserted (the run's progress), `steps` into the fill (`None`:
+    /// unknown). The drop's periods are even (the thrown fall and the
+    /// landing looks), so its steps tell them; otherwise the batches
+    /// inserted do, the latest counted half gone (its particles move from
+    /// their insertion, the progress line comes anywhere in its period).
+    pub fn fill_periods_done(&self, fraction: f64, steps: Option<f64>) -> f64 {
+        let b = self.fill_batches.max(1.0);
+        match steps {
+            Some(s) if self.fill_even_periods && self.fill_steps > 0 => {
+                (s / (self.fill_steps as f64 / b.ceil())).clamp(0.0, b.ceil())
+            }
+            _ => (fraction.clamp(0.0, 1.0) * b - 0.5).clamp(0.0, b.ceil()),
+        }
+    }
+
+    /// The share of the fill's particle-steps done once `periods` of its
+    /// batch periods have gone by, in the model [-]: in period `j` the
+    /// particles present are [`fill_present`]`(j)`.
+    pub fn fill_share_done(&self, periods: f64) -> f64 {
         let b = self.fill_batches.max(1.0);
         let f = self.fill_free_batches.max(1.0);
-        // Σ_{k ≤ m} min(k, f), continuous in m.
-        let sum = |m: f64| {
-            if m <= f {
-                0.5 * m * (m + 1.0)
-            } else {
-                0.5 * f * (f + 1.0) + f * (m - f)
-            }
-        };
-        (sum(fraction.clamp(0.0, 1.0) * b) / sum(b)).clamp(0.0, 1.0)
+        let last = b.ceil() as u64;
+        let whole = periods.clamp(0.0, last as f64);
+        let full = whole.floor() as u64;
+        let done = (1..=full).map(|j| fill_present(j, b, f)).sum::<f64>()
+            + (whole - full as f64) * fill_present(full + 1, b, f);
+        let total = (1..=last).map(|j| fill_present(j, b, f)).sum::<f64>();
+        (done / total).clamp(0.0, 1.0)
     }
+}
+
+/// Fraction of the final N that moves in the `j`-th batch period of a fill
+/// of `batches` (not a whole number: the last batch is the part left)
+/// with `free` batches moving while one lands [-]: `min(j / batches, 1)`
+/// present, less the `j − free` deepest batches held.
+fn fill_present(j: u64, batches: f64, free: f64) -> f64 {
+    let j = j as f64;
+    ((j / batches).min(1.0) - (j - free).max(0.0) / batches).max(0.0)
 }
 
 /// Predict a run on `threads` threads.
@@ -436,6 +458,7 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
     let steps = |seconds: f64| (seconds / dt).ceil() as u64;
     let mut fill_batches = 1.0;
     let mut fill_free_batches = f64::INFINITY;
+    let fill_even_periods = spec.fill == Fill::Drop;
     let (n, bed_height, fill_height, fill_steps, fill_particle_steps, impact) = match spec.fill {
         Fill::Pour | Fill::Drop => {
             let bed = match spec.n {
@@ -469,7 +492,7 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
                 ),
             };
             let fill_ps = present * n as f64 * fill_steps as f64;
-            fill_batches = batches;
+            fill_batches = exact_batches;
             fill_free_batches = free;
             let top = bed + slab;
             (
@@ -585,6 +608,7 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
         warnings,
         fill_batches,
         fill_free_batches,
+        fill_even_periods,
         fill_rate_factor: fill_rate_factor(shape, spec.fill),
     })
 }
@@ -632,7 +656,7 @@ mod tests {
         let dt = spec.time_step();
         let largest = t.length();
         let period = (drop_fall_time(largest, t.diameter, 4.0) / dt).ceil() as u64 + 150;
-        assert_eq!(p.fill_steps, p.fill_batches as u64 * period);
+        assert_eq!(p.fill_steps, p.fill_batches.ceil() as u64 * period);
         assert!(p.fill_free_batches.is_infinite());
         let present = p.fill_particle_steps / (700.0 * p.fill_steps as f64);
         assert!(present > 0.5 && present < 0.7, "{present}");

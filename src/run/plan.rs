@@ -233,8 +233,9 @@ pub fn fill_rate_factor(shape: ShapeKind, fill: Fill) -> f64 {
 /// slowed wall as the full speed would): 3D stars 0.038 (61 runs: drop,
 /// held drop, lattice, literal; the fit's error median −7 %, −46 % to
 /// +53 %), 2D crosses 0.054 (20 drop runs; −3 %, −31 % to +34 %).
-/// Pseudo-2D boxes were not measured: the 3D value. (0.036 before, from
-/// one 3D pour at Ψ = 0.53.)
+/// Pseudo-2D boxes were not measured: the 3D value. The bed height here
+/// is the compressed one ([`dense_bed_packing_fraction`]); the pour keeps
+/// [`POUR_COMPACTION`] of its bed up to the highest point.
 fn compaction(domain: Domain) -> f64 {
     match domain {
         Domain::TwoD => 0.054,
@@ -242,7 +243,14 @@ fn compaction(domain: Domain) -> f64 {
     }
 }
 
-/// Compression: the top wall starts at the bed's highest point, which a
+/// Pour: the compression's travel besides the gap, this fraction of the
+/// poured bed's height up to its highest point ([`bed_packing_fraction`])
+/// [-], measured as 3.6 % (3D stars, Ψ = 0.53, 180 N; the 2D paper-size
+/// pour's compression then took 29,006 steps against 40,096 planned).
+/// Unchanged: no pour in the archives of 2026-12-19 to refit it on.
+const POUR_COMPACTION: f64 = 0.036;
+
+/// Drop and lattice: the top wall starts at the bed's highest point, which a
 /// particle standing proud of the surface sets; the wall travels this
 /// many largest particle lengths before it presses on the bed [-]. The
 /// 3D fit of [`compaction`] with both free gave 0.15 (the 2D fit cannot
@@ -552,10 +560,13 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
         .min(paper_settle),
     };
     let settle_steps = steps(settle_time);
-    let compress_steps = steps(
-        (0.1 * d + compaction(spec.domain) * bed_height + WALL_ROUGHNESS * largest)
-            / spec.compression_speed,
-    );
+    let travel = match spec.fill {
+        Fill::Pour => POUR_COMPACTION * bed_height,
+        Fill::Drop | Fill::Lattice => {
+            compaction(spec.domain) * bed_height + WALL_ROUGHNESS * largest
+        }
+    };
+    let compress_steps = steps((0.1 * d + travel) / spec.compression_speed);
     let measure_steps = match spec.measure {
         Measure::Equilibrium => {
             // The collision time of the lightest pair: 20 of the largest

@@ -53,6 +53,8 @@ with tempfile.TemporaryDirectory() as tmp:
                 'campaign': camp['name'], 'domain': p['domain'], 'shape': p['shape'],
                 'fill_kind': r['spec']['fill'], 'psi': p['psi'], 'seed': p['seed'],
                 'n_auto': r['spec']['n'] == 'auto',
+                # the rest rule never fired: settling ran to the paper's time
+                'never_at_rest': r['spec']['settle'] == 'rest' and not r['settled_early'],
                 'n': [p['n'], n],
                 'fill_particle_steps': [p['fill_particle_steps'], fill_ps],
                 **{ph: [p[k], ps[ph]] for ph, k in PHASES},
@@ -72,7 +74,7 @@ if fmt == 'markdown':
     print('| campaign | run | N plan/run | fill | settle | compress | measure | particle-steps plan | run | error |')
     print('|---|---|---|---|---|---|---|---|---|---|')
     for r in rows:
-        print(f"| {r['campaign']} | {r['domain']} {r['shape']} Ψ={r['psi']} s{r['seed']} | {r['n'][0]}/{r['n'][1]} "
+        print(f"| {r['campaign']} | {r['domain']} {r['shape']} Ψ={r['psi']} s{r['seed']}{' (never at rest)' if r['never_at_rest'] else ''} | {r['n'][0]}/{r['n'][1]} "
               f"| {e(r['fill_particle_steps'])} | {e(r['settle'])} | {e(r['compress'])} | {e(r['measure'])} "
               f"| {r['particle_steps'][0] / 1e6:.1f} M | {r['particle_steps'][1] / 1e6:.1f} M | {r['error']:+.0%} |")
 else:
@@ -83,18 +85,23 @@ else:
 # Summary per campaign, domain and shape: the errors' median and largest |error|.
 groups = {}
 for r in rows:
-    groups.setdefault((r['campaign'], r['fill_kind'], r['domain'], r['shape']), []).append(r['error'])
+    groups.setdefault((r['campaign'], r['fill_kind'], r['domain'], r['shape']), []).append((r['error'], r['never_at_rest']))
 print()
-print('| campaign | fill | domain, shape | runs | median error | largest abs(error) |' if fmt == 'markdown'
-      else 'summary (campaign, fill, domain, shape: runs, median error, largest |error|)')
+print('| campaign | fill | domain, shape | runs | median error | median abs(error) | largest abs(error) | largest, runs that came to rest |' if fmt == 'markdown'
+      else 'summary (campaign, fill, domain, shape: runs, median error, median and largest |error|, largest of the runs that came to rest)')
 if fmt == 'markdown':
-    print('|---|---|---|---|---|---|')
+    print('|---|---|---|---|---|---|---|---|')
 for (c, fill, d, s), v in groups.items():
-    big = max(v, key=abs)
+    e = [x for x, _ in v]
+    big = max(e, key=abs)
+    rested = [x for x, never in v if not never]
+    big_rested = f'{max(rested, key=abs):+.0%}' if rested else 'n/a'
+    never = len(v) - len(rested)
     if fmt == 'markdown':
-        print(f'| {c} | {fill} | {d} {s} | {len(v)} | {st.median(v):+.0%} | {big:+.0%} |')
+        print(f'| {c} | {fill} | {d} {s} | {len(v)} | {st.median(e):+.0%} | {st.median(map(abs, e)):.0%} | {big:+.0%} | {big_rested} ({never} never at rest) |')
     else:
-        print(f'{c:18} {fill:8} {d} {s:5}: {len(v):2} runs, median {st.median(v):+.0%}, largest {big:+.0%}')
+        print(f'{c:18} {fill:8} {d} {s:5}: {len(v):2} runs, median {st.median(e):+.0%}, median |e| {st.median(map(abs, e)):.0%}, '
+              f'largest {big:+.0%}; came to rest: largest {big_rested} ({never} never at rest)')
 autos = [r for r in rows if r['n_auto']]
 print(f"\nn = \"auto\": {len(autos)} runs" + ''.join(
     f"\n  {r['campaign']} {r['domain']} {r['shape']} psi={r['psi']} seed {r['seed']}: N plan {r['n'][0]}, run {r['n'][1]} ({r['n'][0] / r['n'][1] - 1:+.0%})" for r in autos))

@@ -310,10 +310,19 @@ fn vtk_reads_every_frame_of_a_time_series() {
         );
     }
     if vtk_available() {
+        // The drop fill inserts its batches as the run goes: a frame holds
+        // two arms per cross inserted by then, never fewer than the frame
+        // before, and the final packing all 16.
+        let mut before = 0;
         for (_, file) in &entries {
-            let seen = read_with_vtk(&dir.join(file));
-            assert_eq!(seen["cells"], 32, "{file}: 16 crosses of two arms");
+            let cells = read_with_vtk(&dir.join(file))["cells"].as_u64().unwrap();
+            assert!(
+                cells % 2 == 0 && cells >= before && cells <= 32,
+                "{file}: {cells} cells after {before}"
+            );
+            before = cells;
         }
+        assert_eq!(before, 32, "packing.vtu: 16 crosses of two arms");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -14,8 +14,9 @@ use serde::Serialize;
 
 use super::calibration::Calibration;
 use crate::geometry::ShapeKind;
-use crate::run::plan::{fill_rate_factor, rate as built_in_rate};
+use crate::run::plan::{fill_rate_factor, plan, rate as built_in_rate};
 use crate::run::result::RunResult;
+use crate::run::spec::{Domain, Fill};
 
 /// One finished run as a rate sample.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,6 +30,12 @@ pub struct FinishedSample {
     pub wall_s: f64,
     /// When it ended (Unix ms).
     pub ended_ms: i64,
+    pub domain: Domain,
+    pub fill: Fill,
+    /// Its settling, compression and measurement steps over those the
+    /// plan of its spec predicts (`None` where the plan predicts none, or
+    /// the spec does not plan) [-].
+    pub phase_ratios: [Option<f64>; 3],
 }
 
 impl FinishedSample {
@@ -45,12 +52,25 @@ impl FinishedSample {
         let after_fill =
             result.steps.saturating_sub(result.phase_steps.fill) as f64 * result.n_particles as f64;
         let fill = (total - after_fill).max(0.0);
+        let ratio =
+            |actual: u64, planned: u64| (planned > 0).then(|| actual as f64 / planned as f64);
+        let steps = &result.phase_steps;
+        let phase_ratios = plan(&result.spec, result.threads.max(1)).map_or([None; 3], |p| {
+            [
+                ratio(steps.settle, p.settle_steps),
+                ratio(steps.compress, p.compress_steps),
+                ratio(steps.measure, p.measure_steps),
+            ]
+        });
         Some(FinishedSample {
             shape: result.shape,
             threads: result.threads.max(1),
             work: total - fill + fill / fill_rate_factor(result.shape, result.fill),
             wall_s,
             ended_ms,
+            domain: result.spec.domain,
+            fill: result.fill,
+            phase_ratios,
         })
     }
 }
@@ -101,7 +121,40 @@ pub struct Rates {
     pub calibration: Option<(Calibration, String)>,
 }
 
+/// Finished runs of the same domain, shape and fill a phase needs before
+/// their steps correct a running run's plan ([`Rates::phase_correction`]).
+pub const MIN_CORRECTION_RUNS: usize = 3;
+
 impl Rates {
+    /// The per-database correction of a running run's plan: for its
+    /// settling, compression and measurement, the median of actual over
+    /// planned steps among the finished runs here of the same domain,
+    /// shape and fill, where at least [`MIN_CORRECTION_RUNS`] have one;
+    /// else 1 [-]. Offline on the equivalence archives it moved the
+    /// ETA's median error by 0–6 points (docs/operations.md).
+    pub fn phase_correction(&self, domain: Domain, shape: ShapeKind, fill: Fill) -> [f64; 3] {
+        let mut out = [1.0; 3];
+        for (i, factor) in out.iter_mut().enumerate() {
+            let mut v: Vec<f64> = self
+                .finished
+                .iter()
+                .filter(|s| s.domain == domain && s.shape == shape && s.fill == fill)
+                .filter_map(|s| s.phase_ratios[i])
+                .filter(|r| r.is_finite())
+                .collect();
+            if v.len() >= MIN_CORRECTION_RUNS {
+                v.sort_by(f64::total_cmp);
+                let m = v.len() / 2;
+                *factor = if v.len() % 2 == 1 {
+                    v[m]
+                } else {
+                    0.5 * (v[m - 1] + v[m])
+                };
+            }
+        }
+        out
+    }
+
     /// Only the built-in rates.
     pub fn built_in() -> Self {
         Rates::default()
@@ -207,7 +260,46 @@ mod tests {
             work,
             wall_s,
             ended_ms: 0,
+            domain: Domain::ThreeD,
+            fill: Fill::Drop,
+            phase_ratios: [None; 3],
         }
+    }
+
+    /// A phase's correction is the median of actual over planned steps of
+    /// the finished runs of the same domain, shape and fill, once at least
+    /// three have it.
+    #[test]
+    fn the_phase_correction_is_the_median_of_like_runs() {
+        let with = |ratios: [Option<f64>; 3], shape| FinishedSample {
+            phase_ratios: ratios,
+            ..sample(shape, 1, 1.0, 1.0)
+        };
+        let mut rates = Rates::built_in();
+        rates.finished = vec![
+            with([Some(0.5), Some(2.0), None], ShapeKind::Star),
+            with([Some(0.7), Some(1.0), Some(0.1)], ShapeKind::Star),
+            with([Some(0.6), None, Some(0.3)], ShapeKind::Star),
+            with([Some(0.9), Some(3.0), Some(0.2)], ShapeKind::Star),
+            // Another shape, another fill: not counted.
+            with([Some(9.0), Some(9.0), Some(9.0)], ShapeKind::Cross),
+        ];
+        rates.finished.push(FinishedSample {
+            fill: Fill::Pour,
+            ..with([Some(9.0), Some(9.0), Some(9.0)], ShapeKind::Star)
+        });
+        let c = rates.phase_correction(Domain::ThreeD, ShapeKind::Star, Fill::Drop);
+        // Settle: 0.5, 0.6, 0.7, 0.9; compress: 1, 2, 3; measure: 0.1, 0.2, 0.3.
+        assert!((c[0] - 0.65).abs() < 1e-12, "{c:?}");
+        assert_eq!([c[1], c[2]], [2.0, 0.2]);
+        // Two like runs only: no correction.
+        rates.finished.truncate(2);
+        let c = rates.phase_correction(Domain::ThreeD, ShapeKind::Star, Fill::Drop);
+        assert_eq!(c, [1.0; 3]);
+        assert_eq!(
+            rates.phase_correction(Domain::TwoD, ShapeKind::Star, Fill::Drop),
+            [1.0; 3]
+        );
     }
 
     fn calibration() -> Calibration {
@@ -294,6 +386,11 @@ mod tests {
         assert!((s.work - expected).abs() <= 1e-9 * expected);
         assert_eq!(s.wall_s, result.wall_time_s);
         assert_eq!(s.threads, result.threads.max(1));
+        // Its phases against the plan of its own spec.
+        let p = plan(&result.spec, s.threads).unwrap();
+        let settle = result.phase_steps.settle as f64 / p.settle_steps as f64;
+        assert_eq!(s.phase_ratios[0], Some(settle));
+        assert_eq!((s.domain, s.fill), (result.spec.domain, result.fill));
         let mut no_wall = result.clone();
         no_wall.wall_time_s = 0.0;
         assert_eq!(FinishedSample::of(&no_wall, 7), None);

@@ -130,9 +130,33 @@ pub fn remainder(plan: &RunPlan, progress: Option<&RunProgress>, plan_rate: f64)
     }
 }
 
+/// Scale the plan's settling, compression and measurement steps by
+/// `factors` (in that order), and its particle-steps with them.
+pub fn correct_phases(plan: &mut RunPlan, factors: [f64; 3]) {
+    let scale = |steps: u64, f: f64| (steps as f64 * f).round() as u64;
+    plan.settle_steps = scale(plan.settle_steps, factors[0]);
+    plan.compress_steps = scale(plan.compress_steps, factors[1]);
+    plan.measure_steps = scale(plan.measure_steps, factors[2]);
+    let dense = (plan.settle_steps + plan.compress_steps + plan.measure_steps) as f64;
+    plan.particle_steps = plan.fill_particle_steps + plan.n as f64 * dense;
+}
+
+/// The plan of a running run of `spec` on `threads` threads, its dense
+/// phases corrected by this database's finished runs of the same kind
+/// ([`Rates::phase_correction`]); `None` where the spec does not plan.
+pub fn corrected_plan(spec: &RunSpec, threads: usize, rates: &Rates) -> Option<RunPlan> {
+    let mut p = plan(spec, threads).ok()?;
+    correct_phases(
+        &mut p,
+        rates.phase_correction(spec.domain, spec.shape(), spec.fill),
+    );
+    Some(p)
+}
+
 /// The remainder of a run of `spec` on `threads` threads at `progress`,
-/// with the plan's rate from `rates`; `None` where the spec does not plan
-/// (then there is no model to ask).
+/// with the plan's rate from `rates` and its phases corrected by them
+/// ([`corrected_plan`]); `None` where the spec does not plan (then there
+/// is no model to ask).
 pub fn run_remainder(
     spec: &RunSpec,
     threads: usize,
@@ -140,7 +164,7 @@ pub fn run_remainder(
     rates: &Rates,
 ) -> Option<RunRemainder> {
     let threads = progress.and_then(|p| p.threads).unwrap_or(threads);
-    let p = plan(spec, threads).ok()?;
+    let p = corrected_plan(spec, threads, rates)?;
     let rate = rates.rate(spec.shape(), threads).particle_steps_per_s;
     Some(remainder(&p, progress, rate))
 }
@@ -274,6 +298,35 @@ mod tests {
         let a = p.fill_share_done(50.0) - p.fill_share_done(40.0);
         let b = p.fill_share_done(90.0) - p.fill_share_done(80.0);
         assert!((a - b).abs() < 1e-12, "{a} {b}");
+    }
+
+    /// The correction scales each dense phase and the particle-steps with
+    /// it; none leaves the plan as it was.
+    #[test]
+    fn the_correction_scales_the_dense_phases() {
+        let p = drop_plan();
+        let mut q = p.clone();
+        correct_phases(&mut q, [1.0; 3]);
+        assert_eq!(q, p);
+        correct_phases(&mut q, [0.5, 2.0, 0.25]);
+        assert_eq!(q.settle_steps, (p.settle_steps as f64 * 0.5).round() as u64);
+        assert_eq!(q.compress_steps, p.compress_steps * 2);
+        assert_eq!(
+            q.measure_steps,
+            (p.measure_steps as f64 * 0.25).round() as u64
+        );
+        assert_eq!(q.fill_steps, p.fill_steps);
+        let dense = (q.settle_steps + q.compress_steps + q.measure_steps) as f64;
+        assert_eq!(q.particle_steps, p.fill_particle_steps + 700.0 * dense);
+        // Without finished runs, corrected_plan is the plan.
+        let spec = {
+            let mut s = RunSpec::paper(Domain::ThreeD, 0.53, 1);
+            s.fill = Fill::Drop;
+            s.n = ParticleCount::Count(700);
+            s.width_over_length = Some(6.0);
+            s
+        };
+        assert_eq!(corrected_plan(&spec, 2, &Rates::built_in()), Some(p));
     }
 
     /// The periods gone by: the drop's from its steps, the pour's from its

@@ -13,9 +13,9 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use super::Active;
 use crate::campaign::display::duration;
 use crate::campaign::rates::Rates;
-use crate::campaign::run_eta::remainder;
+use crate::campaign::run_eta::{corrected_plan, remainder};
 use crate::campaign::store::{CampaignStatus, Store};
-use crate::run::plan::{RunPlan, plan};
+use crate::run::plan::RunPlan;
 
 /// How often the campaigns' ETAs are asked of the store.
 pub(super) const CAMPAIGN_EVERY: Duration = Duration::from_secs(15);
@@ -92,10 +92,9 @@ impl Live {
         self.plans
             .retain(|id, _| active.iter().any(|a| a.claim.id == *id));
         for a in active {
-            let planned = self
-                .plans
-                .entry(a.claim.id)
-                .or_insert_with(|| plan(&a.claim.spec, a.claim.threads_per_run).ok());
+            let planned = self.plans.entry(a.claim.id).or_insert_with(|| {
+                corrected_plan(&a.claim.spec, a.claim.threads_per_run, &self.rates)
+            });
             let text = run_line(a, planned.as_ref(), &self.rates);
             let bar = self.runs.entry(a.claim.id).or_insert_with(|| {
                 let bar = ProgressBar::new_spinner();

@@ -14,8 +14,8 @@ Runs with more than one attempt are skipped.
 
     scripts/eta-replay.py [--correct] docs/results/equivalence/equiv-drop-free.tar.gz ...
 
---correct applies the per-database correction of run_eta.rs
-(`PhaseCorrection`): each dense phase's planned steps scaled by the median
+--correct applies the per-database correction of the code
+(`Rates::phase_correction`, `run_eta::corrected_plan`): each dense phase's planned steps scaled by the median
 actual/planned of that phase among the database's other finished runs of
 the same domain, shape and fill (at least 3). CAMPAIGN names the binary
 (default `campaign`).

@@ -28,6 +28,7 @@ correct = '--correct' in args
 args = [a for a in args if a != '--correct']
 if not args:
     sys.exit(__doc__)
+sys.dont_write_bytecode = True  # no __pycache__ in scripts/
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 campaign_file = __import__('plan-vs-runs-lib').campaign_file
 

@@ -23,6 +23,7 @@ if args and args[0] in ('--markdown', '--json'):
 if not args:
     sys.exit(__doc__)
 
+sys.dont_write_bytecode = True  # no __pycache__ in scripts/
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 campaign_file = __import__('plan-vs-runs-lib').campaign_file
 

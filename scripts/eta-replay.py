@@ -14,8 +14,8 @@ Runs with more than one attempt are skipped.
 
     scripts/eta-replay.py [--correct] docs/results/equivalence/equiv-drop-free.tar.gz ...
 
---correct applies the per-database correction of run_eta.rs
-(`PhaseCorrection`): each dense phase's planned steps scaled by the median
+--correct applies the per-database correction of the code
+(`Rates::phase_correction`, `run_eta::corrected_plan`): each dense phase's planned steps scaled by the median
 actual/planned of that phase among the database's other finished runs of
 the same domain, shape and fill (at least 3). CAMPAIGN names the binary
 (default `campaign`).
@@ -28,6 +28,7 @@ correct = '--correct' in args
 args = [a for a in args if a != '--correct']
 if not args:
     sys.exit(__doc__)
+sys.dont_write_bytecode = True  # no __pycache__ in scripts/
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 campaign_file = __import__('plan-vs-runs-lib').campaign_file
 

@@ -317,7 +317,7 @@ fn vtk_reads_every_frame_of_a_time_series() {
         for (_, file) in &entries {
             let cells = read_with_vtk(&dir.join(file))["cells"].as_u64().unwrap();
             assert!(
-                cells % 2 == 0 && cells >= before && cells <= 32,
+                cells.is_multiple_of(2) && cells >= before && cells <= 32,
                 "{file}: {cells} cells after {before}"
             );
             before = cells;

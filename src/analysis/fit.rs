@@ -429,10 +429,10 @@ pub fn fit_mueth(hist: &Histogram) -> Result<Mueth, String> {
     for &b0 in &[0.0, 0.5, 0.75, 0.9, -0.5] {
         for &beta0 in &[0.8, 1.5, 2.5] {
             let start = Vector3::new(linear_a(b0, beta0), b0, beta0);
-            if let Some((p, c)) = mueth_lm(&pts, width, start) {
-                if best.as_ref().is_none_or(|(_, cb)| c < *cb) {
-                    best = Some((p, c));
-                }
+            if let Some((p, c)) = mueth_lm(&pts, width, start)
+                && best.as_ref().is_none_or(|(_, cb)| c < *cb)
+            {
+                best = Some((p, c));
             }
         }
     }

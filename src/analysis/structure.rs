@@ -90,10 +90,10 @@ pub fn domain_extent(walls: &[Wall]) -> Result<DomainExtent, String> {
     let y = pair(1, "bottom/top")?.ok_or("no bottom and top walls")?;
     let x = pair(0, "x side")?;
     let z = pair(2, "z side")?;
-    if let Some((_, r)) = cylinder {
-        if !(r.is_finite() && r > 0.0) {
-            return Err(format!("cylinder radius {r} m is not positive"));
-        }
+    if let Some((_, r)) = cylinder
+        && !(r.is_finite() && r > 0.0)
+    {
+        return Err(format!("cylinder radius {r} m is not positive"));
     }
     Ok(DomainExtent { y, x, z, cylinder })
 }

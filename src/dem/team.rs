@@ -232,7 +232,8 @@ impl Drop for WaitForHelpers<'_> {
         let mut spins = 0u32;
         while self.0.pending.load(Ordering::Acquire) != 0 {
             spins += 1;
-            if spins % SPINS_PER_CLOCK_READ == 0 && start.elapsed() > SPIN_BEFORE_YIELDING {
+            if spins.is_multiple_of(SPINS_PER_CLOCK_READ) && start.elapsed() > SPIN_BEFORE_YIELDING
+            {
                 std::thread::yield_now();
             } else {
                 std::hint::spin_loop();
@@ -273,7 +274,7 @@ fn wait_for_pass(shared: &Shared, h: usize, seen: u64) -> u64 {
             return epoch;
         }
         spins += 1;
-        if spins % SPINS_PER_CLOCK_READ != 0 || start.elapsed() < SPIN_BEFORE_PARKING {
+        if !spins.is_multiple_of(SPINS_PER_CLOCK_READ) || start.elapsed() < SPIN_BEFORE_PARKING {
             std::hint::spin_loop();
             continue;
         }

@@ -200,7 +200,7 @@ fn well_formed(xml: &str) -> Result<(), String> {
             + lt;
         let tag = &rest[lt + 1..gt];
         rest = &rest[gt + 1..];
-        if tag.matches('"').count() % 2 != 0 || tag.contains('<') {
+        if !tag.matches('"').count().is_multiple_of(2) || tag.contains('<') {
             return Err(format!("malformed tag <{tag}>"));
         }
         if let Some(decl) = tag.strip_prefix('?') {

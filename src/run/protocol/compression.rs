@@ -68,7 +68,7 @@ impl PackingRun {
         }
         self.set_top_wall_velocity(-speed);
         let reached = self.state.target_reached.unwrap_or(step);
-        if (step - reached) % EQUILIBRIUM_CHECK_INTERVAL != 0 {
+        if !(step - reached).is_multiple_of(EQUILIBRIUM_CHECK_INTERVAL) {
             return Ok(());
         }
         let ratio = self.sim.unbalanced_force_ratio();

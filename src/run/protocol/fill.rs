@@ -132,7 +132,7 @@ impl PackingRun {
     /// One step of the fill: every `FILL_CHECK_INTERVAL` steps, the next
     /// batch (or the end of the fill) once the latest batch has landed.
     pub(super) fn fill_step(&mut self, step: u64) -> Result<(), SimError> {
-        if step % FILL_CHECK_INTERVAL == 0 && self.batch_landed(step) {
+        if step.is_multiple_of(FILL_CHECK_INTERVAL) && self.batch_landed(step) {
             self.next_batch_or_settle(step)?;
         }
         Ok(())

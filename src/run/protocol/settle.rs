@@ -6,7 +6,7 @@ use super::*;
 impl PackingRun {
     /// The settling rules besides the paper's time.
     pub(super) fn settled_by_rule(&mut self, step: u64) -> bool {
-        if (step - self.state.settle_start) % SETTLE_CHECK_INTERVAL != 0 {
+        if !(step - self.state.settle_start).is_multiple_of(SETTLE_CHECK_INTERVAL) {
             return false;
         }
         let settled = match self.spec.settle {

@@ -388,51 +388,51 @@ fn draw_paper_references<'a, DB: DrawingBackend + 'a>(
             text: format!("paper, T = 2L: k = −{a}(1 − Ψ)^{b} + {c}"),
         });
     }
-    if let (Some([kp, dk]), Some([psi_low, k_low, dk_low])) = (paper.k_plateau, paper.k_lowest) {
-        if once("3d") {
-            let from = paper.psi_crit.unwrap_or(0.7).max(x0);
-            chart
-                .draw_series(DashedLineSeries::new(
-                    inside(vec![(from, kp), (1.0, kp)]),
-                    4,
-                    4,
+    if let (Some([kp, dk]), Some([psi_low, k_low, dk_low])) = (paper.k_plateau, paper.k_lowest)
+        && once("3d")
+    {
+        let from = paper.psi_crit.unwrap_or(0.7).max(x0);
+        chart
+            .draw_series(DashedLineSeries::new(
+                inside(vec![(from, kp), (1.0, kp)]),
+                4,
+                4,
+                grey.stroke_width(2),
+            ))
+            .map_err(de)?;
+        let shown = psi_low >= x0;
+        chart
+            .draw_series(
+                std::iter::once(ErrorBar::new_vertical(
+                    psi_low,
+                    k_low - dk_low,
+                    k_low,
+                    k_low + dk_low,
                     grey.stroke_width(2),
+                    10,
                 ))
-                .map_err(de)?;
-            let shown = psi_low >= x0;
-            chart
-                .draw_series(
-                    std::iter::once(ErrorBar::new_vertical(
-                        psi_low,
-                        k_low - dk_low,
-                        k_low,
-                        k_low + dk_low,
-                        grey.stroke_width(2),
-                        10,
-                    ))
-                    .filter(|_| shown),
-                )
-                .map_err(de)?;
-            chart
-                .draw_series(
-                    std::iter::once(Rectangle::new(
-                        [
-                            (psi_low - 0.004, k_low - 0.012),
-                            (psi_low + 0.004, k_low + 0.012),
-                        ],
-                        grey.filled(),
-                    ))
-                    .filter(|_| shown),
-                )
-                .map_err(de)?;
-            legend.push(LegendItem {
-                glyph: Glyph::Square,
-                colour: grey,
-                text: format!(
-                    "paper, 3D: k = {kp} ± {dk} above Ψ_crit, {k_low} ± {dk_low} at Ψ = {psi_low}"
-                ),
-            });
-        }
+                .filter(|_| shown),
+            )
+            .map_err(de)?;
+        chart
+            .draw_series(
+                std::iter::once(Rectangle::new(
+                    [
+                        (psi_low - 0.004, k_low - 0.012),
+                        (psi_low + 0.004, k_low + 0.012),
+                    ],
+                    grey.filled(),
+                ))
+                .filter(|_| shown),
+            )
+            .map_err(de)?;
+        legend.push(LegendItem {
+            glyph: Glyph::Square,
+            colour: grey,
+            text: format!(
+                "paper, 3D: k = {kp} ± {dk} above Ψ_crit, {k_low} ± {dk_low} at Ψ = {psi_low}"
+            ),
+        });
     }
     Ok(())
 }

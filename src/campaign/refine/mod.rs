@@ -15,7 +15,7 @@ use std::path::Path;
 
 use super::report::{DomainReport, FitPoint, build_report};
 use super::spec::{PlannedRun, parse_campaign, run_key, spec_beside};
-use super::store::{RecordedPick, RoundRecord, Store, StoreError};
+use super::store::{RecordedPick, RoundRecord, RunStatus, Store, StoreError};
 use crate::geometry::{Domain, ShapeKind};
 use crate::run::plan::plan;
 
@@ -109,15 +109,20 @@ pub async fn standing(
     domain: Domain,
     shape: ShapeKind,
 ) -> Result<Standing, RefineError> {
+    let runs = store.campaign_runs(name).await?;
+    standing_among(store, name, &runs, domain, shape).await
+}
+
+/// [`standing`] with the campaign's runs already read.
+async fn standing_among(
+    store: &Store,
+    name: &str,
+    runs: &[RunStatus],
+    domain: Domain,
+    shape: ShapeKind,
+) -> Result<Standing, RefineError> {
     let results = store.results(name).await?;
-    let runs = store
-        .status(Some(name))
-        .await?
-        .into_iter()
-        .next()
-        .map(|c| c.runs)
-        .unwrap_or_default();
-    let report = build_report(name, &results, &runs);
+    let report = build_report(name, &results, runs);
     let entry = report
         .domains
         .into_iter()
@@ -173,7 +178,8 @@ pub async fn propose(
     let source = store.campaign_source(name).await?;
     let campaign = parse_campaign(&source, Path::new(name))
         .map_err(|e| cannot(format!("its stored campaign file no longer reads: {e}")))?;
-    let here = standing(store, name, domain, shape).await?;
+    let existing = store.campaign_runs(name).await?;
+    let here = standing_among(store, name, &existing, domain, shape).await?;
     let entry = here
         .entry
         .as_ref()
@@ -197,13 +203,6 @@ pub async fn propose(
             choose::k_picks(&widths, size)
         }
     };
-    let existing = store
-        .status(Some(name))
-        .await?
-        .into_iter()
-        .next()
-        .map(|c| c.runs)
-        .unwrap_or_default();
     let mut taken: Vec<(f64, u64)> = existing
         .iter()
         .filter(|r| r.domain == domain && r.shape == shape)

@@ -8,12 +8,12 @@
 use std::path::Path;
 
 use serde_json::{Value, json};
-use sqlx::Connection;
 
 use super::*;
 use crate::campaign::queue::Outcome;
 use crate::campaign::report::build_refined_report;
 use crate::campaign::report::fits::hinge;
+use crate::campaign::store::scratch_db::{on_scratch_postgres, on_scratch_sqlite};
 use crate::campaign::store::{DbLocation, WorkerIdentity};
 use crate::run::result::RunResult;
 
@@ -162,41 +162,10 @@ async fn round_trip(db: &DbLocation) {
 
 #[tokio::test]
 async fn a_refinement_round_is_proposed_recorded_and_reported_on_sqlite() {
-    let dir = std::env::temp_dir().join(format!("gc-refine-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    round_trip(&dir.join("r.db").as_path().into()).await;
-    std::fs::remove_dir_all(&dir).unwrap();
+    on_scratch_sqlite("refine", |db| async move { round_trip(&db).await }).await;
 }
 
 #[tokio::test]
 async fn a_refinement_round_is_proposed_recorded_and_reported_on_postgres() {
-    let Ok(admin) = std::env::var("CAMPAIGN_TEST_POSTGRES_URL") else {
-        assert!(
-            std::env::var("CAMPAIGN_REQUIRE_POSTGRES").is_err(),
-            "CAMPAIGN_REQUIRE_POSTGRES is set but CAMPAIGN_TEST_POSTGRES_URL is not"
-        );
-        eprintln!("skipped: set CAMPAIGN_TEST_POSTGRES_URL to run the PostgreSQL variant");
-        return;
-    };
-    let name = format!("gc_{}_refine", std::process::id());
-    let mut conn = sqlx::PgConnection::connect(&admin).await.unwrap();
-    for statement in [
-        format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)"),
-        format!("CREATE DATABASE {name}"),
-    ] {
-        sqlx::Executor::execute(&mut conn, statement.as_str())
-            .await
-            .unwrap();
-    }
-    let mut url = url::Url::parse(&admin).unwrap();
-    url.set_path(&name);
-    round_trip(&DbLocation::Postgres(url.to_string())).await;
-    sqlx::Executor::execute(
-        &mut conn,
-        format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)").as_str(),
-    )
-    .await
-    .unwrap();
-    conn.close().await.unwrap();
+    on_scratch_postgres("refine", |db| async move { round_trip(&db).await }).await;
 }

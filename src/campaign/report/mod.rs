@@ -421,13 +421,7 @@ pub async fn report_campaign_with_runs(
     runs_dir: Option<&Path>,
 ) -> Result<Report, ReportError> {
     let results = store.results(name).await?;
-    let runs = store
-        .status(Some(name))
-        .await?
-        .into_iter()
-        .next()
-        .map(|c| c.runs)
-        .unwrap_or_default();
+    let runs = store.campaign_runs(name).await?;
     let rounds = store.refine_rounds(name).await?;
     let report = build_refined_report(name, &results, &runs, &rounds);
     let stress = runs_dir.and_then(|dir| stress_snapshot(dir, name, &results));

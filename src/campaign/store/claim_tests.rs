@@ -9,8 +9,7 @@
 use std::collections::BTreeSet;
 use std::path::Path;
 
-use sqlx::Connection;
-
+use super::scratch_db::{on_scratch_postgres, on_scratch_sqlite};
 use super::{DbLocation, Store, WorkerIdentity, now_ms};
 use crate::campaign::queue::{RunState, RunTicket, is_claimable};
 use crate::campaign::spec::parse_campaign;
@@ -19,43 +18,12 @@ const HOUR_MS: i64 = 3_600_000;
 
 #[tokio::test]
 async fn the_claim_statement_takes_exactly_the_claimable_runs_on_sqlite() {
-    let dir = std::env::temp_dir().join(format!("gc-claim-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    claim_agrees(&dir.join("q.db").as_path().into()).await;
-    std::fs::remove_dir_all(&dir).unwrap();
+    on_scratch_sqlite("claim", |db| async move { claim_agrees(&db).await }).await;
 }
 
 #[tokio::test]
 async fn the_claim_statement_takes_exactly_the_claimable_runs_on_postgres() {
-    let Ok(admin) = std::env::var("CAMPAIGN_TEST_POSTGRES_URL") else {
-        assert!(
-            std::env::var("CAMPAIGN_REQUIRE_POSTGRES").is_err(),
-            "CAMPAIGN_REQUIRE_POSTGRES is set but CAMPAIGN_TEST_POSTGRES_URL is not"
-        );
-        eprintln!("skipped: set CAMPAIGN_TEST_POSTGRES_URL to run the PostgreSQL variant");
-        return;
-    };
-    let name = format!("gc_{}_claim", std::process::id());
-    let mut conn = sqlx::PgConnection::connect(&admin).await.unwrap();
-    for statement in [
-        format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)"),
-        format!("CREATE DATABASE {name}"),
-    ] {
-        sqlx::Executor::execute(&mut conn, statement.as_str())
-            .await
-            .unwrap();
-    }
-    let mut url = url::Url::parse(&admin).unwrap();
-    url.set_path(&name);
-    claim_agrees(&DbLocation::Postgres(url.to_string())).await;
-    sqlx::Executor::execute(
-        &mut conn,
-        format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)").as_str(),
-    )
-    .await
-    .unwrap();
-    conn.close().await.unwrap();
+    on_scratch_postgres("claim", |db| async move { claim_agrees(&db).await }).await;
 }
 
 /// Every state × retry time × lease expiry on a run of the queue at `db`;

@@ -29,6 +29,8 @@ mod refine;
 #[cfg(test)]
 mod result_tests;
 mod results;
+#[cfg(test)]
+pub(crate) mod scratch_db;
 mod snapshot;
 mod views;
 mod writes;

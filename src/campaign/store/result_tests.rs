@@ -10,8 +10,7 @@
 
 use std::path::Path;
 
-use sqlx::Connection;
-
+use super::scratch_db::{on_scratch_postgres, on_scratch_sqlite};
 use super::{DbLocation, Store, WorkerIdentity};
 use crate::campaign::queue::Outcome;
 use crate::campaign::spec::parse_campaign;
@@ -20,43 +19,20 @@ use crate::run::result::RunResult;
 
 #[tokio::test]
 async fn results_with_missing_and_non_finite_fields_are_stored_on_sqlite() {
-    let dir = std::env::temp_dir().join(format!("gc-results-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    every_result_is_stored(&dir.join("r.db").as_path().into()).await;
-    std::fs::remove_dir_all(&dir).unwrap();
+    on_scratch_sqlite(
+        "results",
+        |db| async move { every_result_is_stored(&db).await },
+    )
+    .await;
 }
 
 #[tokio::test]
 async fn results_with_missing_and_non_finite_fields_are_stored_on_postgres() {
-    let Ok(admin) = std::env::var("CAMPAIGN_TEST_POSTGRES_URL") else {
-        assert!(
-            std::env::var("CAMPAIGN_REQUIRE_POSTGRES").is_err(),
-            "CAMPAIGN_REQUIRE_POSTGRES is set but CAMPAIGN_TEST_POSTGRES_URL is not"
-        );
-        eprintln!("skipped: set CAMPAIGN_TEST_POSTGRES_URL to run the PostgreSQL variant");
-        return;
-    };
-    let name = format!("gc_{}_results", std::process::id());
-    let mut conn = sqlx::PgConnection::connect(&admin).await.unwrap();
-    for statement in [
-        format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)"),
-        format!("CREATE DATABASE {name}"),
-    ] {
-        sqlx::Executor::execute(&mut conn, statement.as_str())
-            .await
-            .unwrap();
-    }
-    let mut url = url::Url::parse(&admin).unwrap();
-    url.set_path(&name);
-    every_result_is_stored(&DbLocation::Postgres(url.to_string())).await;
-    sqlx::Executor::execute(
-        &mut conn,
-        format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)").as_str(),
+    on_scratch_postgres(
+        "results",
+        |db| async move { every_result_is_stored(&db).await },
     )
-    .await
-    .unwrap();
-    conn.close().await.unwrap();
+    .await;
 }
 
 /// The optional fields of a result that the results table has columns for.

@@ -99,6 +99,17 @@ impl Store {
         Ok(t.max(1) as usize)
     }
 
+    /// The runs of campaign `name` as `status` shows them, in queue order.
+    pub async fn campaign_runs(&self, name: &str) -> Result<Vec<RunStatus>, StoreError> {
+        Ok(self
+            .status(Some(name))
+            .await?
+            .into_iter()
+            .next()
+            .map(|c| c.runs)
+            .unwrap_or_default())
+    }
+
     /// Status of one campaign or of all, with the rates of [`Store::rates`].
     pub async fn status(&self, name: Option<&str>) -> Result<Vec<CampaignStatus>, StoreError> {
         let rates = self.rates().await?;

@@ -1,29 +1,18 @@
-//! granular-campaign: discrete element method (DEM) packings of non-convex
-//! particles built from spherocylinders, after Conzelmann et al., Phys. Rev. E
-//! 102, 062902 (2020), and the campaign machinery that sweeps them.
-//!
-//! Layers, each importing only those above it in this list (each a
-//! plain-data seam; README.md, "Where things are"):
-//! - [`atomic_file`], [`digest`]: writing files atomically, SHA-256;
-//! - [`geometry`]: segment closest points, union geometry of clusters, Ψ ↔ L/d;
-//! - [`dem`]: the simulator (contacts, integration, walls, checkpoints);
-//! - [`analysis`]: P(f) and its tail fit, stresses, the RDF, of a packing;
-//! - [`run`]: one run of the study, from its spec to its result (fill,
-//!   settle, compress, measure, analyse);
-//! - [`campaign`]: campaign files, the queue and its store (SQLite,
-//!   PostgreSQL), workers, Slurm, archives, the report;
-//! - [`cli`]: the `campaign` command line.
+//! granular-campaign: the `campaign` command line over the workspace's
+//! crates (ARCHITECTURE.md). The crates are re-exported under the names the
+//! layers have always had, so that `granular_campaign::dem::…` and
+//! `granular_campaign::campaign::store::…` keep working for tests and
+//! library users:
+//! - [`geometry`], [`dem`], [`analysis`], [`run`], [`atomic_file`],
+//!   [`digest`]: the physics crate (`granular-physics`);
+//! - [`campaign`]: campaign files, the queue and its store, workers, Slurm,
+//!   archives, the plan (`granular-queue`);
+//! - [`report`]: the report, its figures, refinement rounds
+//!   (`granular-report`);
+//! - [`cli`]: the `campaign` command line, this crate's own code.
 
-/// The version that results and campaigns record as `code_version`: the
-/// package version and the commit it was built from (`build.rs`), e.g.
-/// `0.1.0+019a78c1d2e3` (`-dirty` when built from uncommitted changes).
-pub const CODE_VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), "+", env!("GIT_COMMIT"));
+pub use granular_physics::{CODE_VERSION, analysis, atomic_file, dem, digest, geometry, run};
+pub use granular_queue as campaign;
+pub use granular_report as report;
 
-pub mod analysis;
-pub mod atomic_file;
-pub mod campaign;
 pub mod cli;
-pub mod dem;
-pub mod digest;
-pub mod geometry;
-pub mod run;

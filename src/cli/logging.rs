@@ -1,6 +1,9 @@
 //! The log filter chosen from `-q`/`-v` and RUST_LOG, and the logger that
 //! writes to standard error.
 
+/// `-v`: debug messages from the workspace's own crates, info from the rest.
+const OWN_DEBUG: &str = "info,granular_campaign=debug,granular_physics=debug,granular_queue=debug,granular_report=debug,sqlx=warn";
+
 /// The log filter: RUST_LOG when set (SQL statements still off unless it
 /// names sqlx or -vv asks), else from -q/-v.
 pub(super) fn log_filter(quiet: bool, verbose: u8, rust_log: Option<&str>) -> String {
@@ -11,7 +14,7 @@ pub(super) fn log_filter(quiet: bool, verbose: u8, rust_log: Option<&str>) -> St
         None if quiet => "warn".to_string(),
         None => match verbose {
             0 => "info,sqlx=warn".to_string(),
-            1 => "info,granular_campaign=debug,sqlx=warn".to_string(),
+            1 => OWN_DEBUG.to_string(),
             2 => "debug".to_string(),
             _ => "trace".to_string(),
         },
@@ -47,7 +50,8 @@ mod tests {
         assert_eq!(log_filter(true, 0, None), "warn");
         assert_eq!(
             log_filter(false, 1, None),
-            "info,granular_campaign=debug,sqlx=warn"
+            "info,granular_campaign=debug,granular_physics=debug,granular_queue=debug,\
+             granular_report=debug,sqlx=warn"
         );
         assert_eq!(log_filter(false, 2, None), "debug");
         assert_eq!(log_filter(false, 3, None), "trace");

@@ -13,9 +13,9 @@ use super::inspect::resolve;
 use super::queue::{DbArgs, runtime, store_error};
 use super::usage;
 use crate::campaign::layout::run_dir;
-use crate::campaign::report::figures::write_run_figures;
 use crate::campaign::store::Store;
 use crate::dem::packing::Packing;
+use crate::report::figures::write_run_figures;
 use crate::run::dir::RunDir;
 use crate::run::result::RunResult;
 

@@ -9,12 +9,12 @@ use clap::Args;
 use super::queue::{DbArgs, named, runtime, store_error};
 use super::submit::{PoolArgs, worker_config};
 use super::{quiet, usage};
-use crate::campaign::refine::{
-    self, Proposal, ROUND_SIZE, RefineError, RefineTarget, propose, standing,
-};
 use crate::campaign::store::Store;
 use crate::campaign::worker::run_worker;
 use crate::geometry::{Domain, ShapeKind};
+use crate::report::refine::{
+    self, Proposal, ROUND_SIZE, RefineError, RefineTarget, propose, standing,
+};
 
 #[derive(Debug, Args)]
 pub struct RefineArgs {

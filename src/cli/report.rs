@@ -11,8 +11,8 @@ use serde_json::json;
 use super::queue::{DbArgs, named, runtime, store_error};
 use super::{quiet, usage};
 use crate::campaign::guard::{child_of, cut, quoted};
-use crate::campaign::report::{Report, ReportError, report_campaign_with_runs, terminal_summary};
 use crate::campaign::store::Store;
+use crate::report::{Report, ReportError, report_campaign_with_runs, terminal_summary};
 
 #[derive(Debug, Args)]
 pub struct ReportArgs {

@@ -5,7 +5,7 @@
 # e.g. scripts/bench-large-campaign.sh "$(scripts/pg-test-server.sh start /tmp/pg)"
 # `plan` and `submit --detach` of the fresh campaign, then, once every run
 # has a (fake) result, `status`, `results` and `report`. The results are
-# made up by examples/fake_results.rs through the store's own API (claim
+# made up by crates/queue/examples/fake_results.rs through the store's own API (claim
 # and finish): nothing is simulated. A database named large_bench_PID is
 # created on the server and dropped afterwards. Set CAMPAIGN_BIN to time
 # another build of the binary (the fake results always come from this one).

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Throughput of the three standard scenes (see examples/bench_scenes.rs) on 1
+# Throughput of the three standard scenes (see crates/physics/examples/bench_scenes.rs) on 1
 # and 2 threads: median, min and max particle-steps per second over REPEATS
 # runs (default 5), and memory per particle: the peak resident set over N
 # (bytes/part) and the same less the bare program's resident set

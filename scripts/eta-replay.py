@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Offline, approximate replay of the running-run ETA (src/campaign/run_eta.rs)
+"""Offline, approximate replay of the running-run ETA (crates/queue/src/run_eta.rs)
 at 25/50/75 % of each finished run's wall time, from its run.log progress
 lines (every 10 s) and result.json: no new runs, no timing. Each archive
 (`campaign export`) is imported into a scratch database and planned from its

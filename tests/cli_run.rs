@@ -7,7 +7,7 @@ use std::time::Duration;
 use assert_cmd::Command;
 use serde_json::Value;
 
-/// A tiny 3d run (see tests/run_protocol.rs for the choice of numbers),
+/// A tiny 3d run (see crates/physics/tests/run_protocol.rs for the choice of numbers),
 /// long enough (paper settling rule, ~1 s of wall time) to be interrupted.
 const TINY: &[&str] = &[
     "run",

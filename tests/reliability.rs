@@ -1001,7 +1001,7 @@ fn child_that_exits_101_after_its_result_keeps_it_and_a_panic_names_itself(
     submit_detached(db, dir, &file);
     let panics = odd_child(
         dir,
-        "echo \"thread 'main' panicked at src/run/execute.rs:1:1:\" >&2\necho 'index out of bounds: the len is 3 but the index is 7' >&2\necho 'note: run with `RUST_BACKTRACE=1` environment variable to display a backtrace' >&2\nexit 101",
+        "echo \"thread 'main' panicked at crates/physics/src/run/execute.rs:1:1:\" >&2\necho 'index out of bounds: the len is 3 but the index is 7' >&2\necho 'note: run with `RUST_BACKTRACE=1` environment variable to display a backtrace' >&2\nexit 101",
     );
     let out = Process::new(campaign_bin())
         .args([

@@ -1,7 +1,7 @@
 //! Fake results for benchmarks of large campaigns: every queued run of a
 //! campaign is claimed and finished through the store's own API
 //! ([`Store::claim`], [`Store::finish`]), each with a copy of a small
-//! stored 2D result (tests/snapshots/result-v1988239-2d.json) given the
+//! stored 2D result (crates/physics/tests/snapshots/result-v1988239-2d.json) given the
 //! run's spec, Ψ and seed and a made-up k. Nothing is simulated: for
 //! timing `status`, `results` and `report` (scripts/bench-large-campaign.sh),
 //! never for physics.

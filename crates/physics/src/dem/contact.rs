@@ -30,7 +30,7 @@ pub struct ContactGeometry {
 /// overlapping stretch (on the line halfway between the axes) and makes the
 /// normal perpendicular to the axis of `a`. The damping part sees the
 /// normal velocity at the moved point and can jump (measured in
-/// `tests/physics_contacts.rs`: 13 % of Fn for a rolling cross). Coincident closest points fall back to a deterministic
+/// `crates/physics/tests/physics_contacts.rs`: 13 % of Fn for a rolling cross). Coincident closest points fall back to a deterministic
 /// normal ([`fallback_normal`]), never NaN.
 pub fn contact_element_element(
     a0: &Vector3<f64>,

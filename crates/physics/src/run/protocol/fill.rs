@@ -35,7 +35,7 @@ const FREEZE_SPEED: f64 = 0.1;
 /// a pour's stepping time; a wider skin rebuilds less often for more
 /// candidate pairs. Measured on a 2,000-star pseudo-2D pour (docs/performance.md,
 /// "The fill's skin"): d/10, d/4 and 0.4 d took 153–158, 133 and 142 s.
-/// Results do not depend on the skin (tests/physics_determinism.rs).
+/// Results do not depend on the skin (crates/physics/tests/physics_determinism.rs).
 const FILL_SKIN_OVER_D: f64 = 0.25;
 
 /// The fill's Verlet skin [m].

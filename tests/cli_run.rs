@@ -160,39 +160,45 @@ fn result_carries_the_analysis_and_analyze_rewrites_it() {
         .assert()
         .success();
     let r = result(&dir);
-    for key in [
-        "pf_hist",
-        "pi_hist",
-        "k",
-        "k_ci95",
-        "k_mle",
-        "mueth",
-        "shape_type",
-        "rdf",
-        "rdf_peaks_over_l",
-        "n_rdf_reference",
-        "packing_fraction",
-        "coordination_number",
-        "rattler_fraction",
-        "f_max",
-        "i_max",
+    assert_eq!(r["schema_version"], 2);
+    let a = &r["analysis"];
+    for path in [
+        "/contacts/forces/hist",
+        "/contacts/forces/tail",
+        "/contacts/forces/k_mle",
+        "/contacts/forces/mueth",
+        "/contacts/forces/shape_type",
+        "/contacts/forces/f_max",
+        "/contacts/k_eq2",
+        "/contacts/k_window",
+        "/pairs/forces/tail",
+        "/halves/upper/tail",
+        "/stress/pi_hist",
+        "/stress/i_max",
+        "/rdf/curve",
+        "/rdf/peaks",
+        "/rdf/n_reference",
+        "/structure/packing_fraction",
+        "/structure/coordination_number",
+        "/structure/rattler_fraction",
     ] {
-        assert!(r.get(key).is_some(), "result.json lacks {key}");
+        assert!(a.pointer(path).is_some(), "result.json lacks analysis{path}");
     }
-    for hist in ["pf_hist", "pi_hist"] {
-        assert_eq!(r[hist]["bin_centres"].as_array().unwrap().len(), 50);
-        assert_eq!(r[hist]["densities"].as_array().unwrap().len(), 50);
+    for hist in ["/contacts/forces/hist", "/stress/pi_hist"] {
+        let h = a.pointer(hist).unwrap();
+        assert_eq!(h["bin_centres"].as_array().unwrap().len(), 50, "{hist}");
+        assert_eq!(h["densities"].as_array().unwrap().len(), 50, "{hist}");
     }
     // 16 particles in a 3 L cylinder: no particle is 10 L from the ends.
-    assert_eq!(r["n_rdf_reference"], 0);
-    assert!(r["notes"]["rdf"].as_str().is_some());
+    assert_eq!(a["rdf"]["n_reference"], 0);
+    assert!(a["rdf"]["curve"]["missing"].as_str().is_some());
     let vtu = std::fs::read_to_string(dir.join("packing.vtu")).unwrap();
     assert!(vtu.contains("stress_invariant"));
 
     // Re-analysis from the files reproduces the analysis.
     std::fs::write(dir.join("result.json"), {
         let mut stale = r.clone();
-        stale["k"] = Value::from(-1.0);
+        stale["analysis"]["contacts"]["forces"]["tail"] = serde_json::json!({"missing": "stale"});
         serde_json::to_vec(&stale).unwrap()
     })
     .unwrap();
@@ -202,8 +208,7 @@ fn result_carries_the_analysis_and_analyze_rewrites_it() {
         .arg(&dir)
         .assert()
         .success();
-    assert_eq!(result(&dir)["k"], r["k"]);
-    assert_eq!(result(&dir)["pf_hist"], r["pf_hist"]);
+    assert_eq!(result(&dir)["analysis"], r["analysis"]);
     let out = Command::cargo_bin("campaign")
         .unwrap()
         .arg("analyze")

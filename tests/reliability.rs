@@ -1338,7 +1338,7 @@ fn a_refused_result_names_its_run_and_field_and_is_stored_once_allowed(db: &Test
         serde_json::from_str(&std::fs::read_to_string(run_dir.join("result.json")).unwrap())
             .unwrap();
     assert!(
-        kept["k_ci95"].is_null(),
+        kept["analysis"]["contacts"]["forces"]["tail"]["missing"].is_string(),
         "premise: k has no interval: {kept}"
     );
     assert_eq!(

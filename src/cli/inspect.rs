@@ -10,6 +10,8 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use crate::analysis::Measured;
+use std::collections::BTreeMap;
 use serde_json::{Value, json};
 
 use super::queue::{DbArgs, runtime, store_error};
@@ -301,18 +303,19 @@ impl<'a> Shown<'a> {
             Some(Ok(res)) => json!({
                 "n_particles": res.n_particles,
                 "measure_state": res.measure_state,
-                "k": res.analysis.k,
-                "k_ci95": res.analysis.k_ci95,
-                "shape_type": res.analysis.shape_type,
+                "k": res.analysis.contacts.forces.k(),
+                "k_ci95": res.analysis.contacts.forces.k_ci95(),
+                "shape_type": res.analysis.contacts.forces.shape_type.get(),
                 "max_impact_speed_m_s": res.max_impact_speed_m_s,
                 "top_wall_force_n": res.top_wall_force_n,
                 "bottom_wall_force_n": res.bottom_wall_force_n,
-                "packing_fraction": res.analysis.packing_fraction,
-                "coordination_number": res.analysis.coordination_number,
+                "packing_fraction": res.analysis.structure.packing_fraction.get(),
+                "coordination_number": res.analysis.structure.coordination_number.get(),
                 "steps": res.steps,
                 "sim_time_s": res.sim_time_s,
                 "wall_time_s": res.wall_time_s,
-                "notes": res.analysis.notes,
+                "missing": res.analysis.missing().into_iter().collect::<BTreeMap<_, _>>(),
+                "warnings": res.warnings,
             }),
             Some(Err(e)) => json!({ "unreadable": e }),
             None => Value::Null,
@@ -398,7 +401,8 @@ impl<'a> Shown<'a> {
                 );
                 line("particles", res.n_particles.to_string());
                 line("measured at", name_of(&res.measure_state));
-                let interval = if res.analysis.k_ci95.is_some() {
+                let forces = &res.analysis.contacts.forces;
+                let interval = if forces.k_ci95().is_some() {
                     " (95 % interval)"
                 } else {
                     ""
@@ -406,19 +410,10 @@ impl<'a> Shown<'a> {
                 line("tail exponent", format!("{}{interval}", res.k_summary()));
                 line(
                     "P(f) shape type",
-                    res.analysis
-                        .shape_type
-                        .map(|t| name_of(&t))
-                        .unwrap_or_else(|| {
-                            format!(
-                                "undefined{}",
-                                res.analysis
-                                    .notes
-                                    .get("shape_type")
-                                    .map(|n| format!(" ({n})"))
-                                    .unwrap_or_default()
-                            )
-                        }),
+                    match &forces.shape_type {
+                        Measured::Value(t) => name_of(t),
+                        Measured::Missing { reason } => format!("undefined ({reason})"),
+                    },
                 );
                 line(
                     "max impact speed",

@@ -11,6 +11,7 @@ mod plot;
 mod queue;
 mod refine;
 mod report;
+mod result_row;
 mod results;
 mod run;
 mod shape;

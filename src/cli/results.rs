@@ -29,7 +29,9 @@ use serde_json::{Map, Value};
 use super::queue::{DbArgs, runtime, store_error};
 use super::{quiet, usage};
 use crate::atomic_file::write_bytes_atomically;
+use super::result_row::add_result;
 use crate::campaign::store::Store;
+use crate::run::result::RunResult;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Format {
@@ -62,10 +64,6 @@ const QUEUE_COLUMNS: [&str; 8] = [
     "run_key", "campaign", "state", "domain", "shape", "psi", "seed", "attempts",
 ];
 
-/// Result fields left out of the table: the spec (flattened separately),
-/// and what duplicates a queue column.
-const SKIPPED: [&str; 6] = ["spec", "domain", "shape", "seed", "run_key", "psi"];
-
 pub fn results(args: ResultsArgs) -> Result<ExitCode> {
     check_destination(
         args.format,
@@ -78,13 +76,13 @@ pub fn results(args: ResultsArgs) -> Result<ExitCode> {
             .await
             .map_err(store_error)?;
         let status = store.status(Some(&args.name)).await.map_err(store_error)?;
-        let results: BTreeMap<String, Value> = store
+        let results: BTreeMap<String, RunResult> = store
             .results(&args.name)
             .await
             .map_err(store_error)?
             .into_iter()
             .filter_map(|s| match s.result {
-                Ok(r) => Some((s.run_key, r.to_value())),
+                Ok(r) => Some((s.run_key, r)),
                 Err(why) => {
                     tracing::warn!(
                         "run {}: {why}; its result columns are left empty",
@@ -295,57 +293,6 @@ fn parquet(columns: &[String], rows: &[Map<String, Value>]) -> parquet::errors::
     Ok(bytes)
 }
 
-/// The spec's fields (flattened: `material.kn` → `spec_material_kn`) and
-/// the result's scalar fields; `k_ci95` becomes `k_ci95_lo`, `k_ci95_hi`;
-/// the template's Ψ becomes `psi_shape`. Arrays and histograms stay in
-/// `result.json`.
-fn add_result(row: &mut Map<String, Value>, result: &Value) {
-    if let Some(spec) = result.get("spec").and_then(Value::as_object) {
-        flatten("spec", spec, row);
-    }
-    let Some(obj) = result.as_object() else {
-        return;
-    };
-    if let Some(psi) = obj.get("psi") {
-        row.insert("psi_shape".into(), psi.clone());
-    }
-    for (key, value) in obj {
-        if SKIPPED.contains(&key.as_str()) {
-            continue;
-        }
-        match value {
-            _ if key == "k_ci95" => {
-                let end = |k: usize| value.get(k).cloned().unwrap_or(Value::Null);
-                row.insert("k_ci95_lo".into(), end(0));
-                row.insert("k_ci95_hi".into(), end(1));
-            }
-            Value::Object(inner)
-                if ["mueth", "mueth_pairs", "phase_steps", "stage_seconds"]
-                    .contains(&key.as_str()) =>
-            {
-                flatten(key, inner, row)
-            }
-            Value::Array(_) | Value::Object(_) => {}
-            scalar => {
-                row.insert(key.clone(), scalar.clone());
-            }
-        }
-    }
-}
-
-fn flatten(prefix: &str, obj: &Map<String, Value>, row: &mut Map<String, Value>) {
-    for (key, value) in obj {
-        let name = format!("{prefix}_{key}");
-        match value {
-            Value::Object(inner) => flatten(&name, inner, row),
-            Value::Array(_) => {}
-            scalar => {
-                row.insert(name, scalar.clone());
-            }
-        }
-    }
-}
-
 /// Queue columns, then every other column in the order first seen.
 fn columns(rows: &[Map<String, Value>]) -> Vec<String> {
     let mut out: Vec<String> = QUEUE_COLUMNS.iter().map(|c| c.to_string()).collect();
@@ -409,34 +356,6 @@ mod tests {
             csv(&cols, &[row]),
             "a,b,c,d,e\n0.96,\"x, \"\"y\"\"\",,true,\n"
         );
-    }
-
-    #[test]
-    fn result_fields_are_flattened() {
-        let mut row = Map::new();
-        add_result(
-            &mut row,
-            &json!({
-                "spec": {"psi": 0.96, "n": 16, "material": {"kn": 1e5}},
-                "psi": 0.9600000000000116,
-                "k": 1.3, "k_ci95": [1.2, 1.4], "pf_hist": {"x": [1]},
-                "mueth": {"a": 1.0, "b": 0.5, "beta": 1.2}, "rdf_peaks_over_l": [0.5],
-                "stage_seconds": {"contacts": 2.5, "gather": 0.5},
-                "phase_steps": {"fill": 10, "settle": 20}
-            }),
-        );
-        assert_eq!(row["stage_seconds_contacts"], 2.5);
-        assert_eq!(row["phase_steps_settle"], 20);
-        assert_eq!(row["spec_psi"], 0.96);
-        assert_eq!(row["spec_material_kn"], 1e5);
-        assert_eq!(row["psi_shape"], 0.9600000000000116);
-        assert_eq!(row["k_ci95_lo"], 1.2);
-        assert_eq!(row["mueth_beta"], 1.2);
-        assert!(!row.contains_key("pf_hist") && !row.contains_key("psi"));
-        let mut row = Map::new();
-        add_result(&mut row, &json!({"k": null, "k_ci95": null}));
-        assert_eq!(row["k_ci95_lo"], Value::Null);
-        assert!(row.contains_key("k_ci95_hi") && !row.contains_key("k_ci95"));
     }
 
     #[test]

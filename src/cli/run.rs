@@ -264,7 +264,9 @@ pub(super) fn run(args: RunArgs) -> Result<ExitCode> {
                     .unwrap_or_default(),
                 result
                     .analysis
-                    .k
+                    .contacts
+                    .forces
+                    .k()
                     .map_or("undefined".to_string(), |k| format!("{k:.3}")),
                 args.out.display()
             );
@@ -294,9 +296,11 @@ pub(super) fn analyze(args: AnalyzeArgs) -> Result<ExitCode> {
                 args.dir.display(),
                 result
                     .analysis
-                    .k
+                    .contacts
+                    .forces
+                    .k()
                     .map_or("undefined".to_string(), |k| format!("{k:.3}")),
-                result.analysis.n_force_contacts
+                result.analysis.contacts.forces.n
             );
             Ok(ExitCode::SUCCESS)
         }

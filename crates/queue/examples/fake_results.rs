@@ -8,6 +8,7 @@
 //!
 //! `cargo run --release --example fake_results -- DB CAMPAIGN`
 
+use granular_physics::analysis::{Measured, TailK};
 use granular_physics::run::result::RunResult;
 use granular_queue::queue::Outcome;
 use granular_queue::store::{DbLocation, Store, WorkerIdentity};
@@ -43,8 +44,16 @@ async fn main() -> anyhow::Result<()> {
             r.seed = c.spec.seed;
             // A k falling with Ψ, spread by seed; every tenth undefined.
             let spread = (c.spec.seed % 7) as f64 * 0.01;
-            r.analysis.k = (c.spec.seed % 10 != 0).then_some(2.0 - c.spec.psi + spread);
-            r.analysis.k_ci95 = r.analysis.k.map(|k| [k - 0.1, k + 0.1]);
+            let k = 2.0 - c.spec.psi + spread;
+            r.analysis.contacts.forces.tail = if c.spec.seed % 10 != 0 {
+                Measured::Value(TailK {
+                    k,
+                    ci95: [k - 0.1, k + 0.1],
+                    stderr: Measured::Value(0.05),
+                })
+            } else {
+                Measured::missing("every tenth fake run has no k")
+            };
             store
                 .finish(c.id, &c.lease_token, &Outcome::Done, Some(&r), 0)
                 .await?;

@@ -167,12 +167,12 @@ type KOfRun = fn(&RunRecord) -> (Option<f64>, Option<f64>, Option<[f64; 2]>);
 
 /// The element-contact k (the paper's).
 fn k_of_elements(r: &RunRecord) -> (Option<f64>, Option<f64>, Option<[f64; 2]>) {
-    (r.k, r.k_stderr, r.k_ci95)
+    (r.k(), r.k_stderr(), r.k_ci95())
 }
 
 /// The particle-pair k.
 fn k_of_pairs(r: &RunRecord) -> (Option<f64>, Option<f64>, Option<[f64; 2]>) {
-    (r.k_pairs, r.k_pairs_stderr, r.k_pairs_ci95)
+    (r.k_pairs(), r.k_pairs_stderr(), r.k_pairs_ci95())
 }
 
 /// Pooled k, its standard error, 95 % interval and method (module doc).
@@ -238,11 +238,11 @@ fn majority_type(runs: &[&RunRecord]) -> (Option<String>, TypeCounts) {
     let counts = TypeCounts {
         a: runs
             .iter()
-            .filter(|r| r.shape_type == Some(ShapeType::A))
+            .filter(|r| r.shape_type() == Some(ShapeType::A))
             .count(),
         b: runs
             .iter()
-            .filter(|r| r.shape_type == Some(ShapeType::B))
+            .filter(|r| r.shape_type() == Some(ShapeType::B))
             .count(),
     };
     let label = match (counts.a, counts.b) {
@@ -295,17 +295,17 @@ pub fn pool_histograms<'a>(hists: impl Iterator<Item = &'a Histogram>) -> Option
 /// G(r) averaged over the runs with an RDF, weighted by their number of
 /// reference particles.
 fn mean_rdf(runs: &[&RunRecord]) -> Option<MeanRdf> {
-    let weight = |r: &RunRecord| r.n_rdf_reference as f64;
+    let weight = |r: &RunRecord| r.n_rdf_reference() as f64;
     let with_rdf: Vec<&RunRecord> = runs
         .iter()
         .copied()
-        .filter(|r| r.rdf.is_some() && weight(r) > 0.0)
+        .filter(|r| r.rdf().is_some() && weight(r) > 0.0)
         .collect();
-    let (r0, _) = with_rdf.first()?.rdf.as_ref()?;
+    let (r0, _) = with_rdf.first()?.rdf()?;
     let mut g = vec![0.0; r0.len()];
     let (mut wsum, mut n_runs) = (0.0, 0);
     for run in &with_rdf {
-        let Some((r, gr)) = &run.rdf else { continue };
+        let Some((r, gr)) = run.rdf() else { continue };
         if r.len() != r0.len() {
             continue;
         }
@@ -316,7 +316,7 @@ fn mean_rdf(runs: &[&RunRecord]) -> Option<MeanRdf> {
     }
     g.iter_mut().for_each(|x| *x /= wsum);
     Some(MeanRdf {
-        r_over_l: r0.clone(),
+        r_over_l: r0.to_vec(),
         g,
         n_runs,
     })
@@ -328,18 +328,18 @@ fn mean_rdf(runs: &[&RunRecord]) -> Option<MeanRdf> {
 fn mean_peaks(runs: &[&RunRecord]) -> (Vec<f64>, Vec<f64>) {
     let most = runs
         .iter()
-        .map(|r| r.rdf_peaks_over_l.len())
+        .map(|r| r.rdf_peaks_over_l().len())
         .max()
         .unwrap_or(0);
     let mut positions = Vec::new();
     let mut sds = Vec::new();
     for i in 0..most {
-        let at = collect(runs, |r| r.rdf_peaks_over_l.get(i).copied());
+        let at = collect(runs, |r| r.rdf_peaks_over_l().get(i).copied());
         let Some(m) = mean(&at) else { continue };
         let own = mean(&collect(runs, |r| {
-            r.rdf_peaks_over_l
+            r.rdf_peaks_over_l()
                 .get(i)
-                .and(r.rdf_peaks_sd_over_l.get(i).copied())
+                .and(r.rdf_peaks_sd_over_l().get(i).copied())
         }));
         let root_n = (at.len() as f64).sqrt();
         let seeds = sample_sd(&at).map(|sd| sd / root_n);
@@ -350,7 +350,7 @@ fn mean_peaks(runs: &[&RunRecord]) -> (Vec<f64>, Vec<f64>) {
 }
 
 fn mueth_mean(runs: &[&RunRecord]) -> Option<MuethMean> {
-    let fits: Vec<_> = runs.iter().filter_map(|r| r.mueth).collect();
+    let fits: Vec<_> = runs.iter().filter_map(|r| r.mueth()).collect();
     let n = fits.len() as f64;
     (!fits.is_empty()).then(|| MuethMean {
         a: fits.iter().map(|m| m.a).sum::<f64>() / n,
@@ -369,9 +369,9 @@ fn largest(values: Vec<f64>) -> Option<f64> {
 pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
     // Runs are grouped within 1e-6 in Ψ; their mean is their Ψ.
     let psi = mean(&collect(runs, |r| Some(r.psi))).unwrap_or_default();
-    let ks = collect(runs, |r| r.k);
-    let phi = collect(runs, |r| r.packing_fraction);
-    let z = collect(runs, |r| r.coordination_number);
+    let ks = collect(runs, |r| r.k());
+    let phi = collect(runs, |r| r.packing_fraction());
+    let z = collect(runs, |r| r.coordination_number());
     let (k_pooled, k_pooled_se, k_ci95, k_ci95_method) = pooled_k(runs, k_of_elements);
     let (k_pairs_pooled, _, k_pairs_ci95, _) = pooled_k(runs, k_of_pairs);
     let (shape_type, shape_type_counts) = majority_type(runs);
@@ -400,13 +400,13 @@ pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
         k_pooled_se,
         k_ci95,
         k_ci95_method,
-        k_mle_mean: mean(&collect(runs, |r| r.k_mle)),
-        k_eq2_mean: mean(&collect(runs, |r| r.k_eq2)),
+        k_mle_mean: mean(&collect(runs, |r| r.k_mle())),
+        k_eq2_mean: mean(&collect(runs, |r| r.k_eq2())),
         k_window_mean: granular_physics::analysis::K_WINDOW_STARTS
             .iter()
             .map(|&f_min| {
                 let ks = collect(runs, |r| {
-                    r.k_window
+                    r.k_window()
                         .iter()
                         .find(|(f, _)| *f == f_min)
                         .and_then(|(_, k)| *k)
@@ -416,7 +416,7 @@ pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
             .collect(),
         k_pairs_pooled,
         k_pairs_ci95,
-        elements_per_pair_mean: mean(&collect(runs, |r| r.elements_per_pair_mean)),
+        elements_per_pair_mean: mean(&collect(runs, |r| r.elements_per_pair_mean())),
         weight_over_load: mean(&collect(runs, |r| r.weight_over_load)),
         depth_gradient_runs: runs.iter().filter(|r| r.has_depth_gradient()).count(),
         mueth: mueth_mean(runs),
@@ -425,11 +425,11 @@ pub fn aggregate_point(shape: ShapeKind, runs: &[&RunRecord]) -> PsiPoint {
         rdf_peaks_over_l,
         rdf_peaks_sd_over_l,
         interlocking: interlocking_distances(shape, ratio),
-        f_max: largest(collect(runs, |r| r.f_max)),
-        i_max: largest(collect(runs, |r| r.i_max)),
-        pf: pool_histograms(runs.iter().filter_map(|r| r.pf_hist.as_ref())),
-        pf_pairs: pool_histograms(runs.iter().filter_map(|r| r.pf_pairs_hist.as_ref())),
-        pi: pool_histograms(runs.iter().filter_map(|r| r.pi_hist.as_ref())),
+        f_max: largest(collect(runs, |r| r.f_max())),
+        i_max: largest(collect(runs, |r| r.i_max())),
+        pf: pool_histograms(runs.iter().filter_map(|r| r.pf_hist())),
+        pf_pairs: pool_histograms(runs.iter().filter_map(|r| r.pf_pairs_hist())),
+        pi: pool_histograms(runs.iter().filter_map(|r| r.pi_hist())),
         rdf: mean_rdf(runs),
     }
 }

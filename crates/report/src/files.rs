@@ -105,9 +105,9 @@ pub fn runs_csv(records: &[RunRecord]) -> String {
     let mut out = format!("{}\n", header.join(","));
     for r in records {
         let mut row = id_fields(r);
-        let peak = |i: usize| csv_num(r.rdf_peaks_over_l.get(i).copied());
+        let peak = |i: usize| csv_num(r.rdf_peaks_over_l().get(i).copied());
         let window = |f_min: f64| {
-            r.k_window
+            r.k_window()
                 .iter()
                 .find(|(f, _)| *f == f_min)
                 .and_then(|(_, k)| *k)
@@ -116,34 +116,34 @@ pub fn runs_csv(records: &[RunRecord]) -> String {
             r.key.clone(),
             csv_num(Some(r.aspect_ratio)),
             r.n_particles.to_string(),
-            csv_num(r.packing_fraction),
-            csv_num(r.coordination_number),
-            csv_num(r.k),
-            csv_num(r.k_ci95.map(|c| c[0])),
-            csv_num(r.k_ci95.map(|c| c[1])),
-            csv_num(r.k_stderr),
-            csv_num(r.k_mle),
-            csv_num(r.mueth.map(|m| m.a)),
-            csv_num(r.mueth.map(|m| m.b)),
-            csv_num(r.mueth.map(|m| m.beta)),
-            r.shape_type.map_or("", |t| t.name()).to_string(),
-            csv_num(r.k_eq2),
+            csv_num(r.packing_fraction()),
+            csv_num(r.coordination_number()),
+            csv_num(r.k()),
+            csv_num(r.k_ci95().map(|c| c[0])),
+            csv_num(r.k_ci95().map(|c| c[1])),
+            csv_num(r.k_stderr()),
+            csv_num(r.k_mle()),
+            csv_num(r.mueth().map(|m| m.a)),
+            csv_num(r.mueth().map(|m| m.b)),
+            csv_num(r.mueth().map(|m| m.beta)),
+            r.shape_type().map_or("", |t| t.name()).to_string(),
+            csv_num(r.k_eq2()),
             csv_num(window(1.5)),
             csv_num(window(2.0)),
-            csv_num(r.k_pairs),
-            csv_num(r.k_pairs_ci95.map(|c| c[0])),
-            csv_num(r.k_pairs_ci95.map(|c| c[1])),
-            r.n_pair_contacts.to_string(),
-            csv_num(r.elements_per_pair_mean),
-            csv_num(r.k_upper),
-            csv_num(r.k_upper_ci95.map(|c| c[0])),
-            csv_num(r.k_upper_ci95.map(|c| c[1])),
-            csv_num(r.k_lower),
-            csv_num(r.k_lower_ci95.map(|c| c[0])),
-            csv_num(r.k_lower_ci95.map(|c| c[1])),
+            csv_num(r.k_pairs()),
+            csv_num(r.k_pairs_ci95().map(|c| c[0])),
+            csv_num(r.k_pairs_ci95().map(|c| c[1])),
+            r.n_pair_contacts().to_string(),
+            csv_num(r.elements_per_pair_mean()),
+            csv_num(r.k_upper()),
+            csv_num(r.k_upper_ci95().map(|c| c[0])),
+            csv_num(r.k_upper_ci95().map(|c| c[1])),
+            csv_num(r.k_lower()),
+            csv_num(r.k_lower_ci95().map(|c| c[0])),
+            csv_num(r.k_lower_ci95().map(|c| c[1])),
             csv_num(r.weight_over_load),
-            csv_num(r.f_max),
-            csv_num(r.i_max),
+            csv_num(r.f_max()),
+            csv_num(r.i_max()),
             peak(0),
             peak(1),
             peak(2),
@@ -179,7 +179,7 @@ pub fn histogram_csv(
 pub fn rdf_csv(records: &[RunRecord]) -> String {
     let mut out = String::from("domain,shape,psi,seed,r_over_l,g\n");
     for r in records {
-        let Some((rs, gs)) = &r.rdf else { continue };
+        let Some((rs, gs)) = r.rdf() else { continue };
         for (x, g) in rs.iter().zip(gs) {
             let mut row = id_fields(r);
             row.extend([x.to_string(), g.to_string()]);
@@ -330,11 +330,11 @@ pub fn write_report_with_packing(
         runs_csv: write("runs.csv", &runs_csv(&records))?,
         pf_csv: write(
             "pf.csv",
-            &histogram_csv(&records, "f", |r| r.pf_hist.as_ref()),
+            &histogram_csv(&records, "f", |r| r.pf_hist()),
         )?,
         pi_csv: write(
             "pi.csv",
-            &histogram_csv(&records, "i", |r| r.pi_hist.as_ref()),
+            &histogram_csv(&records, "i", |r| r.pi_hist()),
         )?,
         rdf_csv: write("rdf.csv", &rdf_csv(&records))?,
         figures: figures

@@ -92,7 +92,7 @@ impl DomainReport {
             .by_psi
             .iter()
             .flatten()
-            .filter_map(|r| r.k.map(|k| FitPoint { psi: r.psi, k }))
+            .filter_map(|r| r.k().map(|k| FitPoint { psi: r.psi, k }))
             .collect()
     }
 }
@@ -179,10 +179,10 @@ fn depth_gradient_runs(records: &[RunRecord]) -> Vec<DepthGradientRun> {
             shape: r.shape,
             psi: r.psi,
             seed: r.seed,
-            k_upper: r.k_upper,
-            k_upper_ci95: r.k_upper_ci95,
-            k_lower: r.k_lower,
-            k_lower_ci95: r.k_lower_ci95,
+            k_upper: r.k_upper(),
+            k_upper_ci95: r.k_upper_ci95(),
+            k_lower: r.k_lower(),
+            k_lower_ci95: r.k_lower_ci95(),
             weight_over_load: r.weight_over_load,
         })
         .collect()
@@ -354,18 +354,14 @@ fn missing_runs(runs: &[RunStatus], records: &[RunRecord]) -> Vec<MissingRun> {
 fn runs_without_k(records: &[RunRecord]) -> Vec<RunWithoutK> {
     records
         .iter()
-        .filter(|r| r.k.is_none())
+        .filter(|r| r.k().is_none())
         .map(|r| RunWithoutK {
             run_key: r.key.clone(),
             domain: r.domain,
             shape: r.shape,
             psi: r.psi,
             seed: r.seed,
-            reason: r
-                .notes
-                .get("k")
-                .cloned()
-                .unwrap_or_else(|| "k is null".into()),
+            reason: r.k_missing_reason().unwrap_or("k is null").to_string(),
         })
         .collect()
 }

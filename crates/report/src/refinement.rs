@@ -85,7 +85,7 @@ pub fn round_summaries(records: &[RunRecord], rounds: &[RefineRound]) -> Vec<Rou
                         .get(r.key.as_str())
                         .is_none_or(|&n| n <= round.round)
                 })
-                .filter_map(|r| r.k.map(|k| FitPoint { psi: r.psi, k }))
+                .filter_map(|r| r.k().map(|k| FitPoint { psi: r.psi, k }))
                 .collect();
             let after = psi_crit_interval(&points);
             let mut psi: Vec<f64> = round.record.picks.iter().map(|p| p.psi).collect();

@@ -9,6 +9,7 @@ use serde_json::{Value, json};
 
 use super::fits::{hinge, paper_form};
 use super::*;
+use granular_physics::analysis::{Measured, TailK};
 use granular_physics::geometry::ShapeKind;
 use granular_queue::store::{RunStatus, StoredResult};
 
@@ -825,14 +826,19 @@ fn pair_k_is_pooled_and_a_depth_gradient_is_flagged() {
     let with = |seed: u64, k_pairs: f64, upper: [f64; 2], lower: [f64; 2]| {
         let mut stored = result("3d", "star", 0.53, seed, Some(1.1), 2.2);
         let r = stored.result.as_mut().unwrap();
-        r.analysis.k_pairs = Some(k_pairs);
-        r.analysis.k_pairs_stderr = Some(0.05);
-        r.analysis.k_pairs_ci95 = Some([k_pairs - 0.1, k_pairs + 0.1]);
-        r.analysis.elements_per_pair_mean = Some(1.5);
-        r.analysis.k_upper = Some(0.5 * (upper[0] + upper[1]));
-        r.analysis.k_upper_ci95 = Some(upper);
-        r.analysis.k_lower = Some(0.5 * (lower[0] + lower[1]));
-        r.analysis.k_lower_ci95 = Some(lower);
+        let tail = |k: f64, ci95: [f64; 2], stderr: Measured<f64>| {
+            Measured::Value(TailK { k, ci95, stderr })
+        };
+        let no_stderr = || Measured::missing("not recorded");
+        let a = &mut r.analysis;
+        a.pairs.forces.tail = tail(
+            k_pairs,
+            [k_pairs - 0.1, k_pairs + 0.1],
+            Measured::Value(0.05),
+        );
+        a.pairs.elements_per_pair_mean = Measured::Value(1.5);
+        a.halves.upper.tail = tail(0.5 * (upper[0] + upper[1]), upper, no_stderr());
+        a.halves.lower.tail = tail(0.5 * (lower[0] + lower[1]), lower, no_stderr());
         r.weight_over_load = 1.8;
         stored
     };

@@ -5,27 +5,21 @@
 //! element contacts (the paper's P(f)), one for the particle pairs
 //! ([`super::pairs`]) and one for each half of the packing's height.
 
-use super::fit::{MleFit, Mueth, ShapeType, TailFit};
 use super::forces::{Histogram, force_histogram, normalise_by_mean};
+use super::groups::{ForceStatistics, TailK};
+use super::measured::Measured;
 use super::{fit_mueth, shape_type, tail_exponent, tail_exponent_mle};
 
-/// A force distribution; what could not be computed is `None` with its
-/// reason in `notes`.
+/// A force distribution: its statistics as `result.json` holds them, and
+/// what later steps of the analysis read from it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ForceDistribution {
-    /// `P(f)`; every bin 0 when no force could be normalised.
+    pub stats: ForceStatistics,
+    /// `P(f)`; every bin 0 when no force could be normalised (then
+    /// `stats.hist` is missing).
     pub hist: Histogram,
     /// The normalised forces `f` [-].
     pub f: Vec<f64>,
-    pub tail: Option<TailFit>,
-    pub mle: Option<MleFit>,
-    pub mueth: Option<Mueth>,
-    pub shape_type: Option<ShapeType>,
-    /// Largest `f` [-].
-    pub f_max: Option<f64>,
-    /// Why a quantity is missing, keyed by its name: `hist`, `k`, `k_mle`,
-    /// `mueth`, `shape_type`, `f_max`.
-    pub notes: Vec<(&'static str, String)>,
 }
 
 /// The distribution of the normal forces `forces` [N] (non-positive or
@@ -33,7 +27,6 @@ pub struct ForceDistribution {
 /// forces in the reason given when there are none ("particle–particle
 /// contact", "particle pair").
 pub fn force_distribution(forces: &[f64], what: &str) -> ForceDistribution {
-    let mut notes = Vec::new();
     let f = match normalise_by_mean(forces) {
         Ok(f) => f,
         Err(e) => {
@@ -42,41 +35,26 @@ pub fn force_distribution(forces: &[f64], what: &str) -> ForceDistribution {
             } else {
                 e
             };
-            for key in ["hist", "k", "k_mle", "mueth", "shape_type", "f_max"] {
-                notes.push((key, why.clone()));
-            }
-            Vec::new()
+            let mut stats = ForceStatistics::missing(&why);
+            stats.n = forces.len();
+            return ForceDistribution {
+                stats,
+                hist: force_histogram(&[]),
+                f: Vec::new(),
+            };
         }
     };
     let hist = force_histogram(&f);
-    let mut d = ForceDistribution {
-        hist,
-        f_max: f.iter().copied().reduce(f64::max),
-        f,
-        tail: None,
-        mle: None,
-        mueth: None,
-        shape_type: None,
-        notes,
+    let stats = ForceStatistics {
+        n: forces.len(),
+        hist: Measured::from_result(Ok(hist.clone())),
+        tail: Measured::from_result(tail_exponent(&hist).map(|t| TailK::from(&t))),
+        k_mle: Measured::from_result(tail_exponent_mle(&f).map(|m| m.k)),
+        mueth: Measured::from_result(fit_mueth(&hist)),
+        shape_type: Measured::from_result(shape_type(&hist)),
+        f_max: Measured::from_option(f.iter().copied().reduce(f64::max), || {
+            format!("no {what} force")
+        }),
     };
-    if d.f.is_empty() {
-        return d;
-    }
-    match tail_exponent(&d.hist) {
-        Ok(t) => d.tail = Some(t),
-        Err(e) => d.notes.push(("k", e)),
-    }
-    match tail_exponent_mle(&d.f) {
-        Ok(m) => d.mle = Some(m),
-        Err(e) => d.notes.push(("k_mle", e)),
-    }
-    match fit_mueth(&d.hist) {
-        Ok(m) => d.mueth = Some(m),
-        Err(e) => d.notes.push(("mueth", e)),
-    }
-    match shape_type(&d.hist) {
-        Ok(s) => d.shape_type = Some(s),
-        Err(e) => d.notes.push(("shape_type", e)),
-    }
-    d
+    ForceDistribution { stats, hist, f }
 }

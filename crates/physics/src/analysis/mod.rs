@@ -5,16 +5,14 @@
 //! (Eqs. 9–10), packing fraction, coordination number and rattlers.
 //!
 //! Pure computation: no I/O. Nothing is ever NaN: a quantity that cannot
-//! be computed is `None` and [`Analysis::notes`] says why, under the
-//! field's name.
+//! be computed is a [`Measured::Missing`] that says why, where it is made.
+//! The result is grouped ([`groups`]) as `result.json` schema 2 holds it.
 //!
 //! - [`forces`]: histograms and normalisation;
 //! - [`fit`]: the fits of Eqs. 1 and 2 and the shape type;
 //! - [`stress`]: Eq. 8;
 //! - [`rdf`]: Eqs. 9–10;
 //! - [`structure`]: domain extent, packing fraction, Z, rattlers.
-
-use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
@@ -25,7 +23,9 @@ mod distribution;
 pub mod eq2;
 pub mod fit;
 pub mod forces;
+pub mod groups;
 pub mod lm;
+pub mod measured;
 pub mod pairs;
 pub mod rdf;
 pub mod rdf_curve;
@@ -40,6 +40,11 @@ pub use fit::{
     MleFit, Mueth, ShapeType, TailFit, fit_mueth, shape_type, tail_exponent, tail_exponent_mle,
 };
 pub use forces::{Histogram, force_histogram, normalise_by_mean};
+pub use groups::{
+    DepthHalves, ElementContacts, ForceStatistics, ParticlePairs, PeakPosition, RdfSummary,
+    Stress, Structure, TailK, WindowK,
+};
+pub use measured::{Finite, Measured};
 pub use pairs::{PairForce, pair_forces};
 pub use rdf::{Rdf, RdfGeometry, RdfResult, radial_distribution};
 pub use rdf_peaks::{RdfPeak, rdf_peaks};
@@ -49,17 +54,8 @@ pub use structure::{
     rattler_fraction,
 };
 
-/// Starts of the fit windows of [`Analysis::k_window`] [-].
+/// Starts of the fit windows of [`ElementContacts::k_window`] [-].
 pub const K_WINDOW_STARTS: [f64; 3] = [1.0, 1.5, 2.0];
-
-/// k over one fit window.
-#[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq)]
-pub struct WindowK {
-    /// The window is `f > f_min` [-].
-    pub f_min: f64,
-    pub k: Option<f64>,
-    pub k_ci95: Option<[f64; 2]>,
-}
 
 /// What the analysis needs besides the packing.
 #[derive(Serialize, Deserialize, Debug, Clone, Copy, PartialEq)]
@@ -73,113 +69,75 @@ pub struct AnalysisInput {
     pub diameter: f64,
 }
 
-/// Results of [`analyze`], ready for `result.json`.
+/// Results of [`analyze`], the `analysis` object of `result.json`
+/// (schema 2), one group per part of docs/spec.md §6.
 #[derive(Serialize, Deserialize, Debug, Clone, PartialEq)]
 pub struct Analysis {
-    /// `P(f)`, `f = F_n/⟨F_n⟩` over particle–particle contacts with
-    /// `F_n > 0`: 50 bins of 0.2 on [0, 10], probability density.
-    pub pf_hist: Histogram,
-    /// The same for wall contacts, normalised by their own mean.
-    pub pf_wall_hist: Option<Histogram>,
-    /// `P(i)`, `i = I_1/⟨I_1⟩` over all particles, same bins.
-    pub pi_hist: Histogram,
-    /// Tail exponent of Eq. 2 by weighted least squares [-].
-    pub k: Option<f64>,
-    /// 95 % confidence interval of `k` [-].
-    pub k_ci95: Option<[f64; 2]>,
-    /// Standard error of `k` [-].
-    pub k_stderr: Option<f64>,
-    /// Unbinned maximum-likelihood k of the exponential truncated to
-    /// [1, 10] [-].
-    pub k_mle: Option<f64>,
-    /// Fit of Eq. 1.
-    pub mueth: Option<Mueth>,
-    /// Shape of `P(f)`: "A" or "B".
-    pub shape_type: Option<ShapeType>,
-    /// `G(r)` at `r/L` = 0.005, 0.015, …, 2.995; both vectors empty when
-    /// no particle qualifies as a reference.
-    pub rdf: Rdf,
-    /// First (up to) three peak positions of the smoothed G, `r/L`
-    /// ([`rdf_peaks`]) [-].
-    pub rdf_peaks_over_l: Vec<f64>,
-    /// Their uncertainties, `r/L` [-] (absent before they existed).
-    #[serde(default)]
-    pub rdf_peaks_sd_over_l: Vec<f64>,
-    /// Number of RDF reference particles (`N_10L`, Eq. 10).
-    pub n_rdf_reference: usize,
-    /// Packing fraction φ [-].
-    pub packing_fraction: Option<f64>,
-    /// Mean number of distinct force-carrying particle neighbours [-].
-    pub coordination_number: Option<f64>,
-    /// Fraction of particles with fewer than D + 1 force-carrying
-    /// partners (walls included) [-].
-    pub rattler_fraction: Option<f64>,
-    /// Largest `f` [-].
-    pub f_max: Option<f64>,
-    /// Largest `i` [-].
-    pub i_max: Option<f64>,
-    /// Particle–particle contacts with `F_n > 0`.
-    pub n_force_contacts: usize,
-    /// k as a reader of the paper fits Eq. 2: unweighted least squares of
-    /// `A e^{−k f}` to the densities of the bins with `f > 1` ([`eq2`]),
-    /// with its 95 % interval [-].
-    #[serde(default)]
-    pub k_eq2: Option<f64>,
-    #[serde(default)]
-    pub k_eq2_ci95: Option<[f64; 2]>,
-    /// `k` over the bins with `f > f_min` for each of
-    /// [`K_WINDOW_STARTS`]: how much the fit window moves it.
-    #[serde(default)]
-    pub k_window: Vec<WindowK>,
-    /// `P(f)` per particle pair, `f = f_pair/⟨f_pair⟩` with `f_pair` the
-    /// magnitude of the vector sum of the pair's element normal forces
-    /// ([`pairs`]); same bins. Absent in results before it existed.
-    #[serde(default)]
-    pub pf_pairs_hist: Option<Histogram>,
-    /// Tail exponent (Eq. 2, same estimator as `k`) of `pf_pairs_hist` [-].
-    #[serde(default)]
-    pub k_pairs: Option<f64>,
-    #[serde(default)]
-    pub k_pairs_ci95: Option<[f64; 2]>,
-    #[serde(default)]
-    pub k_pairs_stderr: Option<f64>,
-    /// Mueth fit (Eq. 1) of `pf_pairs_hist`.
-    #[serde(default)]
-    pub mueth_pairs: Option<Mueth>,
-    #[serde(default)]
-    pub shape_type_pairs: Option<ShapeType>,
-    /// Particle pairs with a net normal force.
-    #[serde(default)]
-    pub n_pair_contacts: usize,
-    /// Element contacts per touching pair: mean and largest.
-    #[serde(default)]
-    pub elements_per_pair_mean: Option<f64>,
-    #[serde(default)]
-    pub elements_per_pair_max: usize,
-    /// k (as `k`) of the element contacts above and below the packing's
-    /// mid-height (midway between the lowest and highest particle centre),
-    /// each normalised by its own mean: a run whose two halves differ
-    /// beyond their intervals has a depth gradient in its P(f) [-].
-    #[serde(default)]
-    pub k_upper: Option<f64>,
-    #[serde(default)]
-    pub k_upper_ci95: Option<[f64; 2]>,
-    #[serde(default)]
-    pub k_lower: Option<f64>,
-    #[serde(default)]
-    pub k_lower_ci95: Option<[f64; 2]>,
-    #[serde(default)]
-    pub n_upper_contacts: usize,
-    #[serde(default)]
-    pub n_lower_contacts: usize,
-    /// Why a field is null (or a histogram empty), keyed by the field's
-    /// name, e.g. `{"k": "only 3 tail bins (f > 1) with counts (need 5)"}`.
-    pub notes: BTreeMap<String, String>,
+    /// `P(f)` of the particle–particle element contacts (the paper's).
+    pub contacts: ElementContacts,
+    /// `P(f)` of the wall contacts with `F_n > 0`, normalised by their own
+    /// mean.
+    pub wall_hist: Measured<Histogram>,
+    /// `P(f)` per particle pair.
+    pub pairs: ParticlePairs,
+    /// `P(f)` of the upper and lower halves of the packing's height.
+    pub halves: DepthHalves,
+    /// Particle stresses (Eq. 8) and `P(i)`.
+    pub stress: Stress,
+    /// The radial distribution function (Eqs. 9–10).
+    pub rdf: RdfSummary,
+    /// Packing fraction, coordination number, rattlers.
+    pub structure: Structure,
     /// Per-particle normalised first stress invariant `i` (for the VTK
     /// output), in particle order; empty when `⟨I_1⟩` vanishes. Not
     /// serialised.
     #[serde(skip)]
     pub stress_invariant: Vec<f64>,
+}
+
+impl Analysis {
+    /// Every missing quantity with its reason, keyed by its path in the
+    /// `analysis` object (`contacts.forces.tail`, `structure.packing_fraction`,
+    /// `rdf.peaks[2]`), for messages and `campaign show`.
+    pub fn missing(&self) -> Vec<(String, String)> {
+        let mut out = Vec::new();
+        let mut add = |path: String, reason: Option<&str>| {
+            if let Some(r) = reason {
+                out.push((path, r.to_string()));
+            }
+        };
+        let forces = |add: &mut dyn FnMut(String, Option<&str>), at: &str, s: &ForceStatistics| {
+            add(format!("{at}.hist"), s.hist.reason());
+            add(format!("{at}.tail"), s.tail.reason());
+            add(format!("{at}.k_mle"), s.k_mle.reason());
+            add(format!("{at}.mueth"), s.mueth.reason());
+            add(format!("{at}.shape_type"), s.shape_type.reason());
+            add(format!("{at}.f_max"), s.f_max.reason());
+        };
+        forces(&mut add, "contacts.forces", &self.contacts.forces);
+        add("contacts.k_eq2".into(), self.contacts.k_eq2.reason());
+        for (i, w) in self.contacts.k_window.iter().enumerate() {
+            add(format!("contacts.k_window[{i}]"), w.tail.reason());
+        }
+        add("wall_hist".into(), self.wall_hist.reason());
+        forces(&mut add, "pairs.forces", &self.pairs.forces);
+        forces(&mut add, "halves.upper", &self.halves.upper);
+        forces(&mut add, "halves.lower", &self.halves.lower);
+        add("stress.pi_hist".into(), self.stress.pi_hist.reason());
+        add("stress.i_max".into(), self.stress.i_max.reason());
+        add("rdf.curve".into(), self.rdf.curve.reason());
+        for (i, p) in self.rdf.peaks.iter().enumerate() {
+            add(format!("rdf.peaks[{i}]"), p.reason());
+        }
+        let s = &self.structure;
+        add("structure.packing_fraction".into(), s.packing_fraction.reason());
+        add(
+            "structure.coordination_number".into(),
+            s.coordination_number.reason(),
+        );
+        add("structure.rattler_fraction".into(), s.rattler_fraction.reason());
+        out
+    }
 }
 
 /// The normal forces [N] of `contacts` whose contact point lies above
@@ -227,14 +185,59 @@ fn max_of(values: &[f64]) -> Option<f64> {
         .reduce(f64::max)
 }
 
-/// Analyse a packing (docs/spec.md §6). Never panics and never produces NaN; each
-/// quantity that cannot be computed is `None` with its reason in `notes`.
-pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
-    let mut notes = BTreeMap::new();
-    let mut note = |key: &str, why: String| {
-        notes.insert(key.to_string(), why);
+/// The RDF of the packing with its peaks: the curve, the first
+/// [`rdf_peaks::PEAKS_REPORTED`] peaks (those not found missing with the
+/// reason) and the number of reference particles.
+fn rdf_summary(packing: &Packing, input: &AnalysisInput) -> RdfSummary {
+    let length_ok = input.nominal_length.is_finite() && input.nominal_length > 0.0;
+    let positions: Vec<[f64; 3]> = packing.particles.iter().map(|p| p.position).collect();
+    let rdf_result = if !length_ok {
+        Err(format!(
+            "nominal length L = {} m must be positive",
+            input.nominal_length
+        ))
+    } else {
+        domain_extent(&packing.walls).and_then(|e| {
+            let geo = structure::rdf_geometry(input.domain, &e, input.nominal_length)?;
+            radial_distribution(&positions, &geo, input.nominal_length)
+        })
     };
+    match rdf_result {
+        Ok(r) => {
+            let mut peaks: Vec<Measured<PeakPosition>> = r
+                .peaks
+                .iter()
+                .map(|p| {
+                    Measured::from_result(Ok(PeakPosition {
+                        r_over_l: p.r_over_l,
+                        sd_over_l: Measured::from_result(Ok(p.sd_over_l)),
+                    }))
+                })
+                .collect();
+            let why = format!(
+                "only {} peaks of the smoothed G above {} with enough prominence (need {})",
+                r.peaks.len(),
+                rdf_peaks::PEAK_MIN_G,
+                rdf_peaks::PEAKS_REPORTED
+            );
+            peaks.resize(rdf_peaks::PEAKS_REPORTED.max(peaks.len()), Measured::missing(why));
+            RdfSummary {
+                curve: Measured::from_result(Ok(r.rdf)),
+                peaks,
+                n_reference: r.n_reference,
+            }
+        }
+        Err(e) => RdfSummary {
+            curve: Measured::missing(e.clone()),
+            peaks: vec![Measured::missing(e); rdf_peaks::PEAKS_REPORTED],
+            n_reference: 0,
+        },
+    }
+}
 
+/// Analyse a packing (docs/spec.md §6). Never panics and never produces
+/// NaN; each quantity that cannot be computed is missing with its reason.
+pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
     // --- P(f) over particle–particle element contacts with Fn > 0
     // (docs/spec.md §6; the paper's P(f)).
     let carrying =
@@ -253,49 +256,23 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
         .filter(carrying)
         .map(|c| c.normal_force)
         .collect();
-    let n_force_contacts = fn_particles.len();
     let elements = force_distribution(&fn_particles, "particle–particle contact");
-    for (key, why) in &elements.notes {
-        let keys: &[&str] = match *key {
-            "hist" => &["pf_hist"],
-            "k" => &["k", "k_ci95", "k_stderr"],
-            other => &[other][..],
-        };
-        for k in keys {
-            note(k, why.clone());
-        }
-    }
     // --- k as a reader of the paper fits Eq. 2, and the fit window.
-    let eq2 = match eq2::k_eq2(&elements.hist) {
-        Ok(fit) => Some(fit),
-        Err(e) => {
-            note("k_eq2", e);
-            None
-        }
-    };
+    let k_eq2 = Measured::from_result(eq2::k_eq2(&elements.hist).map(|f| TailK::from(&f)));
     let k_window: Vec<WindowK> = K_WINDOW_STARTS
         .iter()
-        .map(|&f_min| {
-            let fit = fit::tail_exponent_from(&elements.hist, f_min).ok();
-            WindowK {
-                f_min,
-                k: fit.map(|t| t.k),
-                k_ci95: fit.map(|t| t.ci95),
-            }
+        .map(|&f_min| WindowK {
+            f_min,
+            tail: Measured::from_result(
+                fit::tail_exponent_from(&elements.hist, f_min).map(|t| TailK::from(&t)),
+            ),
         })
         .collect();
-    let pf_wall_hist = match normalise_by_mean(&fn_walls) {
-        Ok(fw) => Some(force_histogram(&fw)),
-        Err(e) => {
-            let why = if fn_walls.is_empty() {
-                "no wall contact carries force (Fn > 0)".to_string()
-            } else {
-                e
-            };
-            note("pf_wall_hist", why);
-            None
-        }
-    };
+    let wall_hist = Measured::from_result(match normalise_by_mean(&fn_walls) {
+        Ok(fw) => Ok(force_histogram(&fw)),
+        Err(_) if fn_walls.is_empty() => Err("no wall contact carries force (Fn > 0)".into()),
+        Err(e) => Err(e),
+    });
 
     // --- The same per particle pair (docs/physics.md, "Contacts per
     // particle pair").
@@ -305,161 +282,76 @@ pub fn analyze(packing: &Packing, input: &AnalysisInput) -> Analysis {
         .collect();
     let pair_forces_n: Vec<f64> = pairs.iter().map(|p| p.normal_force).collect();
     let by_pair = force_distribution(&pair_forces_n, "particle pair");
-    for (key, why) in &by_pair.notes {
-        let keys: &[&str] = match *key {
-            "hist" => &["pf_pairs_hist"],
-            "k" => &["k_pairs", "k_pairs_ci95"],
-            "mueth" => &["mueth_pairs"],
-            "shape_type" => &["shape_type_pairs"],
-            _ => &[],
-        };
-        for k in keys {
-            note(k, why.clone());
-        }
-    }
-    let elements_per_pair_mean = (!pairs.is_empty())
-        .then(|| pairs.iter().map(|p| p.elements).sum::<usize>() as f64 / pairs.len() as f64);
+    let elements_per_pair_mean = Measured::from_option(
+        (!pairs.is_empty())
+            .then(|| pairs.iter().map(|p| p.elements).sum::<usize>() as f64 / pairs.len() as f64),
+        || "no particle pair carries force (Fn > 0)".into(),
+    );
     let elements_per_pair_max = pairs.iter().map(|p| p.elements).max().unwrap_or(0);
 
     // --- k of the upper and lower halves of the packing's height.
-    let halves = depth_halves(packing, &element_contacts);
-    let half_k = |forces: Option<&Vec<f64>>, name: &str, note: &mut dyn FnMut(&str, String)| {
-        let forces = forces?;
-        let d = force_distribution(forces, &format!("contact of the {name} half"));
-        if let Some((_, why)) = d.notes.iter().find(|(k, _)| *k == "k") {
-            note(&format!("k_{name}"), why.clone());
-        }
-        d.tail
+    let halves = match depth_halves(packing, &element_contacts) {
+        Ok((upper, lower)) => DepthHalves {
+            upper: force_distribution(&upper, "contact of the upper half").stats,
+            lower: force_distribution(&lower, "contact of the lower half").stats,
+        },
+        Err(why) => DepthHalves {
+            upper: ForceStatistics::missing(&why),
+            lower: ForceStatistics::missing(&why),
+        },
     };
-    if let Err(why) = &halves {
-        note("k_upper", why.clone());
-        note("k_lower", why.clone());
-    }
-    let (upper, lower) = match &halves {
-        Ok((u, l)) => (Some(u), Some(l)),
-        Err(_) => (None, None),
-    };
-    let k_upper_fit = half_k(upper, "upper", &mut note);
-    let k_lower_fit = half_k(lower, "lower", &mut note);
 
     // --- Particle stresses (Eq. 8) and P(i).
     let i1 = first_invariants(packing);
-    let stress_invariant = match normalise_by_mean(&i1) {
-        Ok(i) => i,
+    let (stress_invariant, stress) = match normalise_by_mean(&i1) {
+        Ok(i) => {
+            let stress = Stress {
+                pi_hist: Measured::from_result(Ok(force_histogram(&i))),
+                i_max: Measured::from_option(max_of(&i), || "no finite invariant".into()),
+            };
+            (i, stress)
+        }
         Err(e) => {
             let why = if i1.is_empty() {
                 "no particle".to_string()
             } else {
                 format!("first stress invariant: {e}")
             };
-            note("pi_hist", why.clone());
-            note("i_max", why);
-            Vec::new()
+            let stress = Stress {
+                pi_hist: Measured::missing(why.clone()),
+                i_max: Measured::missing(why),
+            };
+            (Vec::new(), stress)
         }
     };
-    let pi_hist = force_histogram(&stress_invariant);
-    let i_max = max_of(&stress_invariant);
 
     // --- Domain, RDF, packing fraction.
-    let length_ok = input.nominal_length.is_finite() && input.nominal_length > 0.0;
-    let extent = domain_extent(&packing.walls);
-    let positions: Vec<[f64; 3]> = packing.particles.iter().map(|p| p.position).collect();
-    let rdf_result = if !length_ok {
-        Err(format!(
-            "nominal length L = {} m must be positive",
-            input.nominal_length
-        ))
-    } else {
-        extent.clone().and_then(|e| {
-            let geo = structure::rdf_geometry(input.domain, &e, input.nominal_length)?;
-            radial_distribution(&positions, &geo, input.nominal_length)
-        })
-    };
-    let (rdf, peaks, n_rdf_reference) = match rdf_result {
-        Ok(r) => {
-            if r.peaks.len() < rdf_peaks::PEAKS_REPORTED {
-                note(
-                    "rdf_peaks_over_l",
-                    format!(
-                        "only {} peaks of the smoothed G above {} with enough prominence (need {})",
-                        r.peaks.len(),
-                        rdf_peaks::PEAK_MIN_G,
-                        rdf_peaks::PEAKS_REPORTED
-                    ),
-                );
-            }
-            (r.rdf, r.peaks, r.n_reference)
-        }
-        Err(e) => {
-            note("rdf", e.clone());
-            note("rdf_peaks_over_l", e);
-            (Rdf::default(), Vec::new(), 0)
-        }
-    };
-    let rdf_peaks_over_l: Vec<f64> = peaks.iter().map(|p| p.r_over_l).collect();
-    let rdf_peaks_sd_over_l: Vec<f64> = peaks.iter().map(|p| p.sd_over_l).collect();
-    let packing_fraction =
-        match extent.and_then(|e| packing_fraction(packing, input.domain, &e, input.diameter)) {
-            Ok(phi) => Some(phi),
-            Err(e) => {
-                note("packing_fraction", e);
-                None
-            }
-        };
-    let coordination_number = match coordination_number(packing) {
-        Ok(z) => Some(z),
-        Err(e) => {
-            note("coordination_number", e);
-            None
-        }
-    };
-    let rattler_fraction = match rattler_fraction(packing, input.domain) {
-        Ok(r) => Some(r),
-        Err(e) => {
-            note("rattler_fraction", e);
-            None
-        }
+    let rdf = rdf_summary(packing, input);
+    let structure = Structure {
+        packing_fraction: Measured::from_result(
+            domain_extent(&packing.walls)
+                .and_then(|e| packing_fraction(packing, input.domain, &e, input.diameter)),
+        ),
+        coordination_number: Measured::from_result(coordination_number(packing)),
+        rattler_fraction: Measured::from_result(rattler_fraction(packing, input.domain)),
     };
 
     Analysis {
-        pf_wall_hist,
-        pi_hist,
-        k: elements.tail.map(|t| t.k),
-        k_ci95: elements.tail.map(|t| t.ci95),
-        k_stderr: elements.tail.map(|t| t.stderr),
-        k_mle: elements.mle.map(|m| m.k),
-        mueth: elements.mueth,
-        shape_type: elements.shape_type,
-        f_max: elements.f_max,
-        pf_hist: elements.hist,
-        k_eq2: eq2.map(|f| f.k),
-        k_eq2_ci95: eq2.map(|f| f.ci95),
-        k_window,
-        pf_pairs_hist: (!by_pair.f.is_empty()).then_some(by_pair.hist),
-        k_pairs: by_pair.tail.map(|t| t.k),
-        k_pairs_ci95: by_pair.tail.map(|t| t.ci95),
-        k_pairs_stderr: by_pair.tail.map(|t| t.stderr),
-        mueth_pairs: by_pair.mueth,
-        shape_type_pairs: by_pair.shape_type,
-        n_pair_contacts: pairs.len(),
-        elements_per_pair_mean,
-        elements_per_pair_max,
-        k_upper: k_upper_fit.map(|t| t.k),
-        k_upper_ci95: k_upper_fit.map(|t| t.ci95),
-        k_lower: k_lower_fit.map(|t| t.k),
-        k_lower_ci95: k_lower_fit.map(|t| t.ci95),
-        n_upper_contacts: upper.map_or(0, Vec::len),
-        n_lower_contacts: lower.map_or(0, Vec::len),
+        contacts: ElementContacts {
+            forces: elements.stats,
+            k_eq2,
+            k_window,
+        },
+        wall_hist,
+        pairs: ParticlePairs {
+            forces: by_pair.stats,
+            elements_per_pair_mean,
+            elements_per_pair_max,
+        },
+        halves,
+        stress,
         rdf,
-        rdf_peaks_over_l,
-        rdf_peaks_sd_over_l,
-        n_rdf_reference,
-        packing_fraction,
-        coordination_number,
-        rattler_fraction,
-        i_max,
-        n_force_contacts,
-        notes,
+        structure,
         stress_invariant,
     }
 }
@@ -479,81 +371,76 @@ mod tests {
         }
     }
 
-    /// No float in the serialised analysis is NaN or infinite (serde_json
-    /// writes those as null, so check the structure itself).
+    /// No float in the analysis is NaN or infinite (serde_json writes
+    /// those as null, so check the structure itself).
     fn assert_finite(a: &Analysis) {
-        let mut all: Vec<f64> = Vec::new();
-        for h in [Some(&a.pf_hist), a.pf_wall_hist.as_ref(), Some(&a.pi_hist)]
-            .into_iter()
-            .flatten()
-        {
-            all.extend(&h.bin_centres);
-            all.extend(&h.densities);
-        }
-        all.extend(&a.rdf.g);
-        all.extend(&a.rdf.r_over_l);
-        all.extend(&a.rdf_peaks_over_l);
-        all.extend(&a.stress_invariant);
-        all.extend(
-            [
-                a.k,
-                a.k_stderr,
-                a.k_mle,
-                a.packing_fraction,
-                a.coordination_number,
-                a.rattler_fraction,
-                a.f_max,
-                a.i_max,
-            ]
-            .into_iter()
-            .flatten(),
-        );
-        all.extend(a.k_ci95.into_iter().flatten());
-        if let Some(m) = &a.mueth {
-            all.extend([m.a, m.b, m.beta, m.a_se, m.b_se, m.beta_se]);
-        }
-        assert!(all.iter().all(|v| v.is_finite()), "{a:?}");
+        let forces = |s: &ForceStatistics| {
+            s.hist.is_finite()
+                && s.tail.is_finite()
+                && s.k_mle.is_finite()
+                && s.mueth.is_finite()
+                && s.f_max.is_finite()
+        };
+        assert!(forces(&a.contacts.forces), "{a:?}");
+        assert!(forces(&a.pairs.forces) && forces(&a.halves.upper) && forces(&a.halves.lower));
+        assert!(a.contacts.k_eq2.is_finite() && a.wall_hist.is_finite());
+        assert!(a.contacts.k_window.iter().all(|w| w.tail.is_finite()));
+        assert!(a.pairs.elements_per_pair_mean.is_finite());
+        assert!(a.stress.pi_hist.is_finite() && a.stress.i_max.is_finite());
+        assert!(a.rdf.curve.is_finite() && a.rdf.peaks.is_finite());
+        let s = &a.structure;
+        assert!(s.packing_fraction.is_finite() && s.coordination_number.is_finite());
+        assert!(s.rattler_fraction.is_finite() && a.stress_invariant.is_finite());
         // And it round-trips through JSON (stress_invariant is skipped).
         let json = serde_json::to_string(a).unwrap();
         let back: Analysis = serde_json::from_str(&json).unwrap();
-        // serde_json's default float parser may differ in the last ulp.
-        assert_eq!(back.k.is_some(), a.k.is_some());
-        if let (Some(x), Some(y)) = (back.k, a.k) {
-            assert!((x - y).abs() <= 1e-12 * y.abs());
-        }
-        assert_eq!(back.notes, a.notes);
-        assert_eq!(back.pf_hist.counts, a.pf_hist.counts);
         assert!(back.stress_invariant.is_empty());
+        assert_eq!(
+            back,
+            Analysis {
+                stress_invariant: Vec::new(),
+                ..a.clone()
+            }
+        );
+    }
+
+    /// The reason of the missing quantity at `path` ([`Analysis::missing`]).
+    fn reason<'a>(missing: &'a [(String, String)], path: &str) -> Option<&'a str> {
+        missing
+            .iter()
+            .find(|(p, _)| p == path)
+            .map(|(_, r)| r.as_str())
     }
 
     #[test]
     fn empty_packing() {
         let a = analyze(&packing(vec![]), &input(Domain::TwoD));
         assert_finite(&a);
-        assert_eq!(a.n_force_contacts, 0);
+        assert_eq!(a.contacts.forces.n, 0);
+        let missing = a.missing();
         for key in [
-            "pf_hist",
-            "pf_wall_hist",
-            "pi_hist",
-            "k",
-            "k_mle",
-            "mueth",
-            "shape_type",
-            "rdf",
-            "packing_fraction",
-            "coordination_number",
-            "rattler_fraction",
-            "f_max",
-            "i_max",
+            "contacts.forces.hist",
+            "wall_hist",
+            "stress.pi_hist",
+            "contacts.forces.tail",
+            "contacts.forces.k_mle",
+            "contacts.forces.mueth",
+            "contacts.forces.shape_type",
+            "rdf.curve",
+            "structure.packing_fraction",
+            "structure.coordination_number",
+            "structure.rattler_fraction",
+            "contacts.forces.f_max",
+            "stress.i_max",
         ] {
             assert!(
-                a.notes.contains_key(key),
-                "missing note {key}: {:?}",
-                a.notes
+                reason(&missing, key).is_some(),
+                "missing reason {key}: {missing:?}"
             );
         }
-        assert!(a.k.is_none() && a.mueth.is_none() && a.shape_type.is_none());
-        assert!(a.rdf.g.is_empty() && a.rdf.r_over_l.is_empty());
+        let c = &a.contacts.forces;
+        assert!(c.k().is_none() && !c.mueth.is_value() && !c.shape_type.is_value());
+        assert!(!a.rdf.curve.is_value());
     }
 
     /// One particle in a box, resting on the floor: no particle contact,
@@ -567,22 +454,20 @@ mod tests {
             .push(wall_contact(0, 0, [0.01, 0.0, 0.0], [0.0, 1.0, 0.0], 0.1));
         let a = analyze(&p, &input(Domain::TwoD));
         assert_finite(&a);
-        assert!(a.notes["pf_hist"].contains("no particle–particle contact"));
-        assert!(
-            a.notes["rdf"].contains("no particle is 10.000 L"),
-            "{}",
-            a.notes["rdf"]
-        );
-        assert_eq!(a.n_rdf_reference, 0);
-        assert!(a.pf_wall_hist.is_some());
-        assert_eq!(a.coordination_number, Some(0.0));
-        assert_eq!(a.rattler_fraction, Some(1.0));
+        let hist = a.contacts.forces.hist.reason().unwrap();
+        assert!(hist.contains("no particle–particle contact"));
+        let rdf = a.rdf.curve.reason().unwrap();
+        assert!(rdf.contains("no particle is 10.000 L"), "{rdf}");
+        assert_eq!(a.rdf.n_reference, 0);
+        assert!(a.wall_hist.is_value());
+        assert_eq!(a.structure.coordination_number.get(), Some(0.0));
+        assert_eq!(a.structure.rattler_fraction.get(), Some(1.0));
         // One stressed particle: i = 1.
         assert_eq!(a.stress_invariant, vec![1.0]);
-        assert_eq!(a.i_max, Some(1.0));
+        assert_eq!(a.stress.i_max.get(), Some(1.0));
         // Disc area π d²/4 over 0.15 × 0.3 m².
         let phi = std::f64::consts::PI * 0.25 * 0.005f64.powi(2) / (0.15 * 0.3);
-        assert!((a.packing_fraction.unwrap() - phi).abs() < 1e-15);
+        assert!((a.structure.packing_fraction.get().unwrap() - phi).abs() < 1e-15);
     }
 
     /// All forces equal: f ≡ 1, a single occupied bin: no tail fit, no MLE,
@@ -607,13 +492,16 @@ mod tests {
         }
         let a = analyze(&p, &input(Domain::TwoD));
         assert_finite(&a);
-        assert_eq!(a.n_force_contacts, n - 1);
-        assert!(a.k.is_none() && a.k_ci95.is_none() && a.k_stderr.is_none());
-        assert!(a.notes["k"].contains("tail bins"), "{}", a.notes["k"]);
-        assert!(a.k_mle.is_none() && a.notes.contains_key("k_mle"));
-        assert!(a.mueth.is_none() && a.notes.contains_key("mueth"));
-        assert_eq!(a.f_max, Some(1.0));
-        assert_eq!(a.pf_hist.counts.iter().sum::<u64>(), (n - 1) as u64);
+        let c = &a.contacts.forces;
+        assert_eq!(c.n, n - 1);
+        assert!(c.k().is_none() && c.k_ci95().is_none() && c.k_stderr().is_none());
+        let why = c.tail.reason().unwrap();
+        assert!(why.contains("tail bins"), "{why}");
+        assert!(c.k_mle.reason().is_some());
+        assert!(c.mueth.reason().is_some());
+        assert_eq!(c.f_max.get(), Some(1.0));
+        let hist = c.hist.value().unwrap();
+        assert_eq!(hist.counts.iter().sum::<u64>(), (n - 1) as u64);
     }
 
     /// A 2D packing on a hexagonal lattice (spacing L) filling a 30 L × 40 L
@@ -678,26 +566,28 @@ mod tests {
         }
         let a = analyze(&p, &input(Domain::TwoD));
         assert_finite(&a);
-        assert_eq!(a.rdf_peaks_over_l.len(), 3);
-        for (x, e) in a.rdf_peaks_over_l.iter().zip([1.0, 3f64.sqrt(), 2.0]) {
-            assert!((x - e).abs() <= 0.01, "{:?}", a.rdf_peaks_over_l);
+        let peaks = a.rdf.peaks_over_l();
+        assert_eq!(peaks.len(), 3);
+        for (x, e) in peaks.iter().zip([1.0, 3f64.sqrt(), 2.0]) {
+            assert!((x - e).abs() <= 0.01, "{peaks:?}");
         }
-        assert!(a.n_rdf_reference > 0);
+        assert!(a.rdf.n_reference > 0);
         // f = Fn/⟨Fn⟩ of an exponential is again exponential, with k ≈ 1.
-        let k = a.k.unwrap();
-        let ci = a.k_ci95.unwrap();
+        let c = &a.contacts.forces;
+        let k = c.k().unwrap();
+        let ci = c.k_ci95().unwrap();
         assert!(ci[0] < k && k < ci[1]);
         assert!((k - 1.0).abs() < 0.15, "k = {k}");
-        assert!((a.k_mle.unwrap() - 1.0).abs() < 0.15);
-        assert_eq!(a.shape_type, Some(ShapeType::B));
+        assert!((c.k_mle.get().unwrap() - 1.0).abs() < 0.15);
+        assert_eq!(c.shape_type.get(), Some(ShapeType::B));
         // Z: 3 bonds per site minus the boundary ones, times 2 over N; < 6.
-        let z = a.coordination_number.unwrap();
-        assert!((z - 2.0 * a.n_force_contacts as f64 / p.particles.len() as f64).abs() < 1e-12);
+        let z = a.structure.coordination_number.get().unwrap();
+        assert!((z - 2.0 * c.n as f64 / p.particles.len() as f64).abs() < 1e-12);
         assert!(z > 5.0 && z < 6.0, "Z = {z}");
         // ⟨i⟩ = 1.
         let mean_i = a.stress_invariant.iter().sum::<f64>() / a.stress_invariant.len() as f64;
         assert!((mean_i - 1.0).abs() < 1e-12);
-        assert!(a.packing_fraction.unwrap() > 0.0);
+        assert!(a.structure.packing_fraction.get().unwrap() > 0.0);
     }
 
     /// A 3D cylinder (R = 8 L, H = 30 L) filled with a simple cubic
@@ -725,25 +615,22 @@ mod tests {
         p.walls = super::test_support::cylinder_walls(radius, height);
         let a = analyze(&p, &input(Domain::ThreeD));
         assert_finite(&a);
-        assert_eq!(a.rdf_peaks_over_l.len(), 3, "{:?}", a.notes);
-        for (x, e) in a
-            .rdf_peaks_over_l
-            .iter()
-            .zip([1.0, 2f64.sqrt(), 3f64.sqrt()])
-        {
-            assert!((x - e).abs() <= 0.01, "{:?}", a.rdf_peaks_over_l);
+        let peaks = a.rdf.peaks_over_l();
+        assert_eq!(peaks.len(), 3, "{:?}", a.missing());
+        for (x, e) in peaks.iter().zip([1.0, 2f64.sqrt(), 3f64.sqrt()]) {
+            assert!((x - e).abs() <= 0.01, "{peaks:?}");
         }
         // 10 layers (iy = 10..=19) of the columns within 5 L of the axis.
         let columns = (-5..=5_i32)
             .flat_map(|i| (-5..=5_i32).map(move |j| i * i + j * j))
             .filter(|&r2| r2 <= 25)
             .count();
-        assert_eq!(a.n_rdf_reference, 10 * columns);
+        assert_eq!(a.rdf.n_reference, 10 * columns);
         let phi = n as f64 * v / (std::f64::consts::PI * radius * radius * height);
-        assert!((a.packing_fraction.unwrap() - phi).abs() < 1e-12);
+        assert!((a.structure.packing_fraction.get().unwrap() - phi).abs() < 1e-12);
         // No contacts: no force statistics, every particle a rattler.
-        assert_eq!(a.rattler_fraction, Some(1.0));
-        assert!(a.notes.contains_key("k"));
+        assert_eq!(a.structure.rattler_fraction.get(), Some(1.0));
+        assert!(a.contacts.forces.tail.reason().is_some());
     }
 
     #[test]
@@ -753,12 +640,13 @@ mod tests {
         inp.nominal_length = f64::NAN;
         let a = analyze(&p, &inp);
         assert_finite(&a);
-        assert!(a.notes["rdf"].contains("nominal length"));
-        assert!(a.notes["packing_fraction"].contains("no bottom and top"));
+        let phi = |a: &Analysis| a.structure.packing_fraction.reason().unwrap().to_string();
+        assert!(a.rdf.curve.reason().unwrap().contains("nominal length"));
+        assert!(phi(&a).contains("no bottom and top"));
         // A box where a 3D cylinder is expected.
         p.walls = box_walls(0.2, 0.2, None);
         let a = analyze(&p, &input(Domain::ThreeD));
-        assert!(a.notes["rdf"].contains("cylinder"));
-        assert!(a.notes["packing_fraction"].contains("cylinder"));
+        assert!(a.rdf.curve.reason().unwrap().contains("cylinder"));
+        assert!(phi(&a).contains("cylinder"));
     }
 }

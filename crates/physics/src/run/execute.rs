@@ -14,7 +14,7 @@ use serde_json::Value;
 use super::dir::RunDir;
 use super::progress::RunProgress;
 use super::protocol::{HEIGHT_RULE, MeasureState, PackingRun, Phase, RunCheckpoint, SpecRefused};
-use super::result::{PhaseSteps, RunResult};
+use super::result::{PhaseSteps, RunResult, RunWarnings, SCHEMA_VERSION};
 use super::series::{FrameSeries, write_collection};
 use super::spec::RunSpec;
 use crate::analysis::{Analysis, AnalysisInput, analyze};
@@ -282,7 +282,7 @@ fn run_result(
     hash: &SpecHash,
     wall_time: f64,
     rate: f64,
-    mut analysis: Analysis,
+    analysis: Analysis,
 ) -> RunResult {
     let spec = run.spec.resolved();
     let d = spec.material.diameter;
@@ -311,18 +311,14 @@ fn run_result(
             "largest overlap {max_overlap:.4} d exceeds the paper's bound {PAPER_OVERLAP_BOUND} d"
         );
     }
+    let mut warnings = RunWarnings::default();
     if height_over_width < HEIGHT_RULE {
-        analysis.notes.insert(
-            "height_over_width".into(),
-            format!(
+        warnings.below_height_rule = Some(format!(
                 "the compressed packing is {height_over_width:.3} widths high, below the paper's rule of {HEIGHT_RULE} (more particles: a larger n, or n = \"auto\" with the drop or pour fill)"
-            ),
-        );
+        ));
     }
     if state.measure_state == Some(MeasureState::CapReached) {
-        analysis.notes.insert(
-            "measure_state".into(),
-            format!(
+        warnings.measured_at_cap = Some(format!(
                 "the packing was not static within equilibrium_cap = {} s (unbalanced-force ratio {}, top force {:.1} N for {} N): measured at the cap",
                 spec.equilibrium_cap,
                 state
@@ -330,10 +326,10 @@ fn run_result(
                     .map_or("undefined".to_string(), |r| format!("{r:.3}")),
                 run.top_wall_force(),
                 spec.target_force
-            ),
-        );
+        ));
     }
     RunResult {
+        schema_version: SCHEMA_VERSION,
         spec_hash: hex(hash),
         code_version: crate::CODE_VERSION.to_string(),
         domain: spec.domain,
@@ -383,6 +379,7 @@ fn run_result(
         n_contacts: pair_contacts,
         n_wall_contacts: packing.contacts.len() - pair_contacts,
         final_state_hash: final_state_hash(run),
+        warnings,
         analysis,
         spec,
     }
@@ -597,14 +594,8 @@ pub fn reanalyze(dir: &Path) -> Result<RunResult, ReanalysisError> {
     let packing: Packing =
         serde_json::from_str(&read("packing.json")?).map_err(parse_error("packing.json"))?;
     let length = result.aspect_ratio * result.spec.material.diameter;
-    let mut analysis = analyze(&packing, &analysis_input(&result.spec, length));
-    // Notes of the run itself (height rule, measurement) stay.
-    for key in ["height_over_width", "measure_state"] {
-        if let Some(note) = result.analysis.notes.get(key) {
-            analysis.notes.insert(key.to_string(), note.clone());
-        }
-    }
-    result.analysis = analysis;
+    // The run's warnings (height rule, measurement) stay as they are.
+    result.analysis = analyze(&packing, &analysis_input(&result.spec, length));
     write_analysis_outputs(dir, &packing, &result)?;
     Ok(result)
 }

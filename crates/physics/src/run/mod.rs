@@ -9,5 +9,6 @@ pub mod pour;
 pub mod progress;
 pub mod protocol;
 pub mod result;
+pub mod schema1;
 pub mod series;
 pub mod spec;

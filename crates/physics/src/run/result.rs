@@ -1,14 +1,22 @@
 //! `RunResult`: what a finished run reports, the content of its
 //! `result.json`. Written by [`super::execute`], read by the worker, the
-//! store, the report and the CLI. Fields added after the first release
-//! carry `#[serde(default)]` (with the value that older runs had), so result
-//! files and databases of earlier versions still read.
+//! store, the report and the CLI.
+//!
+//! The file is schema [`SCHEMA_VERSION`] (docs/operations.md, "result.json
+//! schema 2"): the run's fields at the top level, the analysis in its
+//! groups under `analysis`. Every reader goes through the one
+//! `Deserialize` of [`RunResult`], which reads a file without
+//! `schema_version` as schema 1 and converts it ([`super::schema1`]), so
+//! result files, stored results and archives of earlier versions still
+//! read. Run fields added after the first release carry
+//! `#[serde(default)]` (with the value that older runs had).
 
-use serde::{Deserialize, Serialize};
+use serde::de::Error as _;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::protocol::MeasureState;
 use super::spec::{Domain, Fill, RunSpec};
-use crate::analysis::Analysis;
+use crate::analysis::{Analysis, Measured};
 use crate::dem::stage_timer::StageSeconds;
 use crate::geometry::ShapeKind;
 
@@ -23,9 +31,40 @@ pub struct PhaseSteps {
     pub measure: u64,
 }
 
-/// A finished run.
+/// The layout of `result.json` that this build writes.
+pub const SCHEMA_VERSION: u32 = 2;
+
+/// What a reader of a run should know about how it was measured (schema
+/// 1 kept these in its `notes`, under `height_over_width` and
+/// `measure_state`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunWarnings {
+    /// The compressed packing is lower than the paper's rule of 2 widths.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub below_height_rule: Option<String>,
+    /// The packing was not static within `equilibrium_cap`: measured at
+    /// the cap.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured_at_cap: Option<String>,
+}
+
+impl RunWarnings {
+    /// The warnings given, in a fixed order.
+    pub fn all(&self) -> impl Iterator<Item = &str> {
+        [&self.below_height_rule, &self.measured_at_cap]
+            .into_iter()
+            .flatten()
+            .map(String::as_str)
+    }
+}
+
+/// A finished run. Its `Serialize` and `Deserialize` are those derived
+/// (`remote = "Self"`), the reading wrapped to convert schema 1.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(remote = "Self")]
 pub struct RunResult {
+    /// [`SCHEMA_VERSION`] of the layout.
+    pub schema_version: u32,
     /// The spec with every default resolved.
     pub spec: RunSpec,
     /// SHA-256 of the spec's canonical JSON (hex).
@@ -119,9 +158,35 @@ pub struct RunResult {
     pub n_wall_contacts: usize,
     /// SHA-256 of the final state (hex): equal hashes, identical packings.
     pub final_state_hash: String,
-    /// P(f), k, stress, RDF and structure (`analysis::analyze`).
-    #[serde(flatten)]
+    /// Remarks on how the run was measured.
+    #[serde(default)]
+    pub warnings: RunWarnings,
+    /// P(f), k, stress, RDF and structure (`analysis::analyze`), grouped.
     pub analysis: Analysis,
+}
+
+impl Serialize for RunResult {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        RunResult::serialize(self, s)
+    }
+}
+
+impl<'de> Deserialize<'de> for RunResult {
+    /// Schema 2 as it is, schema 1 (no `schema_version`) converted; a later
+    /// schema is refused with its number.
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let value = serde_json::Value::deserialize(d)?;
+        let value = match value.get("schema_version") {
+            None => super::schema1::upgrade(value).map_err(D::Error::custom)?,
+            Some(v) if v.as_u64() == Some(u64::from(SCHEMA_VERSION)) => value,
+            Some(v) => {
+                return Err(D::Error::custom(format!(
+                    "result.json schema_version {v}: this build reads 1 and {SCHEMA_VERSION}"
+                )));
+            }
+        };
+        RunResult::deserialize(value).map_err(D::Error::custom)
+    }
 }
 
 fn lattice() -> Fill {
@@ -145,44 +210,18 @@ impl RunResult {
     }
 
     /// The tail exponent with its 95 % interval, as worker lines and
-    /// `campaign show` print it: `k = 0.90 [0.85, 0.94]`, `k = 0.90` (no
-    /// interval) or `k undefined (why)`.
+    /// `campaign show` print it: `k = 0.90 [0.85, 0.94]` or `k undefined
+    /// (why)`.
     pub fn k_summary(&self) -> String {
-        match (self.analysis.k, self.analysis.k_ci95) {
-            (Some(k), Some([lo, hi])) => format!("k = {k:.2} [{lo:.2}, {hi:.2}]"),
-            (Some(k), None) => format!("k = {k:.2}"),
-            (None, _) => match self.analysis.notes.get("k") {
-                Some(why) => format!("k undefined ({why})"),
-                None => "k undefined".to_string(),
-            },
+        match &self.analysis.contacts.forces.tail {
+            Measured::Value(t) => {
+                let [lo, hi] = t.ci95;
+                format!("k = {:.2} [{lo:.2}, {hi:.2}]", t.k)
+            }
+            Measured::Missing { reason } => format!("k undefined ({reason})"),
         }
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A result.json written by the version before the pour fill (commit
-    /// 1988239, a tiny 2D lattice run) still reads: the fields it lacks take
-    /// the values that version had (lattice fill, first-reach measurement).
-    #[test]
-    fn a_result_of_the_previous_version_reads_with_its_protocol() {
-        let text = include_str!("../../tests/snapshots/result-v1988239-2d.json");
-        let r = RunResult::from_json(text).unwrap();
-        assert_eq!(r.fill, Fill::Lattice);
-        assert_eq!(r.measure_state, MeasureState::FirstReach);
-        assert_eq!(r.n_particles, 16);
-        assert_eq!(r.max_impact_speed_m_s, None);
-        assert!(r.final_state_hash.starts_with("dad58a0d675094f7"));
-        // And it writes back with every field it had.
-        let again = r.to_value();
-        let old: serde_json::Value = serde_json::from_str(text).unwrap();
-        for (key, value) in old.as_object().unwrap() {
-            if key == "spec" {
-                continue; // gains the new fields, resolved
-            }
-            assert_eq!(&again[key], value, "{key}");
-        }
-    }
-}
+mod tests;

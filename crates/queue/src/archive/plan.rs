@@ -158,8 +158,18 @@ pub fn plan(
 }
 
 /// Two stored `result.json` texts hold the same values (whitespace and key
-/// order aside).
+/// order aside). Two that read as results are compared as this build reads
+/// them, so a schema-1 result in an archive equals its schema-2 conversion
+/// stored here by an earlier import.
 fn same_json(a: &str, b: &str) -> bool {
+    let as_result = |t: &str| {
+        granular_physics::run::result::RunResult::from_json(t)
+            .ok()
+            .map(|r| r.to_value())
+    };
+    if let (Some(x), Some(y)) = (as_result(a), as_result(b)) {
+        return x == y;
+    }
     match (
         serde_json::from_str::<serde_json::Value>(a),
         serde_json::from_str::<serde_json::Value>(b),

@@ -14,6 +14,7 @@ use super::scratch_db::{on_scratch_postgres, on_scratch_sqlite};
 use super::{DbLocation, Store, WorkerIdentity};
 use crate::queue::Outcome;
 use crate::spec::parse_campaign;
+use granular_physics::analysis::{Measured, TailK};
 use granular_physics::run::progress::RunProgress;
 use granular_physics::run::result::RunResult;
 
@@ -50,13 +51,37 @@ const OPTIONAL: [&str; 6] = [
 fn with(base: &RunResult, field: &str, value: Option<f64>) -> RunResult {
     let mut r = base.clone();
     let a = &mut r.analysis;
+    // A value set by hand (non-finite ones included), or missing.
+    let measured = |v: Option<f64>| match v {
+        Some(v) => Measured::Value(v),
+        None => Measured::missing("not measured"),
+    };
+    let c = &mut a.contacts.forces;
     match field {
-        "packing_fraction" => a.packing_fraction = value,
-        "coordination_number" => a.coordination_number = value,
-        "k" => a.k = value,
-        "k_ci95" => a.k_ci95 = value.map(|v| [v, v]),
-        "k_mle" => a.k_mle = value,
-        "shape_type" => a.shape_type = value.map(|_| granular_physics::analysis::ShapeType::B),
+        "packing_fraction" => a.structure.packing_fraction = measured(value),
+        "coordination_number" => a.structure.coordination_number = measured(value),
+        "k" => {
+            c.tail = match (value, c.tail.value()) {
+                (Some(k), Some(t)) => Measured::Value(TailK { k, ..t.clone() }),
+                _ => Measured::missing("not measured"),
+            }
+        }
+        "k_ci95" => {
+            c.tail = match (value, c.tail.value()) {
+                (Some(v), Some(t)) => Measured::Value(TailK {
+                    ci95: [v, v],
+                    ..t.clone()
+                }),
+                _ => Measured::missing("not measured"),
+            }
+        }
+        "k_mle" => c.k_mle = measured(value),
+        "shape_type" => {
+            c.shape_type = match value {
+                Some(_) => Measured::Value(granular_physics::analysis::ShapeType::B),
+                None => Measured::missing("not measured"),
+            }
+        }
         _ => unreachable!("{field}"),
     }
     r
@@ -70,12 +95,16 @@ fn with(base: &RunResult, field: &str, value: Option<f64>) -> RunResult {
 async fn every_result_is_stored(db: &DbLocation) {
     let text = include_str!("../../../physics/tests/snapshots/result-v1988239-2d.json");
     let mut full = RunResult::from_json(text).unwrap();
-    full.analysis.packing_fraction = Some(0.61);
-    full.analysis.coordination_number = Some(3.9);
-    full.analysis.k = Some(0.9);
-    full.analysis.k_ci95 = Some([0.85, 0.94]);
-    full.analysis.k_mle = Some(0.88);
-    full.analysis.shape_type = Some(granular_physics::analysis::ShapeType::A);
+    let a = &mut full.analysis;
+    a.structure.packing_fraction = Measured::Value(0.61);
+    a.structure.coordination_number = Measured::Value(3.9);
+    a.contacts.forces.tail = Measured::Value(TailK {
+        k: 0.9,
+        ci95: [0.85, 0.94],
+        stderr: Measured::Value(0.023),
+    });
+    a.contacts.forces.k_mle = Measured::Value(0.88);
+    a.contacts.forces.shape_type = Measured::Value(granular_physics::analysis::ShapeType::A);
     let mut results = vec![full.clone()];
     for field in OPTIONAL {
         for value in [
@@ -135,10 +164,10 @@ async fn every_result_is_stored(db: &DbLocation) {
     let back = store.results("results").await.unwrap();
     assert_eq!(back.len(), results.len());
     for (k, (b, r)) in back.iter().zip(&results).enumerate() {
-        // As its result.json would read: a non-finite end of k_ci95 is
-        // written as null, and such a file does not read as a result (a
-        // worker records the run as failed, "result.json is unreadable");
-        // the stored row says so too, and keeps the text.
+        // As its result.json would read: a measured quantity holding a
+        // non-finite number is written as missing (so every result reads
+        // back); were a file not to read as a result, the stored row
+        // would say so too, and keep the text.
         match RunResult::from_json(&r.to_value().to_string()) {
             Ok(expected) => assert_eq!(
                 b.result.as_ref(),
@@ -159,15 +188,16 @@ async fn every_result_is_stored(db: &DbLocation) {
     .unwrap();
     for (row, r) in rows.iter().zip(&results) {
         let a = &r.analysis;
+        let c = &a.contacts.forces;
         let finite = |x: Option<f64>| x.filter(|v| v.is_finite());
         assert_eq!(
             *row,
             (
-                finite(a.packing_fraction),
-                finite(a.coordination_number),
-                finite(a.k),
-                finite(a.k_ci95.map(|c| c[0])),
-                finite(a.k_mle)
+                finite(a.structure.packing_fraction.get()),
+                finite(a.structure.coordination_number.get()),
+                finite(c.k()),
+                finite(c.k_ci95().map(|c| c[0])),
+                finite(c.k_mle.get())
             ),
             "{}",
             describe(r)
@@ -188,8 +218,9 @@ type TypedColumns = (
 /// The optional fields of a result, for messages.
 fn describe(r: &RunResult) -> String {
     let a = &r.analysis;
+    let c = &a.contacts.forces;
     format!(
-        "packing_fraction {:?}, coordination_number {:?}, k {:?}, k_ci95 {:?}, k_mle {:?}, shape_type {:?}",
-        a.packing_fraction, a.coordination_number, a.k, a.k_ci95, a.k_mle, a.shape_type
+        "packing_fraction {:?}, coordination_number {:?}, k {:?}, k_mle {:?}, shape_type {:?}",
+        a.structure.packing_fraction, a.structure.coordination_number, c.tail, c.k_mle, c.shape_type
     )
 }

@@ -29,8 +29,10 @@ impl Store {
 }
 
 /// The typed columns of a stored result, in the order they are bound
-/// after `run_id` (`$2`, `$3`, …), each with the [`RunResult`] field it
-/// holds: messages about a refused result name the field.
+/// after `run_id` (`$2`, `$3`, …), each with the quantity it holds, named
+/// as `campaign results` and schema 1 name it (`k_ci95[0]` is the lower
+/// end of the element contacts' k interval, `analysis.contacts.forces.tail`
+/// in schema 2): messages about a refused result name it.
 const RESULT_COLUMNS: [(&str, &str); 19] = [
     ("n_particles", "n_particles"),
     ("steps", "steps"),
@@ -55,8 +57,9 @@ const RESULT_COLUMNS: [(&str, &str); 19] = [
 
 /// A float for a typed column: a non-finite value is stored as NULL, as
 /// the result's JSON holds it (JSON has no NaN or infinity: `result.json`
-/// and `result_json` write them as `null`), so both engines store the
-/// same (PostgreSQL would keep NaN and ±∞, SQLite turns NaN into NULL).
+/// and `result_json` write a measured quantity that holds one as missing,
+/// a run field as `null`), so both engines store the same (PostgreSQL
+/// would keep NaN and ±∞, SQLite turns NaN into NULL).
 fn finite(x: Option<f64>) -> Option<f64> {
     x.filter(|v| v.is_finite())
 }
@@ -110,6 +113,7 @@ pub(super) async fn insert_result(
     now: i64,
 ) -> Result<(), StoreError> {
     let a = &r.analysis;
+    let c = &a.contacts.forces;
     sqlx::query("DELETE FROM results WHERE run_id = $1")
         .bind(run_id)
         .execute(&mut **tx)
@@ -128,13 +132,13 @@ pub(super) async fn insert_result(
         .bind(run_id)
         .bind(r.n_particles as i64)
         .bind(r.steps as i64)
-        .bind(finite(a.packing_fraction))
-        .bind(finite(a.coordination_number))
-        .bind(finite(a.k))
-        .bind(finite(a.k_ci95.map(|c| c[0])))
-        .bind(finite(a.k_ci95.map(|c| c[1])))
-        .bind(finite(a.k_mle))
-        .bind(a.shape_type.map(|t| t.name()))
+        .bind(finite(a.structure.packing_fraction.get()))
+        .bind(finite(a.structure.coordination_number.get()))
+        .bind(finite(c.k()))
+        .bind(finite(c.k_ci95().map(|c| c[0])))
+        .bind(finite(c.k_ci95().map(|c| c[1])))
+        .bind(finite(c.k_mle.get()))
+        .bind(c.shape_type.get().map(|t| t.name()))
         .bind(finite(Some(r.top_wall_force_n)))
         .bind(finite(Some(r.bottom_wall_force_n)))
         .bind(finite(Some(r.side_wall_force_n)))

@@ -10,13 +10,14 @@ use super::stress::{StressFigure, StressSnapshot};
 use super::{FigureFile, figure_file, ramp};
 use crate::aggregate::pool_histograms;
 use granular_physics::analysis::fit::Mueth;
+use granular_physics::analysis::{Histogram, Measured, force_histogram};
 use granular_physics::analysis::rdf::RDF_WALL_MARGIN_OVER_L;
 use granular_physics::dem::packing::Packing;
 use granular_physics::geometry::Domain;
 use granular_physics::run::result::RunResult;
 
-fn params(m: &Option<Mueth>) -> Option<(f64, f64, f64)> {
-    m.as_ref().map(|m| (m.a, m.b, m.beta))
+fn params(m: Option<Mueth>) -> Option<(f64, f64, f64)> {
+    m.map(|m| (m.a, m.b, m.beta))
 }
 
 /// Write `plot_pf`, `plot_pi` and (with the packing) `plot_packing` as PNG
@@ -34,21 +35,31 @@ pub fn write_run_figures(
         result.spec.psi,
         result.seed
     );
-    let elements = pool_histograms(std::iter::once(&a.pf_hist));
-    let pairs = a
-        .pf_pairs_hist
-        .as_ref()
-        .and_then(|h| pool_histograms(std::iter::once(h)));
+    let pooled =
+        |h: &Measured<Histogram>| h.value().and_then(|h| pool_histograms(std::iter::once(h)));
+    // The element contacts' P(f) is drawn even without forces (every bin
+    // 0), as it always was; the pairs' and P(i) only when measured.
+    let (elements, pairs) = (&a.contacts.forces, &a.pairs.forces);
+    let empty = force_histogram(&[]);
+    let elements_hist = pool_histograms(std::iter::once(elements.hist.value().unwrap_or(&empty)));
+    let pairs_hist = pooled(&pairs.hist);
     // (what, colour, histogram, k, its interval, Mueth fit) per contact kind.
     let kinds = [
-        ("element contacts", 0.15, &elements, a.k, a.k_ci95, &a.mueth),
+        (
+            "element contacts",
+            0.15,
+            &elements_hist,
+            elements.k(),
+            elements.k_ci95(),
+            elements.mueth.get(),
+        ),
         (
             "particle pairs",
             0.6,
-            &pairs,
-            a.k_pairs,
-            a.k_pairs_ci95,
-            &a.mueth_pairs,
+            &pairs_hist,
+            pairs.k(),
+            pairs.k_ci95(),
+            pairs.mueth.get(),
         ),
     ];
     let panels = kinds
@@ -74,7 +85,7 @@ pub fn write_run_figures(
          particle pairs (the vector sum of a pair's element contacts), with Poisson error \
          bars, the tail A e^{−k f} (f > 1) at the run's k and its Mueth et al. fit (paper Eq. 1).",
     )?];
-    if let Some(h) = pool_histograms(std::iter::once(&a.pi_hist)) {
+    if let Some(h) = pooled(&a.stress.pi_hist) {
         out.push(figure_file(
             &single_pi_figure(format!("P(i), {name}"), &h),
             dir,

@@ -182,7 +182,10 @@ fn result_carries_the_analysis_and_analyze_rewrites_it() {
         "/structure/coordination_number",
         "/structure/rattler_fraction",
     ] {
-        assert!(a.pointer(path).is_some(), "result.json lacks analysis{path}");
+        assert!(
+            a.pointer(path).is_some(),
+            "result.json lacks analysis{path}"
+        );
     }
     for hist in ["/contacts/forces/hist", "/stress/pi_hist"] {
         let h = a.pointer(hist).unwrap();

@@ -8,11 +8,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
+use crate::analysis::Measured;
 use anyhow::{Context, Result};
 use clap::Args;
-use crate::analysis::Measured;
-use std::collections::BTreeMap;
 use serde_json::{Value, json};
+use std::collections::BTreeMap;
 
 use super::queue::{DbArgs, runtime, store_error};
 use super::status::same_psi;

@@ -83,7 +83,10 @@ fn tail_columns(out: &mut Vec<(String, Value)>, name: &str, t: &Measured<TailK>,
     out.push((format!("{name}_ci95_hi"), end(1)));
     if stderr {
         let se = t.and_then(|t| t.stderr.get());
-        out.push((format!("{name}_stderr"), se.map_or(Value::Null, |v| json!(v))));
+        out.push((
+            format!("{name}_stderr"),
+            se.map_or(Value::Null, |v| json!(v)),
+        ));
     }
 }
 
@@ -91,9 +94,8 @@ fn tail_columns(out: &mut Vec<(String, Value)>, name: &str, t: &Measured<TailK>,
 /// when there is no fit).
 fn mueth_columns(out: &mut Vec<(String, Value)>, prefix: &str, s: &ForceStatistics) {
     let m = s.mueth.get();
-    let field = |f: fn(&crate::analysis::Mueth) -> f64| {
-        m.as_ref().map_or(Value::Null, |m| json!(f(m)))
-    };
+    let field =
+        |f: fn(&crate::analysis::Mueth) -> f64| m.as_ref().map_or(Value::Null, |m| json!(f(m)));
     for (key, value) in [
         ("a", field(|m| m.a)),
         ("a_se", field(|m| m.a_se)),

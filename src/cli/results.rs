@@ -27,9 +27,9 @@ use clap::{Args, ValueEnum};
 use serde_json::{Map, Value};
 
 use super::queue::{DbArgs, runtime, store_error};
+use super::result_row::add_result;
 use super::{quiet, usage};
 use crate::atomic_file::write_bytes_atomically;
-use super::result_row::add_result;
 use crate::campaign::store::Store;
 use crate::run::result::RunResult;
 

@@ -201,7 +201,10 @@ async fn status_json(
                     json!(run_dir(runs_dir, &c.name, &r.run_key).display().to_string()),
                 );
                 obj.insert("wall_time_s".into(), json!(result.map(|r| r.wall_time_s)));
-                obj.insert("k".into(), json!(result.and_then(|r| r.analysis.contacts.forces.k())));
+                obj.insert(
+                    "k".into(),
+                    json!(result.and_then(|r| r.analysis.contacts.forces.k())),
+                );
             }
         }
     }

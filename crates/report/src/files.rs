@@ -328,14 +328,8 @@ pub fn write_report_with_packing(
         html: write("report.html", &html(report, &figures))?,
         summary_json: write("summary.json", &summary)?,
         runs_csv: write("runs.csv", &runs_csv(&records))?,
-        pf_csv: write(
-            "pf.csv",
-            &histogram_csv(&records, "f", |r| r.pf_hist()),
-        )?,
-        pi_csv: write(
-            "pi.csv",
-            &histogram_csv(&records, "i", |r| r.pi_hist()),
-        )?,
+        pf_csv: write("pf.csv", &histogram_csv(&records, "f", |r| r.pf_hist()))?,
+        pi_csv: write("pi.csv", &histogram_csv(&records, "i", |r| r.pi_hist()))?,
         rdf_csv: write("rdf.csv", &rdf_csv(&records))?,
         figures: figures
             .iter()

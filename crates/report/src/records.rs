@@ -62,9 +62,7 @@ fn non_empty(h: &Measured<Histogram>) -> Option<&Histogram> {
 
 /// The standard error of a tail fit, where it is positive.
 fn stderr(t: &Measured<TailK>) -> Option<f64> {
-    t.value()
-        .and_then(|t| t.stderr.get())
-        .filter(|s| *s > 0.0)
+    t.value().and_then(|t| t.stderr.get()).filter(|s| *s > 0.0)
 }
 
 impl RunRecord {

@@ -55,9 +55,16 @@ impl Finite for TailK {
 
 impl Finite for Mueth {
     fn is_finite(&self) -> bool {
-        [self.a, self.b, self.beta, self.a_se, self.b_se, self.beta_se]
-            .iter()
-            .all(|v| v.is_finite())
+        [
+            self.a,
+            self.b,
+            self.beta,
+            self.a_se,
+            self.b_se,
+            self.beta_se,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
     }
 }
 

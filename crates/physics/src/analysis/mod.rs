@@ -41,8 +41,8 @@ pub use fit::{
 };
 pub use forces::{Histogram, force_histogram, normalise_by_mean};
 pub use groups::{
-    DepthHalves, ElementContacts, ForceStatistics, ParticlePairs, PeakPosition, RdfSummary,
-    Stress, Structure, TailK, WindowK,
+    DepthHalves, ElementContacts, ForceStatistics, ParticlePairs, PeakPosition, RdfSummary, Stress,
+    Structure, TailK, WindowK,
 };
 pub use measured::{Finite, Measured};
 pub use pairs::{PairForce, pair_forces};
@@ -130,12 +130,18 @@ impl Analysis {
             add(format!("rdf.peaks[{i}]"), p.reason());
         }
         let s = &self.structure;
-        add("structure.packing_fraction".into(), s.packing_fraction.reason());
+        add(
+            "structure.packing_fraction".into(),
+            s.packing_fraction.reason(),
+        );
         add(
             "structure.coordination_number".into(),
             s.coordination_number.reason(),
         );
-        add("structure.rattler_fraction".into(), s.rattler_fraction.reason());
+        add(
+            "structure.rattler_fraction".into(),
+            s.rattler_fraction.reason(),
+        );
         out
     }
 }
@@ -220,7 +226,10 @@ fn rdf_summary(packing: &Packing, input: &AnalysisInput) -> RdfSummary {
                 rdf_peaks::PEAK_MIN_G,
                 rdf_peaks::PEAKS_REPORTED
             );
-            peaks.resize(rdf_peaks::PEAKS_REPORTED.max(peaks.len()), Measured::missing(why));
+            peaks.resize(
+                rdf_peaks::PEAKS_REPORTED.max(peaks.len()),
+                Measured::missing(why),
+            );
             RdfSummary {
                 curve: Measured::from_result(Ok(r.rdf)),
                 peaks,

@@ -314,18 +314,18 @@ fn run_result(
     let mut warnings = RunWarnings::default();
     if height_over_width < HEIGHT_RULE {
         warnings.below_height_rule = Some(format!(
-                "the compressed packing is {height_over_width:.3} widths high, below the paper's rule of {HEIGHT_RULE} (more particles: a larger n, or n = \"auto\" with the drop or pour fill)"
+            "the compressed packing is {height_over_width:.3} widths high, below the paper's rule of {HEIGHT_RULE} (more particles: a larger n, or n = \"auto\" with the drop or pour fill)"
         ));
     }
     if state.measure_state == Some(MeasureState::CapReached) {
         warnings.measured_at_cap = Some(format!(
-                "the packing was not static within equilibrium_cap = {} s (unbalanced-force ratio {}, top force {:.1} N for {} N): measured at the cap",
-                spec.equilibrium_cap,
-                state
-                    .unbalanced_force_ratio
-                    .map_or("undefined".to_string(), |r| format!("{r:.3}")),
-                run.top_wall_force(),
-                spec.target_force
+            "the packing was not static within equilibrium_cap = {} s (unbalanced-force ratio {}, top force {:.1} N for {} N): measured at the cap",
+            spec.equilibrium_cap,
+            state
+                .unbalanced_force_ratio
+                .map_or("undefined".to_string(), |r| format!("{r:.3}")),
+            run.top_wall_force(),
+            spec.target_force
         ));
     }
     RunResult {

@@ -221,6 +221,10 @@ fn describe(r: &RunResult) -> String {
     let c = &a.contacts.forces;
     format!(
         "packing_fraction {:?}, coordination_number {:?}, k {:?}, k_mle {:?}, shape_type {:?}",
-        a.structure.packing_fraction, a.structure.coordination_number, c.tail, c.k_mle, c.shape_type
+        a.structure.packing_fraction,
+        a.structure.coordination_number,
+        c.tail,
+        c.k_mle,
+        c.shape_type
     )
 }

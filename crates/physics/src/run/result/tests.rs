@@ -80,10 +80,7 @@ fn schema_1_of_the_2d_run_converts_with_its_reasons() {
     assert_eq!(hist.total, 20);
     assert_eq!(c.mueth.value().unwrap().beta, 0.55696749188621);
     assert_eq!(c.shape_type.get(), Some(ShapeType::B));
-    assert_eq!(
-        a.structure.packing_fraction.get(),
-        Some(0.6118812862365163)
-    );
+    assert_eq!(a.structure.packing_fraction.get(), Some(0.6118812862365163));
     assert_eq!(a.stress.pi_hist.value().unwrap().total, 16);
     let rdf_why = "no particle is 10.000 L from the side walls, bottom and top (of 16 particles)";
     assert_eq!(a.rdf.curve.reason(), Some(rdf_why));
@@ -140,11 +137,17 @@ fn schema_1_of_the_3d_drop_converts_value_for_value() {
     assert_eq!(p.k_ci95(), Some([1.003283867347291, 1.2301104150990168]));
     assert_eq!(p.k_stderr(), Some(0.05320945743807404));
     assert_eq!(p.n, 1998);
-    assert_eq!(p.hist.value().unwrap().counts[..5], [489, 249, 206, 198, 157]);
+    assert_eq!(
+        p.hist.value().unwrap().counts[..5],
+        [489, 249, 206, 198, 157]
+    );
     assert_eq!(p.k_mle.reason(), Some(NOT_RECORDED));
     let h = &a.halves;
     assert_eq!(h.upper.k(), Some(0.6905117329423776));
-    assert_eq!(h.upper.k_ci95(), Some([0.5336560486572273, 0.8473674172275278]));
+    assert_eq!(
+        h.upper.k_ci95(),
+        Some([0.5336560486572273, 0.8473674172275278])
+    );
     assert_eq!(h.lower.k(), Some(1.1577147781275834));
     assert_eq!((h.upper.n, h.lower.n), (1187, 1611));
     assert!(h.has_gradient());

@@ -11,11 +11,11 @@ mod support;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Process, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use assert_cmd::Command;
 use serde_json::Value;
-use support::TestDb;
+use support::{TestDb, campaign, slow_stars_campaign, spheres_campaign, stdout, wait_for};
 
 on_both_backends!(
     round_trip_keeps_status_report_results_and_files,
@@ -24,19 +24,6 @@ on_both_backends!(
     a_damaged_archive_is_refused_with_nothing_written,
     a_running_run_comes_in_queued_and_resumes_from_its_checkpoint,
 );
-
-/// `campaign` against `db`, run in `cwd` (where run directories and
-/// reports land by default).
-fn campaign(db: &TestDb, cwd: &Path) -> Command {
-    let mut c = Command::cargo_bin("campaign").unwrap();
-    c.env("CAMPAIGN_DB", db.arg()).current_dir(cwd);
-    c
-}
-
-fn stdout(c: &mut Command) -> String {
-    let out = c.assert().success();
-    String::from_utf8_lossy(&out.get_output().stdout).to_string()
-}
 
 fn json(c: &mut Command) -> Value {
     serde_json::from_str(&stdout(c)).unwrap()
@@ -50,24 +37,10 @@ fn source(dir: &Path) -> (TestDb, PathBuf) {
     (TestDb::sqlite(&src), src)
 }
 
-/// Runs of three spheres in a 2d box 3 d wide, compressed to 1 N (as in
-/// tests/queue.rs): a few tenths of a second each.
-fn tiny_campaign(dir: &Path, name: &str, seeds: usize) -> PathBuf {
-    let path = dir.join(format!("{name}.toml"));
-    std::fs::write(
-        &path,
-        format!(
-            "name = \"{name}\"\nseeds = {seeds}\nmax_attempts = 2\nthreads_per_run = 1\n[defaults]\nn = 3\nwidth_over_length = 3.0\ntarget_force = 1.0\nsettle = \"early-stop\"\nsettle_tolerance = 1e-7\n[[domain]]\ndomain = \"2d\"\nshape = \"sphere\"\npsi = [1.0]\n"
-        ),
-    )
-    .unwrap();
-    path
-}
-
 /// A finished tiny campaign `name` of two runs in the source database.
 fn finished_source(dir: &Path, name: &str) -> (TestDb, PathBuf) {
     let (db, src) = source(dir);
-    let file = tiny_campaign(&src, name, 2);
+    let file = spheres_campaign(&src, name, 2, "");
     campaign(&db, &src)
         .arg("submit")
         .arg(&file)
@@ -278,7 +251,7 @@ fn a_damaged_archive_is_refused_with_nothing_written(db: &TestDb, dir: &Path) {
             .to_string()
     };
     // The database under test already holds another campaign.
-    let other = tiny_campaign(dir, "other", 1);
+    let other = spheres_campaign(dir, "other", 1, "");
     campaign(db, dir)
         .args(["submit", "--detach"])
         .arg(&other)
@@ -346,19 +319,6 @@ fn a_damaged_archive_is_refused_with_nothing_written(db: &TestDb, dir: &Path) {
     assert_eq!(db.count("SELECT COUNT(*) FROM results"), 2);
 }
 
-/// A run of 16 stars that lasts a few seconds, checkpointed often.
-fn slow_campaign(dir: &Path, name: &str) -> PathBuf {
-    let path = dir.join(format!("{name}.toml"));
-    std::fs::write(
-        &path,
-        format!(
-            "name = \"{name}\"\nseeds = 1\nmax_attempts = 3\nthreads_per_run = 1\n[defaults]\nwidth_over_length = 3.0\ndt = 5e-6\nsettle = \"paper\"\nn = 16\ntarget_force = 10.0\n[[domain]]\ndomain = \"3d\"\npsi = [0.75]\n"
-        ),
-    )
-    .unwrap();
-    path
-}
-
 fn worker(db: &TestDb, cwd: &Path) -> Child {
     Process::new(assert_cmd::cargo::cargo_bin("campaign"))
         .args([
@@ -375,14 +335,6 @@ fn worker(db: &TestDb, cwd: &Path) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap()
-}
-
-fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !done() {
-        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(100));
-    }
 }
 
 fn finish(w: Child) {
@@ -407,7 +359,7 @@ fn final_hash(run_dir: &Path) -> Value {
 /// the state the original reaches when it carries on.
 fn a_running_run_comes_in_queued_and_resumes_from_its_checkpoint(db: &TestDb, dir: &Path) {
     let (src_db, src) = source(dir);
-    let file = slow_campaign(&src, "slow");
+    let file = slow_stars_campaign(&src, "slow", 3);
     campaign(&src_db, &src)
         .args(["submit", "--detach"])
         .arg(&file)

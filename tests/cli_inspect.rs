@@ -4,72 +4,24 @@
 //! lines in run.log, the worker's line with wall time and k, and the
 //! campaign ETA of `status`.
 
+mod support;
+
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command as Process, ExitStatus, Stdio};
+use std::process::{Command as Process, Stdio};
 use std::time::{Duration, Instant};
 
 use assert_cmd::Command;
 use serde_json::Value;
-
-fn bin() -> PathBuf {
-    assert_cmd::cargo::cargo_bin("campaign")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("gc-inspect-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// A tiny campaign: 2D crosses at two Ψ and 3D stars at one, 16 particles
-/// each (a few seconds per run).
-const TINY: &str = r#"name = "tiny"
-seeds = 1
-max_attempts = 1
-threads_per_run = 1
-
-[defaults]
-n = 16
-width_over_length = 3.0
-target_force = 10.0
-dt = 2.5e-6
-settle = "early-stop"
-settle_tolerance = 1e-8
-
-[[domain]]
-domain = "2d"
-shape = "cross"
-psi = [0.96, 0.754]
-
-[[domain]]
-domain = "3d"
-psi = [0.86]
-"#;
-
-/// `dir/tiny.toml` and the database `dir/c.db`.
-fn tiny_campaign(dir: &Path, text: &str) -> (PathBuf, PathBuf) {
-    let file = dir.join("tiny.toml");
-    std::fs::write(&file, text).unwrap();
-    (file, dir.join("c.db"))
-}
+use support::{
+    TINY_MIXED, campaign_bin, json_of, scratch, stdout, tiny_campaign_file, wait_at_most,
+};
 
 /// `campaign ARGS --db DB` in `dir`.
 fn campaign(dir: &Path, db: &Path, args: &[&str]) -> Command {
     let mut c = Command::cargo_bin("campaign").unwrap();
     c.current_dir(dir).args(args).arg("--db").arg(db);
     c
-}
-
-fn json_of(out: &[u8]) -> Value {
-    serde_json::from_slice(out)
-        .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(out)))
-}
-
-fn stdout(c: &mut Command) -> String {
-    let out = c.assert().success();
-    String::from_utf8_lossy(&out.get_output().stdout).to_string()
 }
 
 /// Standard error of a command that must exit 2 (bad input).
@@ -83,26 +35,10 @@ fn status(dir: &Path, db: &Path) -> Value {
         .clone()
 }
 
-/// Wait for `child` at most `limit`; kill it (and fail) past that.
-fn wait_at_most(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
-    let start = Instant::now();
-    loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            return status;
-        }
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{what} still running after {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
 #[test]
 fn show_and_logs_of_a_finished_run_by_key_prefix_and_name() {
     let dir = scratch("finished");
-    let (file, db) = tiny_campaign(&dir, TINY);
+    let (file, db) = tiny_campaign_file(&dir, TINY_MIXED);
     // Before any run has finished: the ETA is unknown, and says so.
     campaign(&dir, &db, &["submit", "--detach"])
         .arg(&file)
@@ -293,14 +229,14 @@ fn show_and_logs_of_a_finished_run_by_key_prefix_and_name() {
 #[test]
 fn logs_follow_waits_for_the_run_and_ends_with_it() {
     let dir = scratch("follow");
-    let one = TINY[..TINY.find("[[domain]]").unwrap()].to_string()
+    let one = TINY_MIXED[..TINY_MIXED.find("[[domain]]").unwrap()].to_string()
         + "[[domain]]\ndomain = \"3d\"\npsi = [0.86]\n";
-    let (file, db) = tiny_campaign(&dir, &one);
+    let (file, db) = tiny_campaign_file(&dir, &one);
     campaign(&dir, &db, &["submit", "--detach"])
         .arg(&file)
         .assert()
         .success();
-    let mut follow = Process::new(bin())
+    let mut follow = Process::new(campaign_bin())
         .args(["logs", "tiny:3d:0.86:1", "--follow", "--db"])
         .arg(&db)
         .current_dir(&dir)
@@ -349,16 +285,16 @@ fn logs_follow_waits_for_the_run_and_ends_with_it() {
 #[test]
 fn show_and_logs_of_a_running_run_see_its_progress_within_seconds() {
     let dir = scratch("running");
-    let long = TINY[..TINY.find("[[domain]]").unwrap()]
+    let long = TINY_MIXED[..TINY_MIXED.find("[[domain]]").unwrap()]
         .replace("n = 16", "n = 120")
         .replace("settle = \"early-stop\"", "settle = \"paper\"")
         + "[[domain]]\ndomain = \"3d\"\npsi = [0.86]\n";
-    let (file, db) = tiny_campaign(&dir, &long);
+    let (file, db) = tiny_campaign_file(&dir, &long);
     campaign(&dir, &db, &["submit", "--detach"])
         .arg(&file)
         .assert()
         .success();
-    let mut worker = Process::new(bin())
+    let mut worker = Process::new(campaign_bin())
         .args(["-q", "worker", "--exit-when-empty", "--jobs", "1", "--db"])
         .arg(&db)
         .current_dir(&dir)

@@ -4,83 +4,22 @@
 //! each run's directory, wall time and k; `list --json`, `report --json`;
 //! `results` as CSV, JSON and Parquet; `completions`; `slurm --sbatch-arg`; the scene format's example.
 
+mod support;
+
 use std::io::Read;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command as Process, ExitStatus, Stdio};
+use std::process::{Command as Process, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use assert_cmd::Command;
 use serde_json::Value;
-
-fn bin() -> PathBuf {
-    assert_cmd::cargo::cargo_bin("campaign")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("gc-interop-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// A tiny campaign: 2D crosses at two Ψ and 3D stars at one, 16 particles
-/// each (a few seconds per run).
-const TINY: &str = r#"name = "tiny"
-seeds = 1
-max_attempts = 1
-threads_per_run = 1
-
-[defaults]
-n = 16
-width_over_length = 3.0
-target_force = 10.0
-dt = 2.5e-6
-settle = "early-stop"
-settle_tolerance = 1e-8
-
-[[domain]]
-domain = "2d"
-shape = "cross"
-psi = [0.96, 0.754]
-
-[[domain]]
-domain = "3d"
-psi = [0.86]
-"#;
-
-/// `dir/tiny.toml` and the database `dir/c.db`.
-fn tiny_campaign(dir: &Path, text: &str) -> (PathBuf, PathBuf) {
-    let file = dir.join("tiny.toml");
-    std::fs::write(&file, text).unwrap();
-    (file, dir.join("c.db"))
-}
+use support::{TINY_MIXED, campaign_bin, json_of, scratch, tiny_campaign_file, wait_at_most};
 
 fn campaign(dir: &Path) -> Command {
     let mut c = Command::cargo_bin("campaign").unwrap();
     c.current_dir(dir);
     c
-}
-
-fn json_of(out: &[u8]) -> Value {
-    serde_json::from_slice(out)
-        .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(out)))
-}
-
-/// Wait for `child` at most `limit`; kill it (and fail) past that.
-fn wait_at_most(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
-    let start = Instant::now();
-    loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            return status;
-        }
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{what} still running after {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
 }
 
 /// Ended normally or by SIGPIPE, the convention for a closed pipe: not a
@@ -95,7 +34,7 @@ fn assert_pipe_ending(status: ExitStatus, stderr: &str, what: &str) {
 
 /// Run `campaign ARGS` with standard output a pipe whose reader is gone.
 fn with_closed_stdout(dir: &Path, args: &[&str]) -> (ExitStatus, String) {
-    let mut child = Process::new(bin())
+    let mut child = Process::new(campaign_bin())
         .args(args)
         .current_dir(dir)
         .stdout(Stdio::piped())
@@ -117,7 +56,7 @@ fn with_closed_stdout(dir: &Path, args: &[&str]) -> (ExitStatus, String) {
 #[test]
 fn closed_stdout_ends_commands_without_a_panic() {
     let dir = scratch("pipe");
-    let (file, db) = tiny_campaign(&dir, TINY);
+    let (file, db) = tiny_campaign_file(&dir, TINY_MIXED);
     campaign(&dir)
         .args(["submit", "--detach", "--db"])
         .arg(&db)
@@ -142,7 +81,7 @@ fn closed_stdout_ends_commands_without_a_panic() {
         .arg("-c")
         .arg(format!(
             "'{}' status --json --db '{db}' | true",
-            bin().display()
+            campaign_bin().display()
         ))
         .output()
         .unwrap();
@@ -161,11 +100,11 @@ fn closed_stdout_ends_commands_without_a_panic() {
 fn debug_logging_into_a_closed_pipe_ends_submit() {
     let dir = scratch("head");
     // Eight quick runs, one at a time: two lines each ("started", "done").
-    let many = TINY.replace(
+    let many = TINY_MIXED.replace(
         "psi = [0.96, 0.754]",
         "psi = [0.96, 0.9, 0.85, 0.8, 0.754, 0.7, 0.65, 0.6]",
     );
-    let (file, _) = tiny_campaign(&dir, &many);
+    let (file, _) = tiny_campaign_file(&dir, &many);
     for (k, (env, flags)) in [("debug", ""), ("", "-vv")].into_iter().enumerate() {
         let db = dir.join(format!("head-{k}.db"));
         let what = format!("RUST_LOG={env} campaign {flags} submit … 2>&1 | head -5");
@@ -174,7 +113,7 @@ fn debug_logging_into_a_closed_pipe_ends_submit() {
             .arg("-c")
             .arg(format!(
                 "RUST_LOG={env} '{}' {flags} submit '{}' --db '{}' --jobs 1 2>&1 | head -5; exit ${{PIPESTATUS[0]}}",
-                bin().display(),
+                campaign_bin().display(),
                 file.display(),
                 db.display()
             ))
@@ -230,18 +169,18 @@ fn debug_logging_into_a_closed_pipe_ends_submit() {
 fn submit_stops_when_its_reader_leaves_and_hands_the_run_back() {
     let dir = scratch("reader");
     // One 3D run of about a minute.
-    let long = TINY
+    let long = TINY_MIXED
         .replace("n = 16", "n = 120")
         .replace("settle = \"early-stop\"", "settle = \"paper\"");
     let long = long[..long.find("[[domain]]").unwrap()].to_string()
         + "[[domain]]\ndomain = \"3d\"\npsi = [0.86]\n";
-    let (file, db) = tiny_campaign(&dir, &long);
+    let (file, db) = tiny_campaign_file(&dir, &long);
     let start = Instant::now();
     let mut child = Process::new("bash")
         .arg("-c")
         .arg(format!(
             "'{}' submit '{}' --db '{}' --jobs 1 2>&1 | head -2; exit ${{PIPESTATUS[0]}}",
-            bin().display(),
+            campaign_bin().display(),
             file.display(),
             db.display()
         ))
@@ -274,7 +213,7 @@ fn submit_stops_when_its_reader_leaves_and_hands_the_run_back() {
 #[test]
 fn status_filters_counts_and_json_fields() {
     let dir = scratch("filters");
-    let (file, db) = tiny_campaign(&dir, TINY);
+    let (file, db) = tiny_campaign_file(&dir, TINY_MIXED);
     campaign(&dir)
         .args(["-q", "submit", "--db"])
         .arg(&db)
@@ -445,9 +384,9 @@ fn results_as_parquet_read_back() {
     use parquet::record::Field;
 
     let dir = scratch("parquet");
-    let one = TINY.split("[[domain]]").next().unwrap().to_string()
+    let one = TINY_MIXED.split("[[domain]]").next().unwrap().to_string()
         + "[[domain]]\ndomain = \"2d\"\nshape = \"cross\"\npsi = [0.96]\n";
-    let (file, db) = tiny_campaign(&dir, &one);
+    let (file, db) = tiny_campaign_file(&dir, &one);
     campaign(&dir)
         .args(["-q", "submit", "--db"])
         .arg(&db)
@@ -455,7 +394,7 @@ fn results_as_parquet_read_back() {
         .assert()
         .success();
     let grown = one.replace("psi = [0.96]", "psi = [0.96, 0.754]");
-    let (file, _) = tiny_campaign(&dir, &grown);
+    let (file, _) = tiny_campaign_file(&dir, &grown);
     campaign(&dir)
         .args(["-q", "submit", "--detach", "--db"])
         .arg(&db)
@@ -541,7 +480,7 @@ fn results_as_parquet_read_back() {
 #[test]
 fn cancelled_runs_are_counted_and_watch_ends_when_nothing_is_left() {
     let dir = scratch("watch");
-    let (file, db) = tiny_campaign(&dir, TINY);
+    let (file, db) = tiny_campaign_file(&dir, TINY_MIXED);
     campaign(&dir)
         .args(["submit", "--detach", "--db"])
         .arg(&db)
@@ -550,7 +489,7 @@ fn cancelled_runs_are_counted_and_watch_ends_when_nothing_is_left() {
         .success();
     // Queued runs: --watch keeps going; a worker then drains the queue and
     // the watch must end by itself.
-    let mut watch = Process::new(bin())
+    let mut watch = Process::new(campaign_bin())
         .args(["status", "--watch", "--db"])
         .arg(&db)
         .current_dir(&dir)
@@ -582,7 +521,7 @@ fn cancelled_runs_are_counted_and_watch_ends_when_nothing_is_left() {
 
     // Cancelled runs appear in the per-domain lines too.
     let dir = scratch("cancel");
-    let (file, db) = tiny_campaign(&dir, TINY);
+    let (file, db) = tiny_campaign_file(&dir, TINY_MIXED);
     campaign(&dir)
         .args(["submit", "--detach", "--db"])
         .arg(&db)
@@ -594,7 +533,7 @@ fn cancelled_runs_are_counted_and_watch_ends_when_nothing_is_left() {
         .arg(&db)
         .assert()
         .success();
-    let mut watch = Process::new(bin())
+    let mut watch = Process::new(campaign_bin())
         .args(["status", "--watch", "--db"])
         .arg(&db)
         .current_dir(&dir)
@@ -679,7 +618,7 @@ fn help_shows_defaults_and_cites_only_the_repository() {
 #[test]
 fn slurm_sbatch_args_reach_the_script_and_injection_is_refused() {
     let dir = scratch("sbatch");
-    let (file, db) = tiny_campaign(&dir, TINY);
+    let (file, db) = tiny_campaign_file(&dir, TINY_MIXED);
     campaign(&dir)
         .args(["submit", "--detach", "--db"])
         .arg(&db)

@@ -4,13 +4,16 @@
 
 mod support;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command as Process, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use assert_cmd::Command;
 use serde_json::Value;
-use support::TestDb;
+use support::{
+    TestDb, campaign, campaign_bin, slow_stars_campaign, spheres_campaign, status, submit_detached,
+    wait_for, worker,
+};
 
 on_both_backends!(
     eight_workers_drain_200_runs_exactly_once,
@@ -26,64 +29,10 @@ on_both_backends!(
     concurrent_first_submissions_migrate_once_and_queue_once,
 );
 
-fn campaign_bin() -> PathBuf {
-    assert_cmd::cargo::cargo_bin("campaign")
-}
-
-/// `campaign` against the test's database (through CAMPAIGN_DB), run in
-/// its scratch folder (so run directories and reports land there).
-fn campaign(db: &TestDb, dir: &Path) -> Command {
-    let mut c = Command::cargo_bin("campaign").unwrap();
-    c.env("CAMPAIGN_DB", db.arg()).current_dir(dir);
-    c
-}
-
-/// Runs of three spheres in a 2d box 3 d wide, compressed to 1 N: each is a
-/// few tenths of a second of work.
-fn tiny_campaign(dir: &Path, name: &str, seeds: usize, extra: &str) -> PathBuf {
-    let path = dir.join(format!("{name}.toml"));
-    std::fs::write(
-        &path,
-        format!(
-            "name = \"{name}\"\nseeds = {seeds}\nmax_attempts = 2\nthreads_per_run = 1\n[defaults]\nn = 3\nwidth_over_length = 3.0\ntarget_force = 1.0\nsettle = \"early-stop\"\nsettle_tolerance = 1e-7\n{extra}\n[[domain]]\ndomain = \"2d\"\nshape = \"sphere\"\npsi = [1.0]\n"
-        ),
-    )
-    .unwrap();
-    path
-}
-
-fn status(db: &TestDb, dir: &Path) -> Value {
-    let out = campaign(db, dir)
-        .args(["status", "--json"])
-        .assert()
-        .success();
-    serde_json::from_slice(&out.get_output().stdout).unwrap()
-}
-
-fn submit_detached(db: &TestDb, dir: &Path, file: &Path) {
-    campaign(db, dir)
-        .args(["submit", "--detach"])
-        .arg(file)
-        .assert()
-        .success();
-}
-
-fn worker(db: &TestDb, dir: &Path, extra: &[&str]) -> Child {
-    Process::new(campaign_bin())
-        .args(["worker", "--exit-when-empty", "--jobs", "1"])
-        .args(extra)
-        .env("CAMPAIGN_DB", db.arg())
-        .current_dir(dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-}
-
 /// Eight workers, one run at a time each, on a 2-core machine: every run
 /// completes exactly once.
 fn eight_workers_drain_200_runs_exactly_once(db: &TestDb, dir: &Path) {
-    let file = tiny_campaign(dir, "drain", 200, "");
+    let file = spheres_campaign(dir, "drain", 200, "");
     submit_detached(db, dir, &file);
     let workers: Vec<Child> = (0..8).map(|_| worker(db, dir, &[])).collect();
     for w in workers {
@@ -109,30 +58,6 @@ fn eight_workers_drain_200_runs_exactly_once(db: &TestDb, dir: &Path) {
     assert!(db.count("SELECT COUNT(DISTINCT worker_id) FROM attempts") >= 2);
 }
 
-/// A run that lasts a few seconds (paper settling rule), checkpointed
-/// every half second.
-const SLOW: &str = "settle = \"paper\"\nn = 16\ntarget_force = 10.0\n";
-
-fn slow_campaign(dir: &Path, name: &str) -> PathBuf {
-    let path = dir.join(format!("{name}.toml"));
-    std::fs::write(
-        &path,
-        format!(
-            "name = \"{name}\"\nseeds = 1\nmax_attempts = 3\nthreads_per_run = 1\n[defaults]\nwidth_over_length = 3.0\ndt = 5e-6\n{SLOW}\n[[domain]]\ndomain = \"3d\"\npsi = [0.75]\n"
-        ),
-    )
-    .unwrap();
-    path
-}
-
-fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !done() {
-        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(100));
-    }
-}
-
 fn final_hash(dir: &Path) -> Value {
     let runs = dir.join("runs").join("slow");
     let entry = std::fs::read_dir(&runs)
@@ -153,7 +78,7 @@ fn killed_worker_is_replaced_and_the_run_resumes_bit_identically(db: &TestDb, di
     // Reference: the same run, uninterrupted, by one worker (always SQLite).
     let reference = dir.join("reference");
     std::fs::create_dir_all(&reference).unwrap();
-    let file = slow_campaign(&reference, "slow");
+    let file = slow_stars_campaign(&reference, "slow", 3);
     campaign(&TestDb::sqlite(&reference), &reference)
         .arg("submit")
         .arg(&file)
@@ -161,7 +86,7 @@ fn killed_worker_is_replaced_and_the_run_resumes_bit_identically(db: &TestDb, di
         .success();
     let expected = final_hash(&reference);
 
-    let file = slow_campaign(dir, "slow");
+    let file = slow_stars_campaign(dir, "slow", 3);
     submit_detached(db, dir, &file);
     let args = ["--lease-seconds", "2", "--checkpoint-every", "0.3"];
     let mut first = worker(db, dir, &args);
@@ -198,7 +123,7 @@ fn killed_worker_is_replaced_and_the_run_resumes_bit_identically(db: &TestDb, di
 /// settling: minutes, so it cannot finish first): it checkpoints and hands
 /// the run back, queued, with its attempt not counted.
 fn signal_requeues(db: &TestDb, dir: &Path, signal: &str) {
-    let file = slow_campaign(dir, "slow");
+    let file = slow_stars_campaign(dir, "slow", 3);
     let text = std::fs::read_to_string(&file)
         .unwrap()
         .replace("n = 16", "n = 300");
@@ -245,7 +170,7 @@ fn slurm_warning_signal_requeues_without_burning_an_attempt(db: &TestDb, dir: &P
 fn always_failing_run_fails_after_max_attempts_with_its_error(db: &TestDb, dir: &Path) {
     // A wall pushing towards 10 MN crushes three spheres: the overlap guard
     // (half an element diameter) stops every attempt.
-    let file = tiny_campaign(dir, "failing", 1, "compression_speed = 50.0\n");
+    let file = spheres_campaign(dir, "failing", 1, "compression_speed = 50.0\n");
     let text = std::fs::read_to_string(&file)
         .unwrap()
         .replace("target_force = 1.0", "target_force = 1e7");
@@ -268,7 +193,7 @@ fn always_failing_run_fails_after_max_attempts_with_its_error(db: &TestDb, dir: 
 }
 
 fn resubmission_is_idempotent_and_growth_adds_only_new_runs(db: &TestDb, dir: &Path) {
-    let file = tiny_campaign(dir, "grow", 2, "");
+    let file = spheres_campaign(dir, "grow", 2, "");
     let submit = |file: &Path| {
         let out = campaign(db, dir)
             .args(["submit", "--detach"])
@@ -279,10 +204,10 @@ fn resubmission_is_idempotent_and_growth_adds_only_new_runs(db: &TestDb, dir: &P
     };
     assert!(submit(&file).contains("2 runs added"));
     assert!(submit(&file).contains("0 runs added, 2 already present"));
-    let grown = tiny_campaign(dir, "grow", 3, "");
+    let grown = spheres_campaign(dir, "grow", 3, "");
     assert!(submit(&grown).contains("1 runs added, 2 already present"));
     // A changed spec under the same name is refused; --new-name takes it.
-    let changed = tiny_campaign(dir, "grow", 3, "compression_speed = 0.3\n");
+    let changed = spheres_campaign(dir, "grow", 3, "compression_speed = 0.3\n");
     let out = campaign(db, dir)
         .args(["submit", "--detach"])
         .arg(&changed)
@@ -298,7 +223,7 @@ fn resubmission_is_idempotent_and_growth_adds_only_new_runs(db: &TestDb, dir: &P
 }
 
 fn invalid_campaign_files_name_the_place_and_leave_the_database_alone(db: &TestDb, dir: &Path) {
-    let good = tiny_campaign(dir, "base", 1, "");
+    let good = spheres_campaign(dir, "base", 1, "");
     submit_detached(db, dir, &good);
     let before = db.fingerprint();
     let cases: &[(&str, &str)] = &[
@@ -425,7 +350,7 @@ fn smoke_campaign_end_to_end(db: &TestDb, dir: &Path) {
 }
 
 fn database_of_a_newer_schema_is_refused_untouched(db: &TestDb, dir: &Path) {
-    let file = tiny_campaign(dir, "newer", 1, "");
+    let file = spheres_campaign(dir, "newer", 1, "");
     submit_detached(db, dir, &file);
     db.pretend_newer_schema();
     let before = db.fingerprint();
@@ -447,13 +372,13 @@ fn database_of_a_newer_schema_is_refused_untouched(db: &TestDb, dir: &Path) {
 fn worker_stops_claiming_when_a_run_would_outlast_its_deadline(db: &TestDb, dir: &Path) {
     // One finished run, so the worker has a wall time to judge by; then
     // the campaign grows by two runs.
-    let file = tiny_campaign(dir, "deadline", 1, "");
+    let file = spheres_campaign(dir, "deadline", 1, "");
     campaign(db, dir)
         .arg("submit")
         .arg(&file)
         .assert()
         .success();
-    let file = tiny_campaign(dir, "deadline", 3, "");
+    let file = spheres_campaign(dir, "deadline", 3, "");
     submit_detached(db, dir, &file);
     db.execute("UPDATE results SET wall_time_s = 1000");
     let queued_before = db.count("SELECT COUNT(*) FROM runs WHERE state = 'queued'");
@@ -483,7 +408,7 @@ fn worker_stops_claiming_when_a_run_would_outlast_its_deadline(db: &TestDb, dir:
 /// is created once (PostgreSQL: under sqlx's advisory lock), the runs are
 /// queued once, every submission succeeds.
 fn concurrent_first_submissions_migrate_once_and_queue_once(db: &TestDb, dir: &Path) {
-    let file = tiny_campaign(dir, "race", 5, "");
+    let file = spheres_campaign(dir, "race", 5, "");
     let submits: Vec<Child> = (0..6)
         .map(|_| {
             Process::new(campaign_bin())

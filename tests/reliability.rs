@@ -12,7 +12,10 @@ use std::time::{Duration, Instant};
 
 use assert_cmd::Command;
 use serde_json::Value;
-use support::TestDb;
+use support::{
+    TestDb, campaign, campaign_bin, slow_stars_campaign, spheres_campaign, status, submit_detached,
+    wait_for, worker, write_file,
+};
 
 on_both_backends!(
     hostile_campaign_names_are_refused_everywhere_and_write_nothing,
@@ -26,67 +29,8 @@ on_both_backends!(
     a_refused_result_names_its_run_and_field_and_is_stored_once_allowed,
 );
 
-fn campaign_bin() -> PathBuf {
-    assert_cmd::cargo::cargo_bin("campaign")
-}
-
-fn campaign(db: &TestDb, dir: &Path) -> Command {
-    let mut c = Command::cargo_bin("campaign").unwrap();
-    c.env("CAMPAIGN_DB", db.arg()).current_dir(dir);
-    c
-}
-
 fn stderr_of(out: &assert_cmd::assert::Assert) -> String {
     String::from_utf8_lossy(&out.get_output().stderr).to_string()
-}
-
-fn write(dir: &Path, file: &str, text: &str) -> PathBuf {
-    let path = dir.join(file);
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
-/// Three spheres in a 2d box: a few tenths of a second per run.
-fn tiny_campaign(dir: &Path, name: &str, seeds: usize, extra: &str) -> PathBuf {
-    write(
-        dir,
-        &format!("{name}.toml"),
-        &format!(
-            "name = \"{name}\"\nseeds = {seeds}\nmax_attempts = 2\nthreads_per_run = 1\n[defaults]\nn = 3\nwidth_over_length = 3.0\ntarget_force = 1.0\nsettle = \"early-stop\"\nsettle_tolerance = 1e-7\n{extra}\n[[domain]]\ndomain = \"2d\"\nshape = \"sphere\"\npsi = [1.0]\n"
-        ),
-    )
-}
-
-/// A run of a few seconds (paper settling), checkpointed often by the
-/// workers below.
-fn slow_campaign(dir: &Path, name: &str, max_attempts: u32) -> PathBuf {
-    write(
-        dir,
-        &format!("{name}.toml"),
-        &format!(
-            "name = \"{name}\"\nseeds = 1\nmax_attempts = {max_attempts}\nthreads_per_run = 1\n[defaults]\nwidth_over_length = 3.0\ndt = 5e-6\nsettle = \"paper\"\nn = 16\ntarget_force = 10.0\n[[domain]]\ndomain = \"3d\"\npsi = [0.75]\n"
-        ),
-    )
-}
-
-fn submit_detached(db: &TestDb, dir: &Path, file: &Path) {
-    campaign(db, dir)
-        .args(["submit", "--detach"])
-        .arg(file)
-        .assert()
-        .success();
-}
-
-fn worker(db: &TestDb, dir: &Path, extra: &[&str]) -> Child {
-    Process::new(campaign_bin())
-        .args(["worker", "--exit-when-empty", "--jobs", "1"])
-        .args(extra)
-        .env("CAMPAIGN_DB", db.arg())
-        .current_dir(dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
 }
 
 fn finish(w: Child) -> String {
@@ -94,22 +38,6 @@ fn finish(w: Child) -> String {
     let err = String::from_utf8_lossy(&out.stderr).to_string();
     assert!(out.status.success(), "worker failed: {err}");
     err
-}
-
-fn status(db: &TestDb, dir: &Path) -> Value {
-    let out = campaign(db, dir)
-        .args(["status", "--json"])
-        .assert()
-        .success();
-    serde_json::from_slice(&out.get_output().stdout).unwrap()
-}
-
-fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !done() {
-        assert!(start.elapsed() < timeout, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(100));
-    }
 }
 
 /// The only run directory of a campaign.
@@ -146,7 +74,7 @@ fn tree(dir: &Path) -> Vec<String> {
 fn hostile_campaign_names_are_refused_everywhere_and_write_nothing(db: &TestDb, dir: &Path) {
     let work = dir.join("work");
     std::fs::create_dir_all(&work).unwrap();
-    let good = tiny_campaign(&work, "base", 1, "");
+    let good = spheres_campaign(&work, "base", 1, "");
     submit_detached(db, &work, &good);
     let before = db.fingerprint();
     let files_before = tree(dir);
@@ -203,7 +131,7 @@ fn hostile_campaign_names_are_refused_everywhere_and_write_nothing(db: &TestDb, 
         let text = std::fs::read_to_string(&good)
             .unwrap()
             .replace("name = \"base\"", &format!("name = {}", toml_string(name)));
-        let file = write(&work, "hostile.toml", &text);
+        let file = write_file(&work, "hostile.toml", &text);
         let out = campaign(db, &work)
             .args(["submit", "--detach"])
             .arg(&file)
@@ -251,7 +179,7 @@ fn toml_string(s: &str) -> String {
 fn slurm_script_never_carries_a_hostile_partition_or_account() {
     let dir = support::scratch("slurm-hostile");
     let db = TestDb::sqlite(&dir);
-    let file = tiny_campaign(&dir, "arr", 1, "");
+    let file = spheres_campaign(&dir, "arr", 1, "");
     submit_detached(&db, &dir, &file);
     for (flag, value) in [
         ("--partition", "compute\ntouch INJECTED"),
@@ -347,7 +275,7 @@ fn oversized_inputs_are_refused_with_their_numbers_before_anything_is_written() 
         ),
     ];
     for (k, (change, expected)) in cases.iter().enumerate() {
-        let mut text = std::fs::read_to_string(tiny_campaign(&dir, "big", 1, ""))
+        let mut text = std::fs::read_to_string(spheres_campaign(&dir, "big", 1, ""))
             .unwrap()
             .replace("seeds = 1\n", "")
             .replace("n = 3\n", "")
@@ -361,7 +289,7 @@ fn oversized_inputs_are_refused_with_their_numbers_before_anything_is_written() 
         } else {
             text = text.replace("[defaults]\n", &format!("[defaults]\n{change}\n"));
         }
-        let file = write(&dir, &format!("big{k}.toml"), &text);
+        let file = write_file(&dir, &format!("big{k}.toml"), &text);
         let start = Instant::now();
         let out = campaign(&db, &dir)
             .args(["submit", "--detach"])
@@ -440,7 +368,7 @@ fn oversized_inputs_are_refused_with_their_numbers_before_anything_is_written() 
     assert!(!dir.join("run").exists());
     // A scene of 1e300 steps.
     for (dt, duration) in [("1e-300", "1.0"), ("1e-6", "1e300")] {
-        let scene = write(
+        let scene = write_file(
             &dir,
             "scene.json",
             &format!(
@@ -472,11 +400,11 @@ fn oversized_inputs_are_refused_with_their_numbers_before_anything_is_written() 
 fn messages_cut_long_values_and_print_tiny_numbers_briefly() {
     let dir = support::scratch("messages");
     let db = TestDb::sqlite(&dir);
-    let text = std::fs::read_to_string(tiny_campaign(&dir, "m", 1, ""))
+    let text = std::fs::read_to_string(spheres_campaign(&dir, "m", 1, ""))
         .unwrap()
         .replace("psi = [1.0]", "psi = [1e-300]")
         .replace("shape = \"sphere\"\n", "");
-    let file = write(&dir, "m.toml", &text);
+    let file = write_file(&dir, "m.toml", &text);
     let out = campaign(&db, &dir)
         .args(["submit", "--detach"])
         .arg(&file)
@@ -499,7 +427,7 @@ fn damaged_checkpoint_inside_a_campaign_is_moved_aside_and_the_run_recovers(
     db: &TestDb,
     dir: &Path,
 ) {
-    let file = slow_campaign(dir, "slow", 1);
+    let file = slow_stars_campaign(dir, "slow", 1);
     submit_detached(db, dir, &file);
     let args = ["--lease-seconds", "1", "--checkpoint-every", "0.3"];
     let mut first = worker(db, dir, &args);
@@ -549,7 +477,7 @@ fn damaged_checkpoint_inside_a_campaign_is_moved_aside_and_the_run_recovers(
 /// `campaign retry --fresh`: the next worker moves the checkpoint aside
 /// and starts over.
 fn retry_fresh_moves_the_checkpoint_aside(db: &TestDb, dir: &Path) {
-    let file = tiny_campaign(dir, "fresh", 1, "");
+    let file = spheres_campaign(dir, "fresh", 1, "");
     submit_detached(db, dir, &file);
     finish(worker(db, dir, &[]));
     // Pretend the run failed and left a (valid or not) checkpoint.
@@ -590,7 +518,7 @@ fn wait_stable(path: &Path) {
 /// checkpointed run failed. Worker deaths are counted apart now; the run
 /// finishes on its first attempt.
 fn two_worker_sigkills_do_not_fail_a_run_with_max_attempts_2(db: &TestDb, dir: &Path) {
-    let file = slow_campaign(dir, "slow", 2);
+    let file = slow_stars_campaign(dir, "slow", 2);
     submit_detached(db, dir, &file);
     let args = ["--lease-seconds", "1", "--checkpoint-every", "0.2"];
     let runs = dir.join("runs").join("slow");
@@ -632,7 +560,7 @@ fn child_with_stderr_on_a_full_device_keeps_its_finished_result(db: &TestDb, dir
         eprintln!("skipped: no /dev/full");
         return;
     }
-    let file = tiny_campaign(dir, "full", 1, "");
+    let file = spheres_campaign(dir, "full", 1, "");
     submit_detached(db, dir, &file);
     let key = only_run_key(db, dir);
     let run = dir.join("runs").join("full").join(&key[..16]);
@@ -666,7 +594,7 @@ fn upgrade_from_schema_2_counts_expired_leases_as_worker_deaths(db: &TestDb, dir
     let old = dir.join("migrations-v2");
     std::fs::create_dir_all(&old).unwrap();
     let source = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("migrations")
+        .join("crates/queue/migrations")
         .join(engine);
     for f in ["0001_initial.sql", "0002_slurm.sql"] {
         std::fs::copy(source.join(f), old.join(f)).unwrap();
@@ -703,7 +631,7 @@ fn upgrade_from_schema_2_counts_expired_leases_as_worker_deaths(db: &TestDb, dir
 /// the ones it could not, with why (exit 1).
 fn report_without_name_reports_every_campaign_it_can(db: &TestDb, dir: &Path) {
     for name in ["first", "second"] {
-        let file = tiny_campaign(dir, name, 1, "");
+        let file = spheres_campaign(dir, name, 1, "");
         campaign(db, dir)
             .arg("submit")
             .arg(&file)
@@ -732,7 +660,7 @@ fn postgres_outage_under_a_running_worker_is_ridden_out() {
         return;
     };
     let dir = support::scratch("pg-outage");
-    let file = slow_campaign(&dir, "slow", 1);
+    let file = slow_stars_campaign(&dir, "slow", 1);
     let text = std::fs::read_to_string(&file)
         .unwrap()
         .replace("seeds = 1", "seeds = 3");
@@ -775,7 +703,7 @@ fn worker_gives_up_after_the_outage_limit_with_a_clear_message() {
         return;
     };
     let dir = support::scratch("pg-giveup");
-    let file = slow_campaign(&dir, "slow", 1);
+    let file = slow_stars_campaign(&dir, "slow", 1);
     submit_detached(&db, &dir, &file);
     let w = worker(
         &db,
@@ -801,7 +729,7 @@ fn copy_of_the_database_right_after_submit_detach_holds_the_queue() {
     let dir = support::scratch("wal-copy");
     for k in 0..5 {
         let db = TestDb::Sqlite(dir.join(format!("c{k}.db")));
-        let file = tiny_campaign(&dir, "copy", 4, "");
+        let file = spheres_campaign(&dir, "copy", 4, "");
         submit_detached(&db, &dir, &file);
         let copy = dir.join(format!("copy{k}.db"));
         std::fs::copy(dir.join(format!("c{k}.db")), &copy).unwrap();
@@ -823,7 +751,7 @@ fn garbage_truncated_and_foreign_databases_are_refused_fast_and_untouched() {
     let dir = support::scratch("foreign");
     // A real campaign database to truncate.
     let good = TestDb::Sqlite(dir.join("good.db"));
-    let file = tiny_campaign(&dir, "g", 30, "");
+    let file = spheres_campaign(&dir, "g", 30, "");
     submit_detached(&good, &dir, &file);
     let bytes = std::fs::read(dir.join("good.db")).unwrap();
     std::fs::write(dir.join("truncated.db"), &bytes[..bytes.len() / 2]).unwrap();
@@ -912,6 +840,52 @@ impl Drop for Tmpfs {
 /// file system is full for 5 s under a worker: it retries, reconnects
 /// (a connection whose rollback failed stays inside a transaction) and
 /// finishes every run exactly once when space is back.
+/// A worker whose database disk stays full past its outage budget gives
+/// up saying so, where, and how to resume; once the space is back a new
+/// worker finishes every run.
+#[test]
+fn a_worker_that_gives_up_on_a_full_disk_says_how_to_resume() {
+    let dir = support::scratch("disk-full-give-up");
+    let Some(fs) = Tmpfs::mount(&dir.join("fs"), "3M") else {
+        return;
+    };
+    let db = TestDb::Sqlite(fs.0.join("c.db"));
+    submit_detached(&db, &dir, &spheres_campaign(&dir, "stuck", 6, ""));
+    let filler = fs.0.join("filler");
+    let free = free_kib(&fs.0);
+    std::fs::write(&filler, vec![0u8; ((free - 40) * 1024) as usize]).unwrap_or(());
+    let runs = dir.join("runs-elsewhere");
+    let runs_arg = [
+        "--runs-dir",
+        runs.to_str().unwrap(),
+        "--db-outage-seconds",
+        "3",
+    ];
+    let out = worker(&db, &dir, &runs_arg).wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!out.status.success(), "the worker should give up: {err}");
+    let words = format!(
+        "the disk under the database {} is full (",
+        fs.0.join("c.db").display()
+    );
+    assert!(err.contains(&words), "{err}");
+    assert!(
+        err.contains("once there is space again, start `campaign worker --db"),
+        "{err}"
+    );
+    std::fs::remove_file(&filler).unwrap();
+    let err = finish(worker(&db, &dir, &runs_arg[..2]));
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM runs WHERE state = 'done'"),
+        6,
+        "{err}"
+    );
+    assert_eq!(
+        db.count("SELECT COUNT(*) FROM attempts WHERE ended_at IS NULL"),
+        0
+    );
+}
+
 #[test]
 fn sqlite_disk_full_under_a_worker_is_ridden_out() {
     let dir = support::scratch("disk-full");
@@ -919,18 +893,10 @@ fn sqlite_disk_full_under_a_worker_is_ridden_out() {
         return;
     };
     let db = TestDb::Sqlite(fs.0.join("c.db"));
-    let file = tiny_campaign(&dir, "full", 10, "");
+    let file = spheres_campaign(&dir, "full", 10, "");
     submit_detached(&db, &dir, &file);
     let filler = fs.0.join("filler");
-    let free = {
-        let out = Process::new("df")
-            .args(["-k", "--output=avail"])
-            .arg(&fs.0)
-            .output()
-            .unwrap();
-        let text = String::from_utf8_lossy(&out.stdout).to_string();
-        text.lines().last().unwrap().trim().parse::<u64>().unwrap()
-    };
+    let free = free_kib(&fs.0);
     std::fs::write(&filler, vec![0u8; ((free - 40) * 1024) as usize]).unwrap_or(());
     let runs = dir.join("runs-elsewhere");
     let w = worker(&db, &dir, &["--runs-dir", runs.to_str().unwrap()]);
@@ -938,6 +904,12 @@ fn sqlite_disk_full_under_a_worker_is_ridden_out() {
     std::fs::remove_file(&filler).unwrap();
     let err = finish(w);
     assert!(err.contains("database or disk is full"), "{err}");
+    // In the tool's own words too: where, and how much room is left.
+    let words = format!(
+        "the disk under the database {} is full (",
+        fs.0.join("c.db").display()
+    );
+    assert!(err.contains(&words) && err.contains(" KiB free)"), "{err}");
     assert!(err.contains("the database answers again"), "{err}");
     assert_eq!(
         db.count("SELECT COUNT(*) FROM runs WHERE state = 'done'"),
@@ -981,7 +953,7 @@ fn child_that_exits_101_after_its_result_keeps_it_and_a_panic_names_itself(
     db: &TestDb,
     dir: &Path,
 ) {
-    let file = tiny_campaign(dir, "odd", 1, "");
+    let file = spheres_campaign(dir, "odd", 1, "");
     submit_detached(db, dir, &file);
     let after = odd_child(dir, "CAMPAIGN \"$@\"; exit 101");
     let out = Process::new(campaign_bin())
@@ -997,7 +969,7 @@ fn child_that_exits_101_after_its_result_keeps_it_and_a_panic_names_itself(
     assert_eq!(db.count("SELECT COUNT(*) FROM results"), 1);
     assert_eq!(db.count("SELECT attempts FROM runs"), 1);
 
-    let file = tiny_campaign(dir, "panics", 1, "");
+    let file = spheres_campaign(dir, "panics", 1, "");
     submit_detached(db, dir, &file);
     let panics = odd_child(
         dir,
@@ -1118,7 +1090,7 @@ fn a_database_whose_pages_are_in_its_wal_opens_and_reads_its_runs() {
     use sqlx::Connection;
     let dir = support::scratch("wal-pages");
     let db = TestDb::Sqlite(dir.join("c.db"));
-    submit_detached(&db, &dir, &tiny_campaign(&dir, "first", 2, ""));
+    submit_detached(&db, &dir, &spheres_campaign(&dir, "first", 2, ""));
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -1138,7 +1110,7 @@ fn a_database_whose_pages_are_in_its_wal_opens_and_reads_its_runs() {
         assert_eq!(n, 2);
         conn
     });
-    submit_detached(&db, &dir, &tiny_campaign(&dir, "second", 80, ""));
+    submit_detached(&db, &dir, &spheres_campaign(&dir, "second", 80, ""));
     let copy = dir.join("copy.db");
     std::fs::copy(dir.join("c.db"), &copy).unwrap();
     let wal = std::fs::read(dir.join("c.db-wal")).unwrap();
@@ -1248,14 +1220,14 @@ fn a_full_disk_under_the_database_leaves_it_usable_once_the_disk_is_grown() {
         return;
     };
     let db = TestDb::Sqlite(fs.0.join("c.db"));
-    submit_detached(&db, &dir, &tiny_campaign(&dir, "small", 2, ""));
+    submit_detached(&db, &dir, &spheres_campaign(&dir, "small", 2, ""));
     // Room for the next submission's WAL (~100 KB), not for its checkpoint.
     let filler = fs.0.join("filler");
     let free = free_kib(&fs.0);
     std::fs::write(&filler, vec![0u8; ((free - 150) * 1024) as usize]).unwrap();
     let out = campaign(&db, &dir)
         .args(["submit", "--detach", "--db-outage-seconds", "5"])
-        .arg(tiny_campaign(&dir, "big", 80, ""))
+        .arg(spheres_campaign(&dir, "big", 80, ""))
         .assert();
     let err = stderr_of(&out);
     let (page_size, pages, valid, length) = sqlite_header(&fs.0.join("c.db"));
@@ -1315,7 +1287,7 @@ fn a_full_disk_under_the_database_leaves_it_usable_once_the_disk_is_grown() {
 /// run and the field, keeps result.json, ends each attempt as failed; once
 /// the refusal is gone, `retry` and a worker store the result.
 fn a_refused_result_names_its_run_and_field_and_is_stored_once_allowed(db: &TestDb, dir: &Path) {
-    submit_detached(db, dir, &tiny_campaign(dir, "refused", 1, ""));
+    submit_detached(db, dir, &spheres_campaign(dir, "refused", 1, ""));
     let (refuse, allow) = match db {
         TestDb::Sqlite(_) => (
             "CREATE TRIGGER refuse BEFORE INSERT ON results WHEN NEW.k_ci_low IS NULL

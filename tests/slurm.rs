@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use assert_cmd::Command;
 use granular_campaign::campaign::slurm::{JobArray, sbatch_script};
 use serde_json::Value;
-use support::TestDb;
+use support::{TestDb, spheres_campaign};
 
 on_both_backends!(submission_through_stand_ins_records_the_job_and_a_task_drains_the_queue);
 
@@ -56,18 +56,6 @@ fn sbatch_script_matches_its_snapshot() {
     ] {
         assert!(script.contains(line), "missing {line:?} in:\n{script}");
     }
-}
-
-fn tiny_campaign(dir: &Path, name: &str, seeds: usize) -> PathBuf {
-    let path = dir.join(format!("{name}.toml"));
-    std::fs::write(
-        &path,
-        format!(
-            "name = \"{name}\"\nseeds = {seeds}\nmax_attempts = 2\nthreads_per_run = 1\n[defaults]\nn = 3\nwidth_over_length = 3.0\ntarget_force = 1.0\nsettle = \"early-stop\"\nsettle_tolerance = 1e-7\n[[domain]]\ndomain = \"2d\"\nshape = \"sphere\"\npsi = [1.0]\n"
-        ),
-    )
-    .unwrap();
-    path
 }
 
 /// A folder with executable stand-ins for `sbatch` and `squeue`.
@@ -118,7 +106,7 @@ fn submission_through_stand_ins_records_the_job_and_a_task_drains_the_queue(
         script = dir.join("submitted.sbatch").display()
     );
     let bin = stand_ins(dir, &sbatch);
-    let file = tiny_campaign(dir, "arr", 3);
+    let file = spheres_campaign(dir, "arr", 3, "");
     campaign(db, dir, &bin)
         .args(["submit", "--detach"])
         .arg(&file)
@@ -212,7 +200,7 @@ fn refused_submissions_say_why_and_record_nothing() {
         &dir,
         "echo 'sbatch: error: invalid partition specified: gpu' >&2\nexit 1",
     );
-    let file = tiny_campaign(&dir, "arr", 1);
+    let file = spheres_campaign(&dir, "arr", 1, "");
     campaign(&db, &dir, &bin)
         .args(["submit", "--detach"])
         .arg(&file)
@@ -277,7 +265,7 @@ fn refused_submissions_say_why_and_record_nothing() {
 fn without_sbatch_the_error_points_to_dry_run() {
     let dir = support::scratch("slurm-none");
     let db = TestDb::sqlite(&dir);
-    let file = tiny_campaign(&dir, "arr", 1);
+    let file = spheres_campaign(&dir, "arr", 1, "");
     let empty = dir.join("empty-bin");
     std::fs::create_dir_all(&empty).unwrap();
     let mut c = Command::cargo_bin("campaign").unwrap();

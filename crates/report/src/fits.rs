@@ -33,6 +33,8 @@ use serde::Serialize;
 use granular_physics::analysis::fit::t_975;
 use granular_physics::analysis::lm::{Problem3, levenberg_marquardt};
 
+use crate::psi_groups::{GroupIndex, PsiGroups};
+
 /// Distinct Ψ values a fit across Ψ needs beyond its parameters.
 pub const EXTRA_DISTINCT_PSI: usize = 2;
 /// Ψ values closer than this are the same sphericity [-].
@@ -324,21 +326,44 @@ pub fn fit_paper_form(points: &[FitPoint]) -> Result<PaperFormFit, String> {
     })
 }
 
-/// Best `(C, s, SSE)` of the hinge at a fixed breakpoint.
-fn hinge_at(points: &[FitPoint], psi_crit: f64) -> Option<(f64, f64, f64, Matrix2<f64>)> {
-    let rows: Vec<_> = points
+/// Best `(C, s, SSE)` of the hinge at a fixed breakpoint, with `(JᵀJ)⁻¹`:
+/// the least squares of [`least_squares_2`] over the runs, summed by Ψ
+/// group ([`PsiGroups`]).
+fn hinge_at(groups: &PsiGroups, psi_crit: f64) -> Option<(f64, f64, f64, Matrix2<f64>)> {
+    let x_of = |psi: f64| -(psi_crit - psi).max(0.0);
+    let mut m = Matrix2::zeros();
+    let mut r = Vector2::zeros();
+    for ((&psi, &count), &mean_k) in groups.psi.iter().zip(&groups.count).zip(&groups.mean_k) {
+        let x = Vector2::new(1.0, x_of(psi));
+        m += x * x.transpose() * count;
+        r += x * (count * mean_k);
+    }
+    let scale = m[(0, 0)] * m[(1, 1)];
+    let det = m.determinant();
+    if det.is_nan() || det <= 1e-12 * scale {
+        return None;
+    }
+    let inv = m.try_inverse()?;
+    let p = inv * r;
+    let between: f64 = groups
+        .psi
         .iter()
-        .map(|q| (1.0, -(psi_crit - q.psi).max(0.0), q.k))
-        .collect();
-    least_squares_2(&rows).map(|(p, sse, inv)| (p[0], p[1], sse, inv))
+        .zip(&groups.count)
+        .zip(&groups.mean_k)
+        .map(|((&psi, &count), &mean_k)| count * (mean_k - p[0] - p[1] * x_of(psi)).powi(2))
+        .sum();
+    let sse = groups.within_sse + between;
+    p.iter()
+        .all(|x| x.is_finite())
+        .then_some((p[0], p[1], sse, inv))
 }
 
 /// Breakpoint with the least SSE on `n` steps of `(lo, hi]`.
-fn grid_search(points: &[FitPoint], lo: f64, hi: f64, n: usize) -> Option<(f64, f64)> {
+fn grid_search(groups: &PsiGroups, lo: f64, hi: f64, n: usize) -> Option<(f64, f64)> {
     let mut best: Option<(f64, f64)> = None;
     for j in 1..=n {
         let psi_crit = lo + (hi - lo) * j as f64 / n as f64;
-        let Some((_, _, sse, _)) = hinge_at(points, psi_crit) else {
+        let Some((_, _, sse, _)) = hinge_at(groups, psi_crit) else {
             continue;
         };
         if best.is_none_or(|(_, s)| sse < s) {
@@ -350,14 +375,14 @@ fn grid_search(points: &[FitPoint], lo: f64, hi: f64, n: usize) -> Option<(f64, 
 
 /// Least-squares breakpoint in `(Ψ_min, Ψ_max]`: coarse grid, then a finer
 /// one around the best candidate.
-fn best_breakpoint(points: &[FitPoint], lo: f64, hi: f64) -> Option<f64> {
-    let (coarse, _) = grid_search(points, lo, hi, COARSE_GRID)?;
+fn best_breakpoint(groups: &PsiGroups, lo: f64, hi: f64) -> Option<f64> {
+    let (coarse, _) = grid_search(groups, lo, hi, COARSE_GRID)?;
     let step = (hi - lo) / COARSE_GRID as f64;
     let fine_lo = (coarse - step).max(lo);
     let fine_hi = (coarse + step).min(hi);
     // `grid_search` excludes `fine_lo` itself; it is the coarse neighbour.
-    let (fine, fine_sse) = grid_search(points, fine_lo, fine_hi, FINE_GRID)?;
-    let coarse_sse = hinge_at(points, coarse).map_or(f64::INFINITY, |h| h.2);
+    let (fine, fine_sse) = grid_search(groups, fine_lo, fine_hi, FINE_GRID)?;
+    let coarse_sse = hinge_at(groups, coarse).map_or(f64::INFINITY, |h| h.2);
     Some(if fine_sse <= coarse_sse { fine } else { coarse })
 }
 
@@ -369,13 +394,13 @@ const PROFILE_GRID: usize = 2000;
 /// within `SSE_min · (1 + F_{0.95}(1, n − 3)/(n − 3))` — the F test of
 /// one parameter, `F_{0.95}(1, ν) = t²_{0.975, ν}`. The range spanned by
 /// those Ψc (an interval even when the profile has two dips).
-fn profile_interval(points: &[FitPoint], sse_min: f64, dof: usize) -> Option<[f64; 2]> {
+fn profile_interval(groups: &PsiGroups, sse_min: f64, dof: usize) -> Option<[f64; 2]> {
     let t = t_975(dof)?;
     let limit = sse_min * (1.0 + t * t / dof as f64);
-    let (lo, hi) = psi_range(points);
+    let (lo, hi) = groups.psi_range();
     let inside: Vec<f64> = (1..=PROFILE_GRID)
         .map(|j| lo + (hi - lo) * j as f64 / PROFILE_GRID as f64)
-        .filter(|&c| hinge_at(points, c).is_some_and(|h| h.2 <= limit))
+        .filter(|&c| hinge_at(groups, c).is_some_and(|h| h.2 <= limit))
         .collect();
     Some([*inside.first()?, *inside.last()?])
 }
@@ -401,15 +426,14 @@ fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
     Some(sorted[i] + frac * (next - sorted[i]))
 }
 
-/// One bootstrap data set: runs resampled within each Ψ group.
-fn resample_within(groups: &[Vec<FitPoint>], rng: &mut ChaCha8Rng) -> Vec<FitPoint> {
-    groups
-        .iter()
-        .flat_map(|g| {
-            let n = g.len();
-            (0..n).map(|_| g[rng.gen_range(0..n)]).collect::<Vec<_>>()
-        })
-        .collect()
+/// One bootstrap data set: runs resampled within each Ψ group, as
+/// indices into the points (`draws` is overwritten).
+fn resample_within(groups: &[Vec<usize>], rng: &mut ChaCha8Rng, draws: &mut Vec<usize>) {
+    draws.clear();
+    for g in groups {
+        let n = g.len();
+        draws.extend((0..n).map(|_| g[rng.gen_range(0..n)]));
+    }
 }
 
 /// One bootstrap data set: fitted values plus resampled residuals.
@@ -429,15 +453,16 @@ fn resample_residuals(
         .collect()
 }
 
-/// Group points by Ψ (within [`PSI_TOLERANCE`]), in increasing Ψ.
-fn groups_by_psi(points: &[FitPoint]) -> Vec<Vec<FitPoint>> {
-    let mut sorted = points.to_vec();
-    sorted.sort_by(|a, b| a.psi.total_cmp(&b.psi));
-    let mut groups: Vec<Vec<FitPoint>> = Vec::new();
-    for p in sorted {
+/// The points' indices grouped by Ψ (within [`PSI_TOLERANCE`]), in
+/// increasing Ψ (points of equal Ψ in their order).
+fn groups_by_psi(points: &[FitPoint]) -> Vec<Vec<usize>> {
+    let mut sorted: Vec<usize> = (0..points.len()).collect();
+    sorted.sort_by(|&a, &b| points[a].psi.total_cmp(&points[b].psi));
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for i in sorted {
         match groups.last_mut() {
-            Some(g) if (g[0].psi - p.psi).abs() < PSI_TOLERANCE => g.push(p),
-            _ => groups.push(vec![p]),
+            Some(g) if (points[g[0]].psi - points[i].psi).abs() < PSI_TOLERANCE => g.push(i),
+            _ => groups.push(vec![i]),
         }
     }
     groups
@@ -455,13 +480,16 @@ fn bootstrap_breakpoint(
     let within = groups.iter().any(|g| g.len() >= 2);
     let fitted: Vec<f64> = points.iter().map(|p| best.eval(p.psi)).collect();
     let residuals: Vec<f64> = points.iter().zip(&fitted).map(|(p, f)| p.k - f).collect();
+    let index = GroupIndex::of(points);
+    let mut draws = Vec::with_capacity(points.len());
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut values: Vec<f64> = (0..resamples)
         .filter_map(|_| {
             let data = if within {
-                resample_within(&groups, &mut rng)
+                resample_within(&groups, &mut rng, &mut draws);
+                PsiGroups::of_draws(points, &index, &draws)
             } else {
-                resample_residuals(points, &fitted, &residuals, &mut rng)
+                PsiGroups::of(&resample_residuals(points, &fitted, &residuals, &mut rng))
             };
             best_breakpoint(&data, lo, hi)
         })
@@ -492,9 +520,10 @@ pub fn fit_breakpoint(
 ) -> Result<BreakpointFit, String> {
     check(points, 3)?;
     let (lo, hi) = psi_range(points);
-    let psi_crit = best_breakpoint(points, lo, hi).ok_or("no regular breakpoint candidate")?;
+    let groups = PsiGroups::of(points);
+    let psi_crit = best_breakpoint(&groups, lo, hi).ok_or("no regular breakpoint candidate")?;
     let (plateau, slope, sse, inv) =
-        hinge_at(points, psi_crit).ok_or("singular fit at the best breakpoint")?;
+        hinge_at(&groups, psi_crit).ok_or("singular fit at the best breakpoint")?;
     let n = points.len();
     let dof = n - 3;
     let s2 = sse / dof as f64;
@@ -506,7 +535,7 @@ pub fn fit_breakpoint(
         n_points: n,
         dof,
         rms_residual: (sse / n as f64).sqrt(),
-        profile_ci95: profile_interval(points, sse, dof),
+        profile_ci95: profile_interval(&groups, sse, dof),
         bootstrap: Bootstrap {
             method: String::new(),
             resamples: 0,

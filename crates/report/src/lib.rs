@@ -33,6 +33,7 @@ pub mod fit_choice;
 pub mod fit_status;
 pub mod fits;
 pub mod paper;
+pub mod psi_groups;
 pub mod records;
 pub mod refine;
 pub mod refinement;

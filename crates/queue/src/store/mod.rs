@@ -108,13 +108,15 @@ pub enum StoreError {
     #[error("refusing the database {db}: {why}")]
     Refused { db: DbLocation, why: String },
     #[error(
-        "giving up: the database {db} failed for {seconds:.0} s (--db-outage-seconds), last error: {last}; {running} runs were still going: they checkpoint and stop, and other workers resume them once their leases expire"
+        "giving up: the database {db} failed for {seconds:.0} s (--db-outage-seconds), last error: {last}; {running} runs were still going: they checkpoint and stop, and other workers resume them once their leases expire{resume}"
     )]
     Outage {
         db: DbLocation,
         seconds: f64,
         running: usize,
         last: String,
+        /// How to resume, where the cause is known (a full disk).
+        resume: String,
     },
     #[error("cannot use the database {db}: {source}")]
     Sql { db: DbLocation, source: sqlx::Error },

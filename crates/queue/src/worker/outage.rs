@@ -5,7 +5,7 @@
 use std::time::{Duration, Instant};
 
 use crate::guard;
-use crate::store::{Store, StoreError};
+use crate::store::{DbLocation, Store, StoreError};
 
 /// Whether a store error may pass by itself: the connection was lost or
 /// refused, the server is shutting down or starting, the disk is full, the
@@ -16,6 +16,65 @@ pub fn is_transient(e: &StoreError) -> bool {
         | StoreError::Unreachable { source, .. }
         | StoreError::ResultRefused { source, .. } => transient_sqlx(source),
         _ => false,
+    }
+}
+
+/// Whether a store error says that the database's disk is full: SQLite's
+/// FULL (13), PostgreSQL's `disk_full` (53100), or the OS's ENOSPC.
+pub fn is_disk_full(e: &StoreError) -> bool {
+    let source = match e {
+        StoreError::Sql { source, .. }
+        | StoreError::Unreachable { source, .. }
+        | StoreError::ResultRefused { source, .. } => source,
+        _ => return false,
+    };
+    match source {
+        sqlx::Error::Database(d) => d.code().is_some_and(|c| {
+            c == "53100" || (c.len() != 5 && c.parse::<i64>().is_ok_and(|n| n & 0xff == 13))
+        }),
+        sqlx::Error::Io(io) => io.kind() == std::io::ErrorKind::StorageFull,
+        _ => false,
+    }
+}
+
+/// Free space [bytes] on the file system that holds `path` (its folder when
+/// the file does not exist), `None` where it cannot be asked.
+pub fn free_bytes(path: &std::path::Path) -> Option<u64> {
+    let at = if path.exists() {
+        path
+    } else {
+        path.parent().filter(|p| !p.as_os_str().is_empty())?
+    };
+    let st = rustix::fs::statvfs(at).ok()?;
+    Some(st.f_bavail.saturating_mul(st.f_frsize))
+}
+
+/// "the disk under the database … is full (… free)": the words of a full
+/// disk, with where and how much is left.
+pub fn disk_full_words(db: &DbLocation) -> String {
+    match db {
+        DbLocation::Sqlite(path) => match free_bytes(path) {
+            Some(free) => format!(
+                "the disk under the database {} is full ({} free)",
+                path.display(),
+                human_bytes(free)
+            ),
+            None => format!("the disk under the database {} is full", path.display()),
+        },
+        DbLocation::Postgres(_) => "the PostgreSQL server's disk is full".to_string(),
+    }
+}
+
+/// `12 KiB`, `3.4 MiB`, `1.2 GiB`.
+fn human_bytes(b: u64) -> String {
+    const KIB: f64 = 1024.0;
+    let b = b as f64;
+    if b < KIB * KIB {
+        format!("{:.0} KiB", b / KIB)
+    } else if b < KIB * KIB * KIB {
+        format!("{:.1} MiB", b / (KIB * KIB))
+    } else {
+        format!("{:.1} GiB", b / (KIB * KIB * KIB))
     }
 }
 
@@ -110,13 +169,24 @@ impl Outage {
         // The outage began when the failing round did (a PostgreSQL pool
         // waits up to 10 s for a connection before it says so).
         let since = *self.since.get_or_insert(round_started);
-        let error = guard::cut(&error_chain(e), 300);
+        let full = is_disk_full(e).then(|| disk_full_words(store.location()));
+        let error = match &full {
+            Some(words) => format!("{words}: {}", guard::cut(&error_chain(e), 300)),
+            None => guard::cut(&error_chain(e), 300),
+        };
         if since.elapsed() > self.limit {
             return Err(StoreError::Outage {
                 db: store.location().clone(),
                 seconds: since.elapsed().as_secs_f64(),
                 running,
                 last: error,
+                resume: match full {
+                    Some(_) => format!(
+                        "; once there is space again, start `campaign worker --db {}` again: the database keeps every finished run, and the runs that were going resume from their checkpoints",
+                        store.location()
+                    ),
+                    None => String::new(),
+                },
             });
         }
         // Full jitter in [delay/2, delay], doubling up to the cap.
@@ -152,7 +222,14 @@ fn error_chain(e: &dyn std::error::Error) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::transient_code;
+    use super::{human_bytes, transient_code};
+
+    #[test]
+    fn free_space_reads_in_the_unit_that_fits() {
+        assert_eq!(human_bytes(12 * 1024), "12 KiB");
+        assert_eq!(human_bytes(3 * 1024 * 1024 + 400 * 1024), "3.4 MiB");
+        assert_eq!(human_bytes(5 * 1024 * 1024 * 1024), "5.0 GiB");
+    }
 
     #[test]
     fn passing_database_trouble_is_told_from_lasting() {

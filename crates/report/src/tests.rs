@@ -875,7 +875,7 @@ fn two_protocols_at_one_psi_are_two_points_and_k_is_shown_against_phi() {
         let mut r = result("2d", "cross", 0.754, seed, Some(k), 3.0);
         let mut value = serde_json::to_value(r.result.as_ref().unwrap()).unwrap();
         value["fill"] = json!(fill);
-        value["packing_fraction"] = json!(phi);
+        value["analysis"]["structure"]["packing_fraction"] = json!(phi);
         r.run_key = format!("{fill}-{seed}");
         r.result = Ok(serde_json::from_value(value).unwrap());
         r

@@ -163,13 +163,19 @@ impl Store {
         let now = now_ms();
         let mut out = Vec::new();
         for name in names {
-            // Host and Slurm task come from the run's latest attempt.
+            // Host and Slurm task come from the run's latest attempt: one
+            // grouping of the attempts, not a subquery per run, which
+            // PostgreSQL plans as a scan of all attempts per run until it
+            // has statistics (24 s for 10,000 runs right after they were
+            // queued and finished).
             let rows = sqlx::query(
                 "SELECT r.id, r.run_key, r.domain, r.shape, r.psi, r.seed, r.state, r.attempts, r.max_attempts,
                         r.phase, r.fraction, r.sim_time_s, r.started_at, r.lease_owner, r.last_error,
                         r.spec_json, r.progress_json, c.threads_per_run, a.host, w.slurm_job
                  FROM runs r JOIN campaigns c ON c.id = r.campaign_id
-                 LEFT JOIN attempts a ON a.id = (SELECT MAX(b.id) FROM attempts b WHERE b.run_id = r.id)
+                 LEFT JOIN (SELECT run_id, MAX(id) AS id FROM attempts GROUP BY run_id) latest
+                        ON latest.run_id = r.id
+                 LEFT JOIN attempts a ON a.id = latest.id
                  LEFT JOIN workers w ON w.id = a.worker_id
                  WHERE c.name = $1 ORDER BY r.id",
             )

@@ -235,11 +235,15 @@ pub fn run_size_problems(spec: &RunSpec, memory: bool) -> Vec<String> {
 
 const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
 
-fn bytes(b: u64) -> String {
+/// `1.2 GiB`, `512 MiB`, `12 KiB`.
+pub(crate) fn bytes(b: u64) -> String {
+    const MIB: f64 = 1024.0 * 1024.0;
     if b as f64 >= GIB {
         format!("{:.1} GiB", b as f64 / GIB)
+    } else if b as f64 >= MIB {
+        format!("{:.0} MiB", b as f64 / MIB)
     } else {
-        format!("{:.0} MiB", b as f64 / (1024.0 * 1024.0))
+        format!("{:.0} KiB", b as f64 / 1024.0)
     }
 }
 

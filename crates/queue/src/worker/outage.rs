@@ -57,24 +57,11 @@ pub fn disk_full_words(db: &DbLocation) -> String {
             Some(free) => format!(
                 "the disk under the database {} is full ({} free)",
                 path.display(),
-                human_bytes(free)
+                guard::bytes(free)
             ),
             None => format!("the disk under the database {} is full", path.display()),
         },
         DbLocation::Postgres(_) => "the PostgreSQL server's disk is full".to_string(),
-    }
-}
-
-/// `12 KiB`, `3.4 MiB`, `1.2 GiB`.
-fn human_bytes(b: u64) -> String {
-    const KIB: f64 = 1024.0;
-    let b = b as f64;
-    if b < KIB * KIB {
-        format!("{:.0} KiB", b / KIB)
-    } else if b < KIB * KIB * KIB {
-        format!("{:.1} MiB", b / (KIB * KIB))
-    } else {
-        format!("{:.1} GiB", b / (KIB * KIB * KIB))
     }
 }
 
@@ -222,13 +209,14 @@ fn error_chain(e: &dyn std::error::Error) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::{human_bytes, transient_code};
+    use super::transient_code;
+    use crate::guard::bytes;
 
     #[test]
     fn free_space_reads_in_the_unit_that_fits() {
-        assert_eq!(human_bytes(12 * 1024), "12 KiB");
-        assert_eq!(human_bytes(3 * 1024 * 1024 + 400 * 1024), "3.4 MiB");
-        assert_eq!(human_bytes(5 * 1024 * 1024 * 1024), "5.0 GiB");
+        assert_eq!(bytes(12 * 1024), "12 KiB");
+        assert_eq!(bytes(3 * 1024 * 1024 + 400 * 1024), "3 MiB");
+        assert_eq!(bytes(5 * 1024 * 1024 * 1024), "5.0 GiB");
     }
 
     #[test]

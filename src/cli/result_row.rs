@@ -29,7 +29,14 @@ const FLATTENED: [&str; 2] = ["phase_steps", "stage_seconds"];
 /// The spec's fields (flattened: `material.kn` → `spec_material_kn`), the
 /// run's scalar fields (`phase_steps` and `stage_seconds` flattened), the
 /// template's Ψ as `psi_shape` and the analysis columns.
-pub fn add_result(row: &mut Map<String, Value>, result: &RunResult) {
+pub fn add_result(row: &mut Map<String, Value>, mut result: RunResult) {
+    for (name, value) in analysis_columns(&result.analysis) {
+        row.insert(name, value);
+    }
+    // The run's own fields come from its JSON, the analysis left out: it
+    // is mapped above, and serialising it only to skip it was a third of
+    // `campaign results` for 10,000 runs.
+    result.analysis = Analysis::unmeasured("mapped to its columns");
     let value = result.to_value();
     if let Some(spec) = value.get("spec").and_then(Value::as_object) {
         flatten("spec", spec, row);
@@ -48,9 +55,6 @@ pub fn add_result(row: &mut Map<String, Value>, result: &RunResult) {
                 }
             }
         }
-    }
-    for (name, value) in analysis_columns(&result.analysis) {
-        row.insert(name, value);
     }
 }
 
@@ -167,7 +171,7 @@ mod tests {
     fn result_fields_are_mapped_to_the_flat_names() {
         let r = RunResult::from_json(DROP_STAR).unwrap();
         let mut row = Map::new();
-        add_result(&mut row, &r);
+        add_result(&mut row, r.clone());
         assert_eq!(row["spec_psi"], 0.53);
         assert_eq!(row["spec_material_kn"], r.spec.material.kn);
         assert_eq!(row["psi_shape"], r.psi);
@@ -189,7 +193,7 @@ mod tests {
         // A missing k: empty cells under the same names.
         let r = RunResult::from_json(V1988239).unwrap();
         let mut row = Map::new();
-        add_result(&mut row, &r);
+        add_result(&mut row, r);
         assert_eq!(row["k"], Value::Null);
         assert_eq!(row["k_ci95_lo"], Value::Null);
         assert_eq!(row["k_ci95_hi"], Value::Null);

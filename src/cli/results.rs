@@ -76,7 +76,7 @@ pub fn results(args: ResultsArgs) -> Result<ExitCode> {
             .await
             .map_err(store_error)?;
         let status = store.status(Some(&args.name)).await.map_err(store_error)?;
-        let results: BTreeMap<String, RunResult> = store
+        let mut results: BTreeMap<String, RunResult> = store
             .results(&args.name)
             .await
             .map_err(store_error)?
@@ -105,7 +105,7 @@ pub fn results(args: ResultsArgs) -> Result<ExitCode> {
                 row.insert("psi".into(), Value::from(r.psi));
                 row.insert("seed".into(), Value::from(r.seed));
                 row.insert("attempts".into(), Value::from(r.attempts));
-                if let Some(result) = results.get(&r.run_key) {
+                if let Some(result) = results.remove(&r.run_key) {
                     add_result(&mut row, result);
                 }
                 row

@@ -56,6 +56,16 @@ fn id_fields(r: &RunRecord) -> Vec<String> {
     ]
 }
 
+/// The identifying columns of a run as the start of a CSV line, with the
+/// comma after them: written once per run, not once per bin (10,000 runs
+/// write 800,000 histogram lines).
+fn id_prefix(r: &RunRecord) -> String {
+    let mut line = csv_line(&id_fields(r));
+    line.pop();
+    line.push(',');
+    line
+}
+
 /// `runs.csv`: one row per finished run.
 pub fn runs_csv(records: &[RunRecord]) -> String {
     let header = [
@@ -166,10 +176,10 @@ pub fn histogram_csv(
     let mut out = format!("domain,shape,psi,seed,{variable},density,count\n");
     for r in records {
         let Some(h) = pick(r) else { continue };
+        let id = id_prefix(r);
         for ((x, d), c) in h.bin_centres.iter().zip(&h.densities).zip(&h.counts) {
-            let mut row = id_fields(r);
-            row.extend([x.to_string(), d.to_string(), c.to_string()]);
-            out.push_str(&csv_line(&row));
+            // Numbers need no quoting.
+            let _ = writeln!(out, "{id}{x},{d},{c}");
         }
     }
     out
@@ -180,10 +190,9 @@ pub fn rdf_csv(records: &[RunRecord]) -> String {
     let mut out = String::from("domain,shape,psi,seed,r_over_l,g\n");
     for r in records {
         let Some((rs, gs)) = r.rdf() else { continue };
+        let id = id_prefix(r);
         for (x, g) in rs.iter().zip(gs) {
-            let mut row = id_fields(r);
-            row.extend([x.to_string(), g.to_string()]);
-            out.push_str(&csv_line(&row));
+            let _ = writeln!(out, "{id}{x},{g}");
         }
     }
     out

@@ -9,6 +9,11 @@
 //! it is made, and serialisation does the same for a `Value` built by hand,
 //! so every written file reads back.
 
+use std::fmt;
+use std::marker::PhantomData;
+
+use serde::de::value::{MapAccessDeserializer, SeqAccessDeserializer};
+use serde::de::{self, DeserializeSeed, IntoDeserializer, MapAccess, SeqAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// A value, or why there is none.
@@ -120,8 +125,7 @@ impl<T: Copy> Measured<T> {
 }
 
 /// The JSON form of a missing value.
-#[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Serialize)]
 struct MissingJson<R> {
     missing: R,
 }
@@ -140,19 +144,108 @@ impl<T: Serialize + Finite> Serialize for Measured<T> {
 }
 
 /// How a [`Measured`] reads: `{"missing": "..."}`, else the value.
-#[derive(Deserialize)]
-#[serde(untagged)]
-enum MeasuredJson<T> {
-    Missing(MissingJson<String>),
-    Value(T),
-}
-
+///
+/// The reader decides on the first token and the first key: a map whose
+/// first key is `missing` is a reason, anything else is handed to `T` as it
+/// streams (the map with its first key replayed). Nothing is buffered, so a
+/// 10,000-run report does not copy every value into an intermediate tree
+/// before reading it (issue 31's profile: serde's untagged enums did).
 impl<'de, T: Deserialize<'de>> Deserialize<'de> for Measured<T> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        Ok(match MeasuredJson::deserialize(d)? {
-            MeasuredJson::Missing(m) => Measured::Missing { reason: m.missing },
-            MeasuredJson::Value(v) => Measured::Value(v),
-        })
+        d.deserialize_any(MeasuredVisitor(PhantomData))
+    }
+}
+
+struct MeasuredVisitor<T>(PhantomData<T>);
+
+impl<T> MeasuredVisitor<T> {
+    fn value<'de, E: de::Error, D: Deserializer<'de, Error = E>>(d: D) -> Result<Measured<T>, E>
+    where
+        T: Deserialize<'de>,
+    {
+        T::deserialize(d).map(Measured::Value)
+    }
+}
+
+impl<'de, T: Deserialize<'de>> Visitor<'de> for MeasuredVisitor<T> {
+    type Value = Measured<T>;
+
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a measured value or {\"missing\": \"<why>\"}")
+    }
+
+    fn visit_bool<E: de::Error>(self, v: bool) -> Result<Self::Value, E> {
+        Self::value(v.into_deserializer())
+    }
+
+    fn visit_i64<E: de::Error>(self, v: i64) -> Result<Self::Value, E> {
+        Self::value(v.into_deserializer())
+    }
+
+    fn visit_u64<E: de::Error>(self, v: u64) -> Result<Self::Value, E> {
+        Self::value(v.into_deserializer())
+    }
+
+    fn visit_f64<E: de::Error>(self, v: f64) -> Result<Self::Value, E> {
+        Self::value(v.into_deserializer())
+    }
+
+    fn visit_str<E: de::Error>(self, v: &str) -> Result<Self::Value, E> {
+        Self::value(v.to_owned().into_deserializer())
+    }
+
+    fn visit_string<E: de::Error>(self, v: String) -> Result<Self::Value, E> {
+        Self::value(v.into_deserializer())
+    }
+
+    fn visit_unit<E: de::Error>(self) -> Result<Self::Value, E> {
+        Self::value(().into_deserializer())
+    }
+
+    fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<Self::Value, A::Error> {
+        Self::value(SeqAccessDeserializer::new(seq))
+    }
+
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+        let first: Option<String> = map.next_key()?;
+        if first.as_deref() == Some("missing") {
+            let reason: String = map.next_value()?;
+            if let Some(other) = map.next_key::<String>()? {
+                return Err(de::Error::custom(format!(
+                    "unknown field `{other}` beside `missing`: a missing value holds only its reason"
+                )));
+            }
+            return Ok(Measured::Missing { reason });
+        }
+        Self::value(MapAccessDeserializer::new(FirstKeyReplayed {
+            first,
+            rest: map,
+        }))
+    }
+}
+
+/// A map whose first key was already read: it is given back first, then
+/// the rest of the map streams on.
+struct FirstKeyReplayed<A> {
+    first: Option<String>,
+    rest: A,
+}
+
+impl<'de, A: MapAccess<'de>> MapAccess<'de> for FirstKeyReplayed<A> {
+    type Error = A::Error;
+
+    fn next_key_seed<K: DeserializeSeed<'de>>(
+        &mut self,
+        seed: K,
+    ) -> Result<Option<K::Value>, A::Error> {
+        match self.first.take() {
+            Some(key) => seed.deserialize(key.into_deserializer()).map(Some),
+            None => self.rest.next_key_seed(seed),
+        }
+    }
+
+    fn next_value_seed<V: DeserializeSeed<'de>>(&mut self, seed: V) -> Result<V::Value, A::Error> {
+        self.rest.next_value_seed(seed)
     }
 }
 
@@ -176,6 +269,49 @@ mod tests {
         }
         let ci: Measured<[f64; 2]> = serde_json::from_str("[0.5, 1.5]").unwrap();
         assert_eq!(ci.get(), Some([0.5, 1.5]));
+    }
+
+    #[test]
+    fn maps_lists_and_names_read_as_values_unless_they_are_a_reason() {
+        #[derive(Debug, PartialEq, Deserialize)]
+        struct Tail {
+            k: f64,
+            ci95: [f64; 2],
+        }
+        #[derive(Debug, PartialEq, Deserialize)]
+        #[serde(rename_all = "lowercase")]
+        enum Kind {
+            Exponential,
+        }
+        // The first key is given back to the value's own reader.
+        let tail: Measured<Tail> =
+            serde_json::from_str(r#"{"k": 1.3, "ci95": [1.2, 1.4]}"#).unwrap();
+        assert_eq!(
+            tail.value(),
+            Some(&Tail {
+                k: 1.3,
+                ci95: [1.2, 1.4]
+            })
+        );
+        let gone: Measured<Tail> = serde_json::from_str(r#"{"missing": "2 tail bins"}"#).unwrap();
+        assert_eq!(gone.reason(), Some("2 tail bins"));
+        let kind: Measured<Kind> = serde_json::from_str(r#""exponential""#).unwrap();
+        assert_eq!(kind.value(), Some(&Kind::Exponential));
+        let list: Vec<Measured<u64>> =
+            serde_json::from_str(r#"[3, {"missing": "no peak"}]"#).unwrap();
+        assert_eq!(list, vec![Measured::Value(3), Measured::missing("no peak")]);
+        // The value's reader names what is wrong with it.
+        let bad = serde_json::from_str::<Measured<Tail>>(r#"{"k": 1.3}"#).unwrap_err();
+        assert!(bad.to_string().contains("missing field `ci95`"), "{bad}");
+        // A reason holds nothing else.
+        let mixed =
+            serde_json::from_str::<Measured<f64>>(r#"{"missing": "x", "k": 1}"#).unwrap_err();
+        assert!(
+            mixed
+                .to_string()
+                .contains("unknown field `k` beside `missing`"),
+            "{mixed}"
+        );
     }
 
     #[test]

@@ -96,6 +96,44 @@ pub struct Analysis {
 }
 
 impl Analysis {
+    /// An analysis of nothing: every quantity missing for `reason`, every
+    /// count zero.
+    pub fn unmeasured(reason: &str) -> Analysis {
+        let forces = || ForceStatistics::missing(reason);
+        Analysis {
+            contacts: ElementContacts {
+                forces: forces(),
+                k_eq2: Measured::missing(reason),
+                k_window: Vec::new(),
+            },
+            wall_hist: Measured::missing(reason),
+            pairs: ParticlePairs {
+                forces: forces(),
+                elements_per_pair_mean: Measured::missing(reason),
+                elements_per_pair_max: 0,
+            },
+            halves: DepthHalves {
+                upper: forces(),
+                lower: forces(),
+            },
+            stress: Stress {
+                pi_hist: Measured::missing(reason),
+                i_max: Measured::missing(reason),
+            },
+            rdf: RdfSummary {
+                curve: Measured::missing(reason),
+                peaks: Vec::new(),
+                n_reference: 0,
+            },
+            structure: Structure {
+                packing_fraction: Measured::missing(reason),
+                coordination_number: Measured::missing(reason),
+                rattler_fraction: Measured::missing(reason),
+            },
+            stress_invariant: Vec::new(),
+        }
+    }
+
     /// Every missing quantity with its reason, keyed by its path in the
     /// `analysis` object (`contacts.forces.tail`, `structure.packing_fraction`,
     /// `rdf.peaks[2]`), for messages and `campaign show`.

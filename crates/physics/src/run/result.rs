@@ -198,8 +198,18 @@ fn first_reach() -> MeasureState {
 }
 
 impl RunResult {
-    /// Read a `result.json` text.
+    /// Read a `result.json` text. A text of this build's schema streams
+    /// straight into the struct; any other (schema 1, a later schema, a
+    /// damaged text) goes through the general reader, whose errors say
+    /// what is wrong with it.
     pub fn from_json(text: &str) -> Result<RunResult, serde_json::Error> {
+        let mut stream = serde_json::Deserializer::from_str(text);
+        if let Ok(result) = RunResult::deserialize(&mut stream)
+            && result.schema_version == SCHEMA_VERSION
+            && stream.end().is_ok()
+        {
+            return Ok(result);
+        }
         serde_json::from_str(text)
     }
 

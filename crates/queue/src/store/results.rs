@@ -1,6 +1,8 @@
 //! Results of done runs: stored typed ([`RunResult`]) with the columns
 //! that queries filter on, read back typed.
 
+use rayon::prelude::*;
+
 use super::*;
 
 impl Store {
@@ -9,17 +11,23 @@ impl Store {
     /// another version, or edited) comes back with the reason instead.
     pub async fn results(&self, name: &str) -> Result<Vec<StoredResult>, StoreError> {
         let id = self.campaign_id(name).await?;
-        let rows: Vec<(String, String)> = sqlx::query_as(
-            "SELECT r.run_key, s.result_json FROM results s JOIN runs r ON r.id = s.run_id
-             WHERE r.campaign_id = $1 ORDER BY r.id",
+        // Put in queue order here, not by the database: an ORDER BY would
+        // sort the whole result texts (94 MB for 10,000 runs) through a
+        // temporary B-tree on disk (SQLite) or an external sort
+        // (PostgreSQL, beyond work_mem).
+        let mut rows: Vec<(i64, String, String)> = sqlx::query_as(
+            "SELECT r.id, r.run_key, s.result_json FROM results s JOIN runs r ON r.id = s.run_id
+             WHERE r.campaign_id = $1",
         )
         .bind(id)
         .fetch_all(&self.pool())
         .await
         .in_store(self)?;
+        rows.sort_unstable_by_key(|(id, _, _)| *id);
+        // Each text is read on its own: in parallel, in the same order.
         Ok(rows
-            .into_iter()
-            .map(|(run_key, json)| StoredResult {
+            .into_par_iter()
+            .map(|(_, run_key, json)| StoredResult {
                 result: RunResult::from_json(&json)
                     .map_err(|e| format!("its stored result does not read ({e})")),
                 run_key,

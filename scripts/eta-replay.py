@@ -14,6 +14,9 @@ Runs with more than one attempt are skipped.
 
     scripts/eta-replay.py [--correct] docs/results/equivalence/equiv-drop-free.tar.gz ...
 
+--runs also prints each run's errors (Ψ, seed, N, wall time, the phase at
+each point).
+
 --correct applies the per-database correction of the code
 (`Rates::phase_correction`, `run_eta::corrected_plan`): each dense phase's planned steps scaled by the median
 actual/planned of that phase among the database's other finished runs of
@@ -25,7 +28,8 @@ import json, math, os, re, statistics as st, subprocess, sys, tarfile, tempfile
 C = os.environ.get('CAMPAIGN', 'campaign')
 args = sys.argv[1:]
 correct = '--correct' in args
-args = [a for a in args if a != '--correct']
+per_run = '--runs' in args
+args = [a for a in args if a not in ('--correct', '--runs')]
 if not args:
     sys.exit(__doc__)
 sys.dont_write_bytecode = True  # no __pycache__ in scripts/
@@ -155,6 +159,10 @@ for name, p, r, text, rate_basis in runs:
         rate = work_done / w if w >= 10 else rate_basis[p['shape']]
         truth = W - w
         errs.setdefault((name, q), []).append(((left / rate - truth) / truth, ph))
+        if per_run:
+            print(f'{name} {p["domain"]} psi={r["psi"]:.3f} seed={r["seed"]} N={n} wall={W:.0f} s: '
+                  f'at {q:.0%} ({ph} {f:.0%}) ETA {left / rate:.0f} s, truth {truth:.0f} s, '
+                  f'error {(left / rate - truth) / truth:+.0%}')
 for (name, q), v in errs.items():
     e = [x[0] for x in v]
     print(f'{name} at {q:.0%} of wall: {len(e)} runs, error median {st.median(e):+.0%}, '

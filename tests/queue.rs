@@ -27,6 +27,7 @@ on_both_backends!(
     database_of_a_newer_schema_is_refused_untouched,
     worker_stops_claiming_when_a_run_would_outlast_its_deadline,
     concurrent_first_submissions_migrate_once_and_queue_once,
+    a_worker_told_nothing_runs_one_thread_runs_on_every_core,
 );
 
 /// Eight workers, one run at a time each, on a 2-core machine: every run
@@ -439,4 +440,35 @@ fn concurrent_first_submissions_migrate_once_and_queue_once(db: &TestDb, dir: &P
         db.count("SELECT COUNT(*) FROM _sqlx_migrations"),
         db.count("SELECT MAX(version) FROM _sqlx_migrations")
     );
+}
+
+/// `campaign worker` without --jobs fits its runs to the machine by the
+/// campaigns' threads per run, as `submit` does: runs of one thread go
+/// one per core (it used to run one per two cores, half a 2-core machine
+/// idle under a campaign of one-thread runs).
+fn a_worker_told_nothing_runs_one_thread_runs_on_every_core(db: &TestDb, dir: &Path) {
+    if std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
+        eprintln!("skipped: this machine has one core, so one run at a time either way");
+        return;
+    }
+    let file = spheres_campaign(dir, "cores", 4, "");
+    submit_detached(db, dir, &file);
+    let out = Process::new(campaign_bin())
+        .args(["worker", "--exit-when-empty"])
+        .env("CAMPAIGN_DB", db.arg())
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(status(db, dir)["campaigns"][0]["done"], 4);
+    // Two attempts overlap in time: one worker ran two runs at once.
+    let overlapping = db.count(
+        "SELECT COUNT(*) FROM attempts a JOIN attempts b
+         ON a.id < b.id AND b.started_at < a.ended_at AND a.started_at < b.ended_at",
+    );
+    assert!(overlapping >= 1, "the runs went one at a time");
 }

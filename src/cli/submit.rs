@@ -19,7 +19,9 @@ use crate::campaign::worker::{WorkerConfig, run_worker};
 /// Worker settings shared by `worker` and `submit`.
 #[derive(Debug, Args, Clone)]
 pub struct PoolArgs {
-    /// Runs at once (default: cores / threads per run).
+    /// Runs at once (default: cores / threads per run; for `worker`, the
+    /// largest threads per run of the campaigns it may take runs from, as
+    /// they stand when it starts).
     #[arg(long)]
     pub jobs: Option<usize>,
     /// Threads per run (default: the campaign's threads_per_run).
@@ -255,6 +257,21 @@ pub fn worker(args: WorkerArgs) -> Result<ExitCode> {
             .await
             .map_err(store_error)?;
         let mut config = worker_config(&args.pool, &args.db.db)?;
+        if args.pool.jobs.is_none() && args.pool.threads_per_run.is_none() {
+            // As many runs as fit, by the campaigns' own threads per run (as
+            // `submit` does): a campaign of one-thread runs gets a run per
+            // core, not one per two cores.
+            let threads = match &args.campaign {
+                Some(name) => Some(store.threads_per_run(name).await.map_err(store_error)?),
+                None => store
+                    .widest_waiting_threads_per_run()
+                    .await
+                    .map_err(store_error)?,
+            };
+            if let Some(t) = threads {
+                config.jobs = (crate::campaign::guard::cores() / t).max(1);
+            }
+        }
         config.exit_when_empty = args.exit_when_empty;
         config.campaign = args.campaign.clone();
         config.deadline_ms = args.deadline.map(|s| s.saturating_mul(1000));

@@ -99,6 +99,20 @@ impl Store {
         Ok(t.max(1) as usize)
     }
 
+    /// The largest threads per run among the campaigns that have runs
+    /// queued or running (`None` when none has): how many runs at once fit
+    /// on a machine, for a worker not told.
+    pub async fn widest_waiting_threads_per_run(&self) -> Result<Option<usize>, StoreError> {
+        let t: Option<i64> = sqlx::query_scalar(
+            "SELECT MAX(c.threads_per_run) FROM campaigns c WHERE EXISTS (
+                 SELECT 1 FROM runs r WHERE r.campaign_id = c.id AND r.state IN ('queued', 'running'))",
+        )
+        .fetch_one(&self.pool())
+        .await
+        .in_store(self)?;
+        Ok(t.map(|t| t.max(1) as usize))
+    }
+
     /// The runs of campaign `name` as `status` shows them, in queue order.
     pub async fn campaign_runs(&self, name: &str) -> Result<Vec<RunStatus>, StoreError> {
         Ok(self

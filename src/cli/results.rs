@@ -17,6 +17,7 @@
 //! `--out` files are written atomically (temporary file, sync, rename).
 
 use std::collections::BTreeMap;
+use std::fmt::Write as _;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -310,31 +311,44 @@ fn columns(rows: &[Map<String, Value>]) -> Vec<String> {
     out
 }
 
-/// One CSV field: numbers in shortest round-trip form, null as empty,
-/// quoted when it holds a comma, quote or line break.
-fn field(v: Option<&Value>) -> String {
-    let text = match v {
-        None | Some(Value::Null) => return String::new(),
-        Some(Value::String(s)) => s.clone(),
-        Some(other) => other.to_string(),
-    };
+/// One CSV field onto `out`: numbers in shortest round-trip form, null as
+/// empty, text quoted when it holds a comma, quote or line break. Written
+/// in place: a 10,000-run table has over a million cells.
+fn push_field(out: &mut String, v: Option<&Value>) {
+    match v {
+        None | Some(Value::Null) => {}
+        // A number or a boolean never needs quoting.
+        Some(Value::Number(n)) => {
+            let _ = write!(out, "{n}");
+        }
+        Some(Value::Bool(b)) => out.push_str(if *b { "true" } else { "false" }),
+        Some(Value::String(s)) => push_text(out, s),
+        Some(other) => push_text(out, &other.to_string()),
+    }
+}
+
+fn push_text(out: &mut String, text: &str) {
     if text.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", text.replace('"', "\"\""))
+        out.push('"');
+        out.push_str(&text.replace('"', "\"\""));
+        out.push('"');
     } else {
-        text
+        out.push_str(text);
     }
 }
 
 fn csv(columns: &[String], rows: &[Map<String, Value>]) -> String {
-    let mut out = columns
-        .iter()
-        .map(|c| field(Some(&Value::from(c.as_str()))))
-        .collect::<Vec<_>>()
-        .join(",");
-    out.push('\n');
-    for row in rows {
-        let line: Vec<String> = columns.iter().map(|c| field(row.get(c))).collect();
-        out.push_str(&line.join(","));
+    let mut out = String::new();
+    for row in std::iter::once(None).chain(rows.iter().map(Some)) {
+        for (i, c) in columns.iter().enumerate() {
+            if i > 0 {
+                out.push(',');
+            }
+            match row {
+                None => push_text(&mut out, c),
+                Some(row) => push_field(&mut out, row.get(c)),
+            }
+        }
         out.push('\n');
     }
     out

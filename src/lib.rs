@@ -11,8 +11,9 @@
 //!   (`granular-report`);
 //! - [`cli`]: the `campaign` command line, this crate's own code.
 
-pub use granular_physics::{CODE_VERSION, analysis, atomic_file, dem, digest, geometry, run};
+pub use granular_physics::{analysis, atomic_file, dem, digest, geometry, run};
 pub use granular_queue as campaign;
 pub use granular_report as report;
+pub use granular_stamp::CODE_VERSION;
 
 pub mod cli;

@@ -243,6 +243,7 @@ pub(super) fn run(args: RunArgs) -> Result<ExitCode> {
             .exit_with_parent
             .then(std::os::unix::process::parent_id),
         dump_every_s: args.dump_every,
+        code_version: crate::CODE_VERSION.to_string(),
         ..RunOptions::new(&args.out)
     };
     match execute(&spec, &options, &interrupt) {

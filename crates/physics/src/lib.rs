@@ -14,11 +14,6 @@
 //! - [`run`]: one run of the study, from its spec to its result (fill,
 //!   settle, compress, measure, analyse).
 
-/// The version that results and campaigns record as `code_version`: the
-/// package version and the commit it was built from (`build.rs`), e.g.
-/// `0.1.0+019a78c1d2e3` (`-dirty` when built from uncommitted changes).
-pub const CODE_VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), "+", env!("GIT_COMMIT"));
-
 pub mod analysis;
 pub mod atomic_file;
 pub mod dem;

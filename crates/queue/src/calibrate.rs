@@ -126,7 +126,7 @@ pub fn calibrate(host: &str, say: &mut dyn FnMut(&str)) -> Result<Calibration, S
         host: host.to_string(),
         measured: super::display::utc(now),
         measured_ms: now,
-        code_version: granular_physics::CODE_VERSION.to_string(),
+        code_version: granular_stamp::CODE_VERSION.to_string(),
         rates,
     })
 }

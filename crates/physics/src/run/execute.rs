@@ -57,6 +57,10 @@ pub struct RunOptions {
     /// Write a frame of the packing every so many simulated seconds, and
     /// `packing.pvd` listing them ([`super::series`]).
     pub dump_every_s: Option<f64>,
+    /// The code that runs it, written into `result.json` as
+    /// `code_version`: the binary's commit stamp (`granular_stamp`), which
+    /// this crate does not know of itself.
+    pub code_version: String,
 }
 
 impl RunOptions {
@@ -68,7 +72,8 @@ impl RunOptions {
     }
 
     /// Defaults for `out_dir`: 2 threads, checkpoints every 5 minutes, a
-    /// progress bar only on a terminal.
+    /// progress bar only on a terminal, the code named by this crate's
+    /// version alone (`0.1.0+unknown`: the caller sets the commit).
     pub fn new(out_dir: impl Into<PathBuf>) -> Self {
         RunOptions {
             out_dir: out_dir.into(),
@@ -79,6 +84,7 @@ impl RunOptions {
             progress_bar: std::io::stderr().is_terminal(),
             parent_pid: None,
             dump_every_s: None,
+            code_version: concat!(env!("CARGO_PKG_VERSION"), "+unknown").to_string(),
         }
     }
 }
@@ -175,7 +181,15 @@ pub fn execute(
     let rate = (run.state.particle_steps - start_particle_steps) as f64 / attempt_wall.max(1e-9);
     let packing = Packing::of(&run.sim);
     let analysis = analyze(&packing, &analysis_input(&run.spec, run.template.length()));
-    let result = run_result(&run, &packing, &hash, previous_wall, rate, analysis);
+    let result = run_result(
+        &run,
+        &packing,
+        &hash,
+        previous_wall,
+        rate,
+        analysis,
+        &options.code_version,
+    );
     write_outputs(&options.out_dir, &packing, &result)?;
     if series.is_some() {
         write_collection(&options.out_dir, run.dt, run.sim.time)
@@ -283,6 +297,7 @@ fn run_result(
     wall_time: f64,
     rate: f64,
     analysis: Analysis,
+    code_version: &str,
 ) -> RunResult {
     let spec = run.spec.resolved();
     let d = spec.material.diameter;
@@ -331,7 +346,7 @@ fn run_result(
     RunResult {
         schema_version: SCHEMA_VERSION,
         spec_hash: hex(hash),
-        code_version: crate::CODE_VERSION.to_string(),
+        code_version: code_version.to_string(),
         domain: spec.domain,
         shape: spec.shape(),
         psi: run.template.psi,

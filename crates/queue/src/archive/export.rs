@@ -76,7 +76,7 @@ pub async fn export(
         version: VERSION,
         campaign: snapshot.campaign.name.clone(),
         exported_at: now_ms(),
-        code_version: granular_physics::CODE_VERSION.to_string(),
+        code_version: granular_stamp::CODE_VERSION.to_string(),
         with_packings: options.with_packings,
         with_checkpoints: options.with_checkpoints,
         members: Vec::new(),

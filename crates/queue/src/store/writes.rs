@@ -72,7 +72,7 @@ impl Store {
             .bind(&campaign.description)
             .bind(&campaign.source)
             .bind(&campaign.source_hash)
-            .bind(granular_physics::CODE_VERSION)
+            .bind(granular_stamp::CODE_VERSION)
             .bind(campaign.threads_per_run as i64)
             .bind(now)
             .bind(now)

@@ -1,7 +1,7 @@
 //! Records the commit the binary is built from in `GIT_COMMIT` (12 hex
 //! digits, `-dirty` when tracked files differ from it, `unknown` outside a
 //! git checkout), so that every result and campaign names the code that
-//! made it (`granular_physics::CODE_VERSION`).
+//! made it (`granular_stamp::CODE_VERSION`).
 
 use std::process::Command;
 

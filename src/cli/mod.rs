@@ -11,7 +11,6 @@ mod plot;
 mod queue;
 mod refine;
 mod report;
-mod result_row;
 mod results;
 mod run;
 mod shape;

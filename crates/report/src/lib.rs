@@ -37,6 +37,7 @@ pub mod psi_groups;
 pub mod records;
 pub mod refine;
 pub mod refinement;
+pub mod results_table;
 pub mod tables;
 #[cfg(test)]
 mod tests;

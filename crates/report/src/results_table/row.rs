@@ -4,8 +4,8 @@
 //! (`k`, `k_ci95_lo`, `k_pairs`, `packing_fraction`, …; README.md lists
 //! them). A missing quantity is an empty cell.
 
-use crate::analysis::{Analysis, ForceStatistics, Measured, TailK};
-use crate::run::result::RunResult;
+use granular_physics::analysis::{Analysis, ForceStatistics, Measured, TailK};
+use granular_physics::run::result::RunResult;
 use serde_json::{Map, Value, json};
 
 /// Result fields left out of the table: the spec (flattened separately),
@@ -98,8 +98,9 @@ fn tail_columns(out: &mut Vec<(String, Value)>, name: &str, t: &Measured<TailK>,
 /// when there is no fit).
 fn mueth_columns(out: &mut Vec<(String, Value)>, prefix: &str, s: &ForceStatistics) {
     let m = s.mueth.get();
-    let field =
-        |f: fn(&crate::analysis::Mueth) -> f64| m.as_ref().map_or(Value::Null, |m| json!(f(m)));
+    let field = |f: fn(&granular_physics::analysis::Mueth) -> f64| {
+        m.as_ref().map_or(Value::Null, |m| json!(f(m)))
+    };
     for (key, value) in [
         ("a", field(|m| m.a)),
         ("a_se", field(|m| m.a_se)),
@@ -163,9 +164,8 @@ mod tests {
     use super::*;
 
     const DROP_STAR: &str =
-        include_str!("../../crates/physics/tests/snapshots/result-drop-3d-star.json");
-    const V1988239: &str =
-        include_str!("../../crates/physics/tests/snapshots/result-v1988239-2d.json");
+        include_str!("../../../physics/tests/snapshots/result-drop-3d-star.json");
+    const V1988239: &str = include_str!("../../../physics/tests/snapshots/result-v1988239-2d.json");
 
     #[test]
     fn result_fields_are_mapped_to_the_flat_names() {

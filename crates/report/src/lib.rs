@@ -38,6 +38,7 @@ pub mod records;
 pub mod refine;
 pub mod refinement;
 pub mod results_table;
+pub mod run_view;
 pub mod tables;
 #[cfg(test)]
 mod tests;

@@ -106,6 +106,9 @@ pub fn results(args: ResultsArgs) -> Result<ExitCode> {
                 .context("cannot write to standard output")?;
         }
     }
+    // The command ends here: freeing the table's million cells one by one
+    // took a tenth of its time for 10,000 runs.
+    std::mem::forget(table);
     Ok(ExitCode::SUCCESS)
 }
 

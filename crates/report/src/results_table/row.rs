@@ -37,36 +37,33 @@ pub fn add_result(row: &mut Map<String, Value>, mut result: RunResult) {
     // is mapped above, and serialising it only to skip it was a third of
     // `campaign results` for 10,000 runs.
     result.analysis = Analysis::unmeasured("mapped to its columns");
-    let value = result.to_value();
-    if let Some(spec) = value.get("spec").and_then(Value::as_object) {
-        flatten("spec", spec, row);
-    }
     row.insert("psi_shape".into(), json!(result.psi));
-    if let Some(obj) = value.as_object() {
-        for (key, value) in obj {
-            match value {
-                _ if SKIPPED.contains(&key.as_str()) => {}
-                Value::Object(inner) if FLATTENED.contains(&key.as_str()) => {
-                    flatten(key, inner, row)
-                }
-                Value::Array(_) | Value::Object(_) => {}
-                scalar => {
-                    row.insert(key.clone(), scalar.clone());
-                }
+    // The fields are moved into the row, not copied.
+    let Value::Object(fields) = result.to_value() else {
+        return;
+    };
+    for (key, value) in fields {
+        match value {
+            Value::Object(spec) if key == "spec" => flatten("spec", spec, row),
+            _ if SKIPPED.contains(&key.as_str()) => {}
+            Value::Object(inner) if FLATTENED.contains(&key.as_str()) => flatten(&key, inner, row),
+            Value::Array(_) | Value::Object(_) => {}
+            scalar => {
+                row.insert(key, scalar);
             }
         }
     }
 }
 
 /// `obj`'s scalars under `prefix_key`, nested objects recursively.
-pub fn flatten(prefix: &str, obj: &Map<String, Value>, row: &mut Map<String, Value>) {
+fn flatten(prefix: &str, obj: Map<String, Value>, row: &mut Map<String, Value>) {
     for (key, value) in obj {
         let name = format!("{prefix}_{key}");
         match value {
             Value::Object(inner) => flatten(&name, inner, row),
             Value::Array(_) => {}
             scalar => {
-                row.insert(name, scalar.clone());
+                row.insert(name, scalar);
             }
         }
     }

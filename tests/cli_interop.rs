@@ -302,6 +302,20 @@ fn status_filters_counts_and_json_fields() {
     let report = json_of(&out.get_output().stdout);
     let summary = &report["reports"][0]["summary"];
     assert_eq!(summary["campaign"], "tiny");
+    // --out naming a file is a usage error that says the report is a folder.
+    let file = dir.join("rep/summary.json");
+    let out = campaign(&dir)
+        .args(["report", "tiny", "--db"])
+        .arg(&db)
+        .arg("--out")
+        .arg(&file)
+        .assert()
+        .code(2);
+    let err = String::from_utf8_lossy(&out.get_output().stderr).to_string();
+    assert!(
+        err.contains("that is a file") && err.contains("give a folder"),
+        "{err}"
+    );
     let on_disk: Value =
         serde_json::from_slice(&std::fs::read(dir.join("rep/summary.json")).unwrap()).unwrap();
     assert_eq!(*summary, on_disk);

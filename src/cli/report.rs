@@ -57,6 +57,15 @@ pub fn report(args: ReportArgs) -> Result<ExitCode> {
                 "--out needs a campaign NAME when the database has several campaigns",
             ));
         }
+        if let Some(out) = &args.out
+            && out.exists()
+            && !out.is_dir()
+        {
+            return Err(usage(format!(
+                "--out {}: that is a file, and the report is a folder of files: give a folder (it is made if missing)",
+                out.display()
+            )));
+        }
         // One report per campaign; without NAME, a campaign whose report
         // cannot be written does not stop the others.
         let runs_dir = args

@@ -1207,12 +1207,36 @@ fn free_kib(at: &Path) -> u64 {
     text.lines().last().unwrap().trim().parse::<u64>().unwrap()
 }
 
+/// Seed → final-state hash of a campaign's done runs (`campaign results`).
+fn final_hashes(db: &TestDb, dir: &Path, name: &str) -> Vec<(u64, String)> {
+    let out = campaign(db, dir)
+        .args(["results", name, "--format", "json"])
+        .assert()
+        .success();
+    let rows: Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let mut hashes: Vec<(u64, String)> = rows
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["state"] == "done")
+        .map(|r| {
+            (
+                r["seed"].as_u64().unwrap(),
+                r["final_state_hash"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    hashes.sort();
+    hashes
+}
+
 /// The database on a 400 KB file system: a submission that fits in its
 /// WAL but whose checkpoint cannot grow the main file left the file
 /// shorter than its header says, and once the file system was grown every
 /// command refused it ("truncated … restore it from a copy"). Now the
-/// commands open it, `retry` and `worker` resume the campaign, and the
-/// file is whole again after them.
+/// commands open it, `retry` and `worker` resume the campaign, its runs
+/// end with the final states they have on a disk that never filled, and
+/// the file is whole again after them.
 #[test]
 fn a_full_disk_under_the_database_leaves_it_usable_once_the_disk_is_grown() {
     let dir = support::scratch("disk-grown");
@@ -1264,6 +1288,18 @@ fn a_full_disk_under_the_database_leaves_it_usable_once_the_disk_is_grown() {
     assert_eq!(
         db.count("SELECT COUNT(*) FROM runs WHERE state = 'done'"),
         2
+    );
+    // Each run ends with the packing it has where the disk never filled.
+    let reference_dir = support::scratch("disk-grown-reference");
+    let reference = TestDb::sqlite(&reference_dir);
+    campaign(&reference, &reference_dir)
+        .arg("submit")
+        .arg(spheres_campaign(&reference_dir, "small", 2, ""))
+        .assert()
+        .success();
+    assert_eq!(
+        final_hashes(&db, &dir, "small"),
+        final_hashes(&reference, &reference_dir, "small")
     );
     campaign(&db, &dir)
         .args(["retry", "big"])

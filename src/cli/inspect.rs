@@ -133,8 +133,6 @@ fn parse_selector(text: &str) -> Result<RunSelector, String> {
     Ok(RunSelector::KeyPrefix(s.to_ascii_lowercase()))
 }
 
-/// `CAMPAIGN:domain:psi:seed` of a run.
-
 /// A matching run for an error's list: `KEY16 (CAMPAIGN:domain:psi:seed,
 /// shape, state)`.
 fn listed(r: &RunRecord) -> String {

@@ -453,17 +453,10 @@ fn a_worker_told_nothing_runs_one_thread_runs_on_every_core(db: &TestDb, dir: &P
     }
     let file = spheres_campaign(dir, "cores", 4, "");
     submit_detached(db, dir, &file);
-    let out = Process::new(campaign_bin())
+    campaign(db, dir)
         .args(["worker", "--exit-when-empty"])
-        .env("CAMPAIGN_DB", db.arg())
-        .current_dir(dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+        .assert()
+        .success();
     assert_eq!(status(db, dir)["campaigns"][0]["done"], 4);
     // Two attempts overlap in time: one worker ran two runs at once.
     let overlapping = db.count(

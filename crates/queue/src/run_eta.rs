@@ -1,7 +1,9 @@
 //! A running run's ETA: the work the plan's phase model leaves after where
 //! the run is (the rest of the fill, settle, compress and measure, with
 //! the steps the plan predicts for each), divided by the run's own
-//! measured rate so far. Never the current phase's fraction extrapolated:
+//! measured rate: in the fill its average so far, after the fill that of
+//! its dense phases (which go slower per particle-step than the fill's
+//! average suggests). Never the current phase's fraction extrapolated:
 //! a phase that ends by a rule (rest, the target force, equilibrium) has no
 //! known length, and its fraction says nothing about the phases after it.
 //!
@@ -26,6 +28,11 @@ use granular_physics::run::spec::RunSpec;
 /// the plan's rate ([`Rates`]) stands in.
 pub const MIN_MEASURED_S: f64 = 10.0;
 
+/// How many seconds of the run's average rate so far stand beside the
+/// dense phases' own rate in a dense phase's ETA [s]: the dense rate
+/// takes over once it has spanned several times this.
+pub const DENSE_PRIOR_S: f64 = 10.0;
+
 /// Share of the fill's predicted particle-steps the model must see done
 /// before the measured ones scale the rest of the fill [-].
 pub const MIN_FILL_SHARE: f64 = 0.05;
@@ -38,7 +45,8 @@ pub struct RunRemainder {
     /// Work done so far, in the same units; `None` where the run's
     /// progress does not count its particle-steps (an older run).
     pub work_done: Option<f64>,
-    /// The rate the ETA divides by [particle-steps of the dense phases/s].
+    /// The rate the ETA divides by [particle-steps of the dense phases/s]:
+    /// after the fill the dense phases' own, else the run's average.
     pub rate: f64,
     /// Whether `rate` is the run's own (else the plan's rate).
     pub own_rate: bool,
@@ -78,7 +86,20 @@ pub fn remainder(plan: &RunPlan, progress: Option<&RunProgress>, plan_rate: f64)
         Some(start) => p.step.saturating_sub(start) as f64,
         None => p.fraction.clamp(0.0, 1.0) * planned_steps(p.phase),
     };
-    let rest_of = |phase: Phase| (planned_steps(phase) - into).max(0.0);
+    // What is left of the current phase: its planned steps less those
+    // done. A phase that ends by a rule under a cap (settling, the
+    // equilibrium measurement) and has run past half its planned steps
+    // is expected to last as long again as it has so far, up to its cap:
+    // the plan's guess of when the rule fires has been shown short.
+    let rest_of = |phase: Phase| {
+        let planned = (planned_steps(phase) - into).max(0.0);
+        match p.phase_cap_step {
+            Some(cap) if matches!(phase, Phase::Settle | Phase::Equilibrate) => {
+                planned.max(into.min(cap.saturating_sub(p.step) as f64))
+            }
+            _ => planned,
+        }
+    };
     let n_now = p.n_particles.map_or(plan.n as f64, |n| n as f64);
     let done = p.particle_steps.map(|d| d as f64);
     let (fill_left, dense_left) = match p.phase {
@@ -119,12 +140,23 @@ pub fn remainder(plan: &RunPlan, progress: Option<&RunProgress>, plan_rate: f64)
         (Some(w), Some(t)) if t >= MIN_MEASURED_S && w > 0.0 => Some(w / t),
         _ => None,
     };
-    let rate = own.unwrap_or(plan_rate);
+    // After the fill the work left is dense, and the dense phases go at
+    // their own pace, not at the fill's: their rate so far in this
+    // attempt, leaning on the run's average until it has spanned a few
+    // seconds (each weighs as if it had run DENSE_PRIOR_S).
+    let dense = match p.phase {
+        Phase::Fill | Phase::Done => None,
+        _ => p.dense_rate().and_then(|(r, span)| match own {
+            Some(prior) => Some((r * span + prior * DENSE_PRIOR_S) / (span + DENSE_PRIOR_S)),
+            None => (span >= MIN_MEASURED_S).then_some(r),
+        }),
+    };
+    let rate = dense.or(own).unwrap_or(plan_rate);
     RunRemainder {
         work_left,
         work_done,
         rate,
-        own_rate: own.is_some(),
+        own_rate: own.is_some() || dense.is_some(),
         particle_steps_per_s: done.zip(wall).map(|(d, t)| d / t),
         eta_s: work_left / rate,
     }
@@ -195,6 +227,9 @@ mod tests {
             wall_time_s: None,
             phase_start_step: Some(start),
             threads: Some(2),
+            phase_cap_step: None,
+            phase_mark: None,
+            dense_mark: None,
         }
     }
 
@@ -241,6 +276,82 @@ mod tests {
         let early = remainder(&p, Some(&q), 5e6);
         assert!(!early.own_rate);
         assert_eq!(early.rate, 5e6);
+    }
+
+    /// After the fill the dense phases' own rate in this attempt divides
+    /// the work left, leaning on the run's average by DENSE_PRIOR_S
+    /// seconds' weight; in the fill, and without a dense mark, the average.
+    #[test]
+    fn after_the_fill_the_dense_phases_own_rate_takes_over() {
+        use granular_physics::run::progress::RateMark;
+        let p = drop_plan();
+        let mut q = at(Phase::Compress, 0.17, 200_000, 199_000);
+        q.particle_steps = Some(120_000_000);
+        q.fill_particle_steps = Some(40_000_000);
+        q.wall_time_s = Some(100.0);
+        let average = remainder(&p, Some(&q), 5e6).rate;
+        // 6e7 particle-steps in the last 40 s: 1.5e6/s.
+        q.dense_mark = Some(RateMark {
+            wall_time_s: 60.0,
+            particle_steps: 60_000_000,
+        });
+        let r = remainder(&p, Some(&q), 5e6);
+        let expected = (1.5e6 * 40.0 + average * DENSE_PRIOR_S) / (40.0 + DENSE_PRIOR_S);
+        assert!((r.rate - expected).abs() <= 1e-9 * expected, "{r:?}");
+        assert!((r.eta_s - r.work_left / expected).abs() <= 1e-9 * r.eta_s);
+        // The longer the dense phases ran, the less the average counts.
+        q.dense_mark = Some(RateMark {
+            wall_time_s: 0.0,
+            particle_steps: 0,
+        });
+        q.wall_time_s = Some(1000.0);
+        q.particle_steps = Some(1_500_000_000);
+        let long = remainder(&p, Some(&q), 5e6);
+        assert!((long.rate - 1.5e6).abs() < 0.02 * 1.5e6, "{long:?}");
+        // No time spanned yet: the average.
+        q.dense_mark = Some(RateMark {
+            wall_time_s: 1000.0,
+            particle_steps: 1_500_000_000,
+        });
+        let just = remainder(&p, Some(&q), 5e6);
+        q.dense_mark = None;
+        assert_eq!(just.rate, remainder(&p, Some(&q), 5e6).rate);
+        // In the fill the mark plays no part.
+        let mut f = at(Phase::Fill, 0.5, 1000, 0);
+        f.particle_steps = Some(1_000_000);
+        f.wall_time_s = Some(20.0);
+        let without = remainder(&p, Some(&f), 5e6);
+        f.dense_mark = Some(RateMark {
+            wall_time_s: 10.0,
+            particle_steps: 0,
+        });
+        assert_eq!(remainder(&p, Some(&f), 5e6), without);
+    }
+
+    /// A capped phase that has run past half its planned steps is
+    /// expected to last as long again, up to its cap; before that, and
+    /// without a cap, the plan's steps.
+    #[test]
+    fn a_phase_that_outlasts_its_plan_lasts_as_long_again_up_to_its_cap() {
+        let p = drop_plan();
+        let planned = p.settle_steps;
+        let after = (p.compress_steps + p.measure_steps) as f64;
+        let start = 100_000;
+        let work_at = |into: u64, cap: Option<u64>| {
+            let mut q = at(Phase::Settle, 0.1, start + into, start);
+            q.phase_cap_step = cap;
+            remainder(&p, Some(&q), 5e6).work_left / 700.0 - after
+        };
+        let far = Some(start + 100 * planned);
+        // Early in the phase: the plan.
+        assert_eq!(work_at(planned / 4, far), (planned - planned / 4) as f64);
+        // Past its plan: as long again as so far.
+        assert_eq!(work_at(3 * planned, far), (3 * planned) as f64);
+        // … but not past the cap.
+        let near = Some(start + 4 * planned);
+        assert_eq!(work_at(3 * planned, near), planned as f64);
+        // Without a cap: nothing left once the plan's steps are done.
+        assert_eq!(work_at(3 * planned, None), 0.0);
     }
 
     /// In the fill: once enough of it is done, the rest of the fill is the

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 use super::dir::RunDir;
-use super::progress::RunProgress;
+use super::progress::{PhaseMarks, RateMark, RunProgress};
 use super::protocol::{HEIGHT_RULE, MeasureState, PackingRun, Phase, RunCheckpoint, SpecRefused};
 use super::result::{PhaseSteps, RunResult, RunWarnings, SCHEMA_VERSION};
 use super::series::{FrameSeries, write_collection};
@@ -131,6 +131,11 @@ pub fn execute(
     tracing::info!("{}", run.describe());
     let started = Instant::now();
     let start_particle_steps = run.state.particle_steps;
+    let mark_now = |run: &PackingRun, wall: f64| RateMark {
+        wall_time_s: wall,
+        particle_steps: run.state.particle_steps,
+    };
+    let mut marks = PhaseMarks::new(run.state.phase, mark_now(&run, previous_wall));
     let mut last_checkpoint = Instant::now();
     let mut progress = Progress::new(options.progress_bar);
     let mut series = match options.dump_every_s {
@@ -157,7 +162,8 @@ pub fn execute(
             break;
         }
         let wall = previous_wall + started.elapsed().as_secs_f64();
-        write_progress(&options.out_dir, &run, wall);
+        marks.observe(phase, mark_now(&run, wall));
+        write_progress(&options.out_dir, &run, wall, &marks);
         let orphaned = options
             .parent_pid
             .is_some_and(|p| std::os::unix::process::parent_id() != p);
@@ -207,7 +213,7 @@ pub fn execute(
     let done = RunProgress {
         phase: Phase::Done,
         fraction: 1.0,
-        ..progress_of(&run, previous_wall)
+        ..progress_of(&run, previous_wall, &marks)
     };
     let _ = done.write(&RunDir::new(&options.out_dir));
     progress.finish("done");
@@ -444,9 +450,10 @@ pub fn write_analysis_outputs(
 }
 
 /// `progress.json` in the run directory, for workers: phase, fraction,
-/// simulated time, step, particle-steps and wall time `wall` [s] so far.
+/// simulated time, step, particle-steps and wall time `wall` [s] so far,
+/// and where this attempt's current and dense phases began (`marks`).
 /// Written at most every two seconds.
-fn write_progress(dir: &Path, run: &PackingRun, wall: f64) {
+fn write_progress(dir: &Path, run: &PackingRun, wall: f64, marks: &PhaseMarks) {
     use std::sync::Mutex;
     static LAST: Mutex<Option<Instant>> = Mutex::new(None);
     let Ok(mut last) = LAST.lock() else { return };
@@ -455,13 +462,13 @@ fn write_progress(dir: &Path, run: &PackingRun, wall: f64) {
     }
     *last = Some(Instant::now());
     // Progress is advisory: a failed write must not stop the run.
-    let _ = progress_of(run, wall).write(&RunDir::new(dir));
+    let _ = progress_of(run, wall, marks).write(&RunDir::new(dir));
 }
 
 /// Where `run` is, with `wall` [s] of wall time spent on it so far. Once
 /// the fill is over every particle moves each step, so the fill's
 /// particle-steps are the total less N per step since.
-fn progress_of(run: &PackingRun, wall: f64) -> RunProgress {
+fn progress_of(run: &PackingRun, wall: f64, marks: &PhaseMarks) -> RunProgress {
     let state = &run.state;
     let n = run.sim.len() as u64;
     let since_fill = run.sim.step.saturating_sub(state.settle_start);
@@ -486,6 +493,13 @@ fn progress_of(run: &PackingRun, wall: f64) -> RunProgress {
         wall_time_s: Some(wall),
         phase_start_step: Some(phase_start_step),
         threads: Some(run.sim.settings.threads),
+        phase_cap_step: match state.phase {
+            Phase::Settle => Some(state.settle_steps),
+            Phase::Equilibrate => state.equilibrium_cap_step,
+            _ => None,
+        },
+        phase_mark: Some(marks.marks().0),
+        dense_mark: marks.marks().1,
     }
 }
 

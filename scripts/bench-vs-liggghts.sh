@@ -12,7 +12,7 @@ if ! command -v liggghts >/dev/null; then
   echo "installing Debian's liggghts" >&2
   apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq liggghts >/dev/null
 fi
-cargo build --release --quiet --example bench_scenes
+cargo build --release --quiet -p granular-bench --example bench_scenes
 ours=target/release/examples/bench_scenes
 "$ours" spheres 1 1 100 > /dev/null   # settle once, cached
 work=$(mktemp -d)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Throughput of the three standard scenes (see crates/physics/examples/bench_scenes.rs) on 1
+# Throughput of the three standard scenes (see crates/bench/examples/bench_scenes.rs) on 1
 # and 2 threads: median, min and max particle-steps per second over REPEATS
 # runs (default 5), and memory per particle: the peak resident set over N
 # (bytes/part) and the same less the bare program's resident set
@@ -15,7 +15,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 repeats=${1:-5}
 steps=${2:-10000}
-cargo build --release --quiet --example bench_scenes
+cargo build --release --quiet -p granular-bench --example bench_scenes
 bin=target/release/examples/bench_scenes
 out=$(mktemp)
 trap 'rm -f "$out"' EXIT

@@ -1,5 +1,5 @@
 //! Throughput of the three standard scenes of `scripts/bench.sh`, in
-//! particle-steps per second: `cargo run --release --example bench_scenes --
+//! particle-steps per second: `cargo run --release -p granular-bench --example bench_scenes --
 //! SCENE THREADS REPEATS [STEPS] [stages]` with SCENE one of
 //!
 //! - `spheres`: 7,452 monodisperse spheres (d = 5 mm, paper Table I) on the

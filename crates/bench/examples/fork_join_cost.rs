@@ -1,7 +1,7 @@
 //! What two threads gain on one pass of independent items, with rayon's
 //! fork–join (as the DEM step's passes use it) and with a team of two
 //! threads that spin between passes on fixed halves (as OpenMP's active
-//! wait does): `cargo run --release --example fork_join_cost`.
+//! wait does): `cargo run --release -p granular-bench --example fork_join_cost`.
 //!
 //! Each pass updates 2,000 numbers (a 2,000-particle scene), each by a
 //! dependent chain of `work` multiply–adds (20, 200, 2,000: passes of about

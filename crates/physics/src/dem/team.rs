@@ -7,7 +7,7 @@
 //! worker to sleep within microseconds and wakes it through the kernel at
 //! the next pass. On this project's 2-core VM that hand-over cost the
 //! two-thread step most of its gain (docs/performance.md, "Two threads or
-//! two runs": `crates/physics/examples/fork_join_cost.rs` measures rayon at 1.55–1.84× and
+//! two runs": `crates/bench/examples/fork_join_cost.rs` measures rayon at 1.55–1.84× and
 //! a spinning pair at 1.75–2.06× on the same passes). The team's helpers
 //! spin for [`SPIN_BEFORE_PARKING`] after a pass, which covers the gaps
 //! between the passes of a step and between steps, and park only when the

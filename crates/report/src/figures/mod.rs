@@ -87,12 +87,15 @@ the top wall where the compression ended; dashed: the area of the RDF's referenc
 fn render(fig: &impl Figure, dir: &Path, name: &str) -> Result<(PathBuf, PathBuf, String), String> {
     ensure_font()?;
     let png = dir.join(format!("{name}.png"));
+    let (width, height) = fig.size();
+    let mut rgb = vec![0u8; 3 * width as usize * height as usize];
     {
-        let root = BitMapBackend::new(&png, fig.size()).into_drawing_area();
+        let root = BitMapBackend::with_buffer(&mut rgb, fig.size()).into_drawing_area();
         root.fill(&WHITE).map_err(de)?;
         fig.draw(&root)?;
         root.present().map_err(de)?;
     }
+    write_png(&png, fig.size(), &rgb).map_err(|e| format!("{}: {e}", png.display()))?;
     let mut svg_text = String::new();
     {
         let root = SVGBackend::with_string(&mut svg_text, fig.size()).into_drawing_area();
@@ -103,6 +106,22 @@ fn render(fig: &impl Figure, dir: &Path, name: &str) -> Result<(PathBuf, PathBuf
     let svg = dir.join(format!("{name}.svg"));
     std::fs::write(&svg, &svg_text).map_err(|e| format!("{}: {e}", svg.display()))?;
     Ok((png, svg, svg_text))
+}
+
+/// Write 8-bit RGB pixels, row by row, as a PNG file: fast compression and
+/// the adaptive filter choice per row, as plotters' own encoder (through
+/// the image crate) wrote them, so the files keep their bytes.
+fn write_png(path: &Path, (width, height): (u32, u32), rgb: &[u8]) -> Result<(), String> {
+    let file = std::fs::File::create(path).map_err(|e| e.to_string())?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Fast);
+    encoder.set_filter(png::FilterType::Sub);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
+    writer.write_image_data(rgb).map_err(|e| e.to_string())?;
+    writer.finish().map_err(|e| e.to_string())
 }
 
 fn font(size: u32) -> TextStyle<'static> {

@@ -26,7 +26,7 @@ const PAIR_WEIGHT: u64 = 6;
 /// thread's share costs more in the meeting of the threads and in moving
 /// the particles' data between the cores than it saves, and a pass runs on
 /// one thread. Measured on this project's 2-core VM with
-/// `crates/physics/examples/bench_scenes.rs`, alternated rounds: the pour of 2,000
+/// `crates/bench/examples/bench_scenes.rs`, alternated rounds: the pour of 2,000
 /// crosses (a mean work of 7,200 per step, 276 free crosses) took 23.6–26.9 s
 /// with its passes split in two against 20.6–21.6 s unsplit; the pour of
 /// 2,000 stars (37,000, 705 free stars) 48.6–53.9 s split against

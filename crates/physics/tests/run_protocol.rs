@@ -390,7 +390,8 @@ fn the_top_wall_slows_while_one_of_its_contacts_overlaps_much() {
         let mut spec = tiny_poured(Domain::TwoD, 3);
         spec.target_force = 150.0;
         spec.compression = compression;
-        let mut run = PackingRun::new(&spec, 2).unwrap();
+        // One thread: the second core runs the other tests meanwhile.
+        let mut run = PackingRun::new(&spec, 1).unwrap();
         let mut slowed = 0;
         while run.state.phase != Phase::Done {
             run.advance(1).unwrap();
@@ -429,7 +430,8 @@ fn the_deep_bed_is_held_during_the_pour_and_released_for_settling() {
     let mut spec = tiny_poured(Domain::TwoD, 6);
     spec.n = ParticleCount::Count(120);
     spec.freeze_depth = Some(0.5);
-    let mut run = PackingRun::new(&spec, 2).unwrap();
+    // One thread: the second core runs the other tests meanwhile.
+    let mut run = PackingRun::new(&spec, 1).unwrap();
     let mut held_poses = std::collections::BTreeMap::new();
     let mut stops = Vec::new();
     while run.state.phase == Phase::Fill {
@@ -538,7 +540,10 @@ fn the_height_rule_holds_where_one_batch_used_to_end_the_pour() {
     spec.width_over_length = Some(6.0);
     spec.target_force = 180.0;
     spec.compression_speed = 0.1;
-    let mut run = PackingRun::new(&spec, 2).unwrap();
+    // One thread: the same bits as on two (the determinism tests), and the
+    // second core runs the other tests meanwhile (a whole run gains only
+    // 4-12 % from a second thread).
+    let mut run = PackingRun::new(&spec, 1).unwrap();
     run.run_to_end().unwrap();
     let height_over_width = run.top_wall_height() / run.geometry.width;
     let pour = run.state.pour.as_ref().unwrap();

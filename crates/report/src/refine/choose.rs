@@ -226,9 +226,12 @@ pub fn k_picks(widths: &[(f64, usize, Option<f64>)], n: usize) -> Vec<Pick> {
     picks
 }
 
-/// Ψ rounded to [`PSI_STEP`].
+/// Ψ rounded to [`PSI_STEP`], as the nearest double to the decimal (0.474,
+/// not 474 × 0.001 = 0.47400000000000003), so that a new Ψ reads in run
+/// labels and campaign files as it was chosen.
 pub fn round_psi(psi: f64) -> f64 {
-    (psi / PSI_STEP).round() * PSI_STEP
+    let per_unit = (1.0 / PSI_STEP).round();
+    (psi * per_unit).round() / per_unit
 }
 
 /// Distinct Ψ of the points, increasing.
@@ -337,6 +340,14 @@ mod tests {
             );
             assert!(added > 0 && start[1] - start[0] > ci[1] - ci[0]);
         }
+    }
+
+    /// A rounded Ψ is the decimal it names.
+    #[test]
+    fn rounded_psi_reads_as_its_decimal() {
+        assert_eq!(round_psi(0.4741).to_string(), "0.474");
+        assert_eq!(round_psi(0.6155).to_string(), "0.616");
+        assert_eq!(round_psi(0.419 + 0.055).to_string(), "0.474");
     }
 
     /// The picks spend at most the round's size.

@@ -11,8 +11,8 @@ use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use granular_physics::dem::material::Material;
-use granular_physics::dem::scene::{ParticleInit, Settings, Simulation};
+use granular_bench::walled_scene;
+use granular_physics::dem::scene::{ParticleInit, Simulation};
 use granular_physics::dem::shape::{PAPER_DIAMETER, ShapeTemplate};
 use granular_physics::dem::walls::Wall;
 use granular_physics::geometry::ShapeKind;
@@ -101,17 +101,7 @@ fn star_lattice(threads: usize) -> Simulation {
         plane(Vector3::zeros(), Vector3::z()),
         plane(Vector3::new(0.0, 0.0, side), -Vector3::z()),
     ];
-    let settings = Settings {
-        material: Material::paper(),
-        gravity: Vector3::new(0.0, -9.81, 0.0),
-        dt: 2e-6,
-        planar: false,
-        walls,
-        bounds: None,
-        skin: None,
-        threads,
-    };
-    Simulation::new(settings, particles).unwrap()
+    walled_scene(walls, particles, threads)
 }
 
 /// The lattice poured under ten-fold gravity (to fall quickly), then

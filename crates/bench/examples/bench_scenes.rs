@@ -35,9 +35,9 @@ use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+use granular_bench::walled_scene;
 use granular_physics::dem::checkpoint::{read_checkpoint, spec_hash, write_checkpoint};
-use granular_physics::dem::material::Material;
-use granular_physics::dem::scene::{DynamicState, ParticleInit, Settings, Simulation};
+use granular_physics::dem::scene::{DynamicState, ParticleInit, Simulation};
 use granular_physics::dem::shape::{PAPER_DIAMETER, ShapeTemplate};
 use granular_physics::dem::stage_timer::StageSeconds;
 use granular_physics::dem::walls::Wall;
@@ -86,17 +86,7 @@ fn sphere_box(threads: usize) -> Simulation {
         plane([0.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
         plane([0.0, 0.0, 0.1], [0.0, 0.0, -1.0]),
     ];
-    let settings = Settings {
-        material: Material::paper(),
-        gravity: Vector3::new(0.0, -9.81, 0.0),
-        dt: 2e-6,
-        planar: false,
-        walls,
-        bounds: None,
-        skin: None,
-        threads,
-    };
-    Simulation::new(settings, particles).unwrap()
+    walled_scene(walls, particles, threads)
 }
 
 /// `# stages integration 9.8% …`: each stage's share of `seconds`.

@@ -233,6 +233,16 @@ mod tests {
         }
     }
 
+    /// 1,000 steps into the compression, 100 s into the run: 1.2e8
+    /// particle-steps, 4e7 of them the fill's.
+    fn compressing_after_100_s() -> RunProgress {
+        let mut q = at(Phase::Compress, 0.17, 200_000, 199_000);
+        q.particle_steps = Some(120_000_000);
+        q.fill_particle_steps = Some(40_000_000);
+        q.wall_time_s = Some(100.0);
+        q
+    }
+
     /// Not started: the plan's work at the plan's rate.
     #[test]
     fn before_it_starts_the_plan_and_its_rate() {
@@ -249,11 +259,7 @@ mod tests {
     #[test]
     fn a_dense_phase_leaves_the_planned_steps_at_the_runs_own_rate() {
         let p = drop_plan();
-        let mut q = at(Phase::Compress, 0.17, 200_000, 199_000);
-        // 1.2e8 particle-steps in 100 s, 4e7 of them the fill's.
-        q.particle_steps = Some(120_000_000);
-        q.fill_particle_steps = Some(40_000_000);
-        q.wall_time_s = Some(100.0);
+        let mut q = compressing_after_100_s();
         let r = remainder(&p, Some(&q), 5e6);
         let left = 700.0 * ((p.compress_steps as f64 - 1000.0).max(0.0) + p.measure_steps as f64);
         assert!((r.work_left - left).abs() <= 1e-9 * left, "{r:?}");
@@ -285,10 +291,7 @@ mod tests {
     fn after_the_fill_the_dense_phases_own_rate_takes_over() {
         use granular_physics::run::progress::RateMark;
         let p = drop_plan();
-        let mut q = at(Phase::Compress, 0.17, 200_000, 199_000);
-        q.particle_steps = Some(120_000_000);
-        q.fill_particle_steps = Some(40_000_000);
-        q.wall_time_s = Some(100.0);
+        let mut q = compressing_after_100_s();
         let average = remainder(&p, Some(&q), 5e6).rate;
         // 6e7 particle-steps in the last 40 s: 1.5e6/s.
         q.dense_mark = Some(RateMark {

@@ -118,19 +118,11 @@ impl PhaseMarks {
 }
 
 impl RunProgress {
-    /// The current phase's rate in this attempt and the seconds it spans
+    /// The dense phases' rate in this attempt and the seconds it spans
     /// ([`RateMark::rate_to`]).
-    pub fn phase_rate(&self) -> Option<(f64, f64)> {
-        self.rate_since(self.phase_mark)
-    }
-
-    /// The dense phases' rate in this attempt and the seconds it spans.
     pub fn dense_rate(&self) -> Option<(f64, f64)> {
-        self.rate_since(self.dense_mark)
-    }
-
-    fn rate_since(&self, mark: Option<RateMark>) -> Option<(f64, f64)> {
-        mark?.rate_to(self.wall_time_s?, self.particle_steps?)
+        self.dense_mark?
+            .rate_to(self.wall_time_s?, self.particle_steps?)
     }
 
     /// The progress in `dir`, if a run wrote a readable one.

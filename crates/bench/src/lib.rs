@@ -20,6 +20,7 @@ pub fn walled_scene(walls: Vec<Wall>, particles: Vec<ParticleInit>, threads: usi
         walls,
         bounds: None,
         skin: None,
+        skin_lookahead_steps: None,
         threads,
     };
     Simulation::new(settings, particles).expect("a benchmark scene builds")

@@ -236,3 +236,44 @@ fn results_do_not_depend_on_the_skin() {
     assert!(default == fill, "skin d/4 changed the trajectory");
     assert!(default == wide, "skin 0.6 d changed the trajectory");
 }
+
+/// A moving particle's share of the skin that grows with its speed
+/// (`skin_lookahead_steps`, docs/performance.md "Skins by speed") changes
+/// only when the list is rebuilt, never a force: the falling dense scene
+/// ends in the same bits with one skin for all (0), the default look-ahead
+/// and a far one, and the look-ahead rebuilds less often than one skin.
+#[test]
+fn skins_by_speed_change_the_rebuilds_not_the_trajectory() {
+    let base: serde_json::Value = serde_json::from_str(&dense_scene()).unwrap();
+    let end = |lookahead: Option<u32>| {
+        let mut spec = base.clone();
+        if let Some(steps) = lookahead {
+            spec["skin_lookahead_steps"] = json!(steps);
+        }
+        let scene = SceneSpec::from_json(&spec.to_string()).unwrap();
+        let mut sim = scene.build(2).unwrap();
+        sim.run(scene.steps()).unwrap();
+        (
+            bincode::serialize(&sim.dynamic_state()).unwrap(),
+            sim.neighbor_builds(),
+        )
+    };
+    let (uniform, builds_uniform) = end(Some(0));
+    let (default, builds_default) = end(None);
+    let (far, builds_far) = end(Some(2000));
+    eprintln!(
+        "neighbour-list builds: one skin {builds_uniform}, default look-ahead {builds_default}, 2000 steps {builds_far}"
+    );
+    assert!(
+        builds_default < builds_uniform,
+        "{builds_default} builds with the look-ahead, {builds_uniform} without"
+    );
+    assert!(
+        uniform == default,
+        "the default look-ahead changed the trajectory"
+    );
+    assert!(
+        uniform == far,
+        "a look-ahead of 2000 steps changed the trajectory"
+    );
+}

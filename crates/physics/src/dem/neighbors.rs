@@ -3,9 +3,14 @@
 //! come into contact before the next rebuild.
 //!
 //! Cost is O(N): particles are counting-sorted into cubic cells of edge
-//! `2 R_max + skin` and only the 27 (9 in a flat packing) surrounding cells
-//! are searched. The list is valid while no material point has moved more
-//! than `skin/2` since the build ([`NeighborList::stale`]).
+//! `2 R_max + 2 h_max` and only the 27 (9 in a flat packing) surrounding
+//! cells are searched. Each particle p has its own share `h_p` of the Verlet
+//! skin ([`half_skins`]): half the base skin, more for a particle that was
+//! moving fast at the build. A pair is listed when its surfaces are closer
+//! than `h_i + h_j`, an element and a wall when closer than `2 h_p`, and the
+//! list is valid while no particle's material points have moved more than
+//! its `h_p` since the build ([`NeighborList::stale`]). With one `h` for all
+//! particles this is the classic rule (skin `2h`, rebuilt after `skin/2`).
 //!
 //! Every list is in a canonical order (pairs sorted by `(i, a, j, b)`), so
 //! the simulation's results never depend on the thread count.
@@ -64,6 +69,8 @@ pub struct SearchInput<'a> {
     pub radii: &'a [f64],
     /// Particles that never move (pairs of two fixed particles are skipped).
     pub fixed: &'a [bool],
+    /// Each particle's share of the skin [m] ([`half_skins`]).
+    pub half_skins: &'a [f64],
     pub walls: &'a [Wall],
     /// Every segment lies in the plane z = 0 (2D packings): coplanar lines
     /// always meet, so the line-distance rejection is skipped.
@@ -85,8 +92,8 @@ pub struct NeighborList {
     pub wall_candidates: Vec<WallCandidate>,
     /// Particle p's wall candidates are `wall_offsets[p]..wall_offsets[p + 1]`.
     pub wall_offsets: Vec<u32>,
-    /// Verlet skin [m].
-    pub skin: f64,
+    /// Each particle's share of the skin at the build [m].
+    pub half_skins: Vec<f64>,
     reference_positions: Vec<Vector3<f64>>,
     reference_orientations: Vec<UnitQuaternion<f64>>,
     reference_walls: Vec<Wall>,
@@ -102,6 +109,7 @@ impl NeighborList {
             + vec_bytes(&self.pair_index)
             + vec_bytes(&self.wall_candidates)
             + vec_bytes(&self.wall_offsets)
+            + vec_bytes(&self.half_skins)
             + vec_bytes(&self.reference_positions)
             + vec_bytes(&self.reference_orientations)
             + vec_bytes(&self.reference_walls)
@@ -111,19 +119,18 @@ impl NeighborList {
     pub fn build(
         input: &SearchInput<'_>,
         orientations: &[UnitQuaternion<f64>],
-        skin: f64,
         builds: u64,
     ) -> Self {
-        let pairs = element_pairs(input, skin);
+        let pairs = element_pairs(input);
         let (pair_offsets, pair_index) = pairs_by_particle(&pairs, input);
-        let (wall_candidates, wall_offsets) = wall_candidates(input, skin);
+        let (wall_candidates, wall_offsets) = wall_candidates(input);
         NeighborList {
             pairs,
             pair_offsets,
             pair_index,
             wall_candidates,
             wall_offsets,
-            skin,
+            half_skins: input.half_skins.to_vec(),
             reference_positions: input.positions.to_vec(),
             reference_orientations: orientations.to_vec(),
             reference_walls: input.walls.to_vec(),
@@ -149,7 +156,8 @@ impl NeighborList {
     /// point from the centre), which is at most `|Δx| + 2 ρ |q − q₀|` for the
     /// unit quaternions `q`, `q₀` taken in the same hemisphere
     /// (`|q − q₀|² = 2 − 2 cos(θ/2)` and `sin(θ/2) ≤ sqrt(2 − 2 cos(θ/2))`).
-    /// [`NeighborList::stale`] compares the largest bound with the skin.
+    /// [`NeighborList::stale`] compares each bound with the particle's
+    /// share of the skin ([`SkinSlack::of`]).
     #[inline]
     pub fn displacement_bound(&self, p: usize, b: &BodyState, reach: f64) -> f64 {
         let shift = (b.position - self.reference_positions[p]).norm();
@@ -164,18 +172,96 @@ impl NeighborList {
         shift + 2.0 * reach * turn.norm()
     }
 
-    /// Whether particles whose segment points moved at most `moved` [m], and
-    /// the walls as they stand, need a new list: two particles must together
-    /// stay below the skin, and so must a particle and a wall, so that the
-    /// segment distances tested at the build cannot have shrunk by the skin.
-    pub fn stale(&self, moved: f64, walls: &[Wall]) -> bool {
+    /// Particle p's share of the skin at the build [m].
+    #[inline]
+    pub fn half_skin(&self, p: usize) -> f64 {
+        self.half_skins[p]
+    }
+
+    /// Whether particles with the skin they have left, `slack`, and the
+    /// walls as they stand, need a new list: a listed distance of two
+    /// particles, `h_i + h_j`, holds while each has moved less than its
+    /// own `h`, and a particle's distance to a wall, `2 h_p`, while the
+    /// particle's and the wall's movements together stay below it.
+    pub fn stale(&self, slack: SkinSlack, walls: &[Wall]) -> bool {
         let wall_moved = walls
             .iter()
             .zip(&self.reference_walls)
             .map(|(w, w0)| wall_displacement(w, w0))
             .fold(0.0, f64::max);
-        2.0 * moved >= self.skin || moved + wall_moved >= self.skin
+        slack.pairs <= 0.0 || slack.walls <= wall_moved
     }
+}
+
+/// What is left of the particles' skins since the build [m]: the least
+/// `h_p − moved_p` (for pairs) and `2 h_p − moved_p` (for walls) over the
+/// particles that moved; [`NeighborList::stale`] tests it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SkinSlack {
+    pub pairs: f64,
+    pub walls: f64,
+}
+
+impl SkinSlack {
+    /// No particle has used any skin (nothing moved).
+    pub const UNUSED: SkinSlack = SkinSlack {
+        pairs: f64::INFINITY,
+        walls: f64::INFINITY,
+    };
+    /// The list is not built for these particles: rebuild it.
+    pub const SPENT: SkinSlack = SkinSlack {
+        pairs: f64::NEG_INFINITY,
+        walls: f64::NEG_INFINITY,
+    };
+
+    /// One particle with share `half_skin` whose points moved `moved` [m].
+    #[inline]
+    pub fn of(half_skin: f64, moved: f64) -> Self {
+        SkinSlack {
+            pairs: half_skin - moved,
+            walls: 2.0 * half_skin - moved,
+        }
+    }
+
+    /// The smaller slack of two groups of particles.
+    #[inline]
+    pub fn min(self, other: SkinSlack) -> Self {
+        SkinSlack {
+            pairs: self.pairs.min(other.pairs),
+            walls: self.walls.min(other.walls),
+        }
+    }
+}
+
+/// Each particle's share of the Verlet skin [m]: half the base skin
+/// `skin`, or, if more, the distance its segment points would travel in
+/// `lookahead` seconds at their speed now, `(|v| + |ω| ρ) · lookahead` (ρ
+/// its `reach`, as in [`NeighborList::displacement_bound`]), up to
+/// `largest`. A falling particle so lists its few neighbours a little
+/// farther out instead of making the whole list stale every few steps,
+/// while the particles of a bed at rest or slowly compressed keep the small
+/// skin that keeps their candidates few. Held particles never move and
+/// keep the base.
+pub fn half_skins(
+    bodies: &[BodyState],
+    reach: &[f64],
+    held: &[bool],
+    skin: f64,
+    lookahead: f64,
+    largest: f64,
+) -> Vec<f64> {
+    let base = 0.5 * skin;
+    bodies
+        .iter()
+        .zip(reach.iter().zip(held))
+        .map(|(b, (&rho, &held))| {
+            if held {
+                return base;
+            }
+            let speed = b.velocity.norm() + b.angular_velocity.norm() * rho;
+            (speed * lookahead).min(largest).max(base)
+        })
+        .collect()
 }
 
 fn wall_displacement(wall: &Wall, reference: &Wall) -> f64 {
@@ -255,13 +341,14 @@ fn bin_particles(grid: &Grid, positions: &[Vector3<f64>]) -> (Vec<u32>, Vec<u32>
     (start, members)
 }
 
-fn element_pairs(input: &SearchInput<'_>, skin: f64) -> Vec<ElementPair> {
+fn element_pairs(input: &SearchInput<'_>) -> Vec<ElementPair> {
     let n = input.positions.len();
     if n == 0 {
         return Vec::new();
     }
     let r_max = input.bounding_radii.iter().cloned().fold(0.0, f64::max);
-    let grid = Grid::covering(input.positions, 2.0 * r_max + skin);
+    let h_max = input.half_skins.iter().cloned().fold(0.0, f64::max);
+    let grid = Grid::covering(input.positions, 2.0 * (r_max + h_max));
     let (start, members) = bin_particles(&grid, input.positions);
     // Only free particles search: a pair of two held particles is never
     // listed, so a held particle's pairs are all found from the free side.
@@ -272,7 +359,7 @@ fn element_pairs(input: &SearchInput<'_>, skin: f64) -> Vec<ElementPair> {
             if input.fixed[i] {
                 Vec::new()
             } else {
-                pairs_of_particle(i, input, &grid, &start, &members, skin)
+                pairs_of_particle(i, input, &grid, &start, &members)
             }
         })
         .collect();
@@ -289,7 +376,6 @@ fn pairs_of_particle(
     grid: &Grid,
     start: &[u32],
     members: &[u32],
-    skin: f64,
 ) -> Vec<ElementPair> {
     let xi = input.positions[i];
     let c = grid.coordinates(&xi);
@@ -304,7 +390,7 @@ fn pairs_of_particle(
                     // Each pair once: two free particles from the lower
                     // one, a free and a held one from the free one.
                     if j > i || (j < i && input.fixed[j]) {
-                        close_elements(i.min(j), i.max(j), input, skin, &mut out);
+                        close_elements(i.min(j), i.max(j), input, &mut out);
                     }
                 }
             }
@@ -315,18 +401,13 @@ fn pairs_of_particle(
 }
 
 /// Push the element pairs of particles i and j whose surfaces are closer
-/// than the skin. In 3D, element pairs whose lines (the segments extended
+/// than their shares of the skin together, `h_i + h_j`. In 3D, element pairs whose lines (the segments extended
 /// without end) are already farther apart than the limit are rejected
 /// before the segment kernel: the line distance is a lower bound of the
 /// segment distance, and [`lines_may_touch`] keeps a relative margin of
 /// 1e-6, so the list is the same pair for pair.
-fn close_elements(
-    i: usize,
-    j: usize,
-    input: &SearchInput<'_>,
-    skin: f64,
-    out: &mut Vec<ElementPair>,
-) {
+fn close_elements(i: usize, j: usize, input: &SearchInput<'_>, out: &mut Vec<ElementPair>) {
+    let skin = input.half_skins[i] + input.half_skins[j];
     let reach = input.bounding_radii[i] + input.bounding_radii[j] + skin;
     if (input.positions[j] - input.positions[i]).norm_squared() >= reach * reach {
         return;
@@ -389,11 +470,14 @@ fn pairs_by_particle(pairs: &[ElementPair], input: &SearchInput<'_>) -> (Vec<u32
     (offsets, index)
 }
 
-fn wall_candidates(input: &SearchInput<'_>, skin: f64) -> (Vec<WallCandidate>, Vec<u32>) {
+/// Elements whose surface lies closer to a wall than twice their
+/// particle's share of the skin.
+fn wall_candidates(input: &SearchInput<'_>) -> (Vec<WallCandidate>, Vec<u32>) {
     let n = input.positions.len();
     let mut candidates = Vec::new();
     let mut offsets = vec![0u32; n + 1];
     for p in 0..n {
+        let skin = 2.0 * input.half_skins[p];
         if !input.fixed[p] {
             for e in input.element_offsets[p]..input.element_offsets[p + 1] {
                 let [s0, s1] = &input.segments[e as usize];
@@ -474,9 +558,9 @@ mod tests {
     }
 
     /// Every element pair of different particles, not both fixed, whose
-    /// segments are closer than the two radii and the skin, by testing all
-    /// of them.
-    fn brute_force(scene: &Scene, skin: f64) -> Vec<ElementPair> {
+    /// segments are closer than the two radii and the particles' shares of
+    /// the skin `half`, by testing all of them.
+    fn brute_force(scene: &Scene, half: &[f64]) -> Vec<ElementPair> {
         let n = scene.positions.len();
         let mut pairs = Vec::new();
         for i in 0..n {
@@ -488,7 +572,8 @@ mod tests {
                     for b in scene.offsets[j]..scene.offsets[j + 1] {
                         let ([a0, a1], [b0, b1]) =
                             (&scene.segments[a as usize], &scene.segments[b as usize]);
-                        let limit = scene.radii[a as usize] + scene.radii[b as usize] + skin;
+                        let limit =
+                            scene.radii[a as usize] + scene.radii[b as usize] + half[i] + half[j];
                         let d2 = closest_points_segment_segment(a0, a1, b0, b1).distance_squared;
                         if d2 < limit * limit {
                             pairs.push(ElementPair {
@@ -504,7 +589,7 @@ mod tests {
         pairs
     }
 
-    fn listed(scene: &Scene, skin: f64, planar: bool) -> Vec<ElementPair> {
+    fn listed(scene: &Scene, half: &[f64], planar: bool) -> Vec<ElementPair> {
         let input = SearchInput {
             positions: &scene.positions,
             bounding_radii: &scene.bounding,
@@ -512,30 +597,39 @@ mod tests {
             segments: &scene.segments,
             radii: &scene.radii,
             fixed: &scene.fixed,
+            half_skins: half,
             walls: &[],
             planar,
         };
-        element_pairs(&input, skin)
+        element_pairs(&input)
     }
 
     /// The cell search with the line-distance rejection lists exactly the
     /// pairs that testing every element pair finds, in 3D (where the
-    /// rejection works) and in the plane (where it is skipped), for skins
-    /// of d/10 and d/4. The scenes are dense enough that hundreds of pairs
-    /// are listed and many more are rejected by their lines.
+    /// rejection works) and in the plane (where it is skipped), for uniform
+    /// skins of d/10 and d/4 and for shares of the skin that differ by
+    /// particle (one in five with 2.5 mm, as a fast particle gets, which
+    /// also widens the grid's cells). The scenes are dense enough that
+    /// hundreds of pairs are listed and many more are rejected by their
+    /// lines.
     #[test]
     fn element_pairs_are_exactly_those_within_the_skin() {
         let (h, r) = (0.0125, 0.0025);
+        let n = 400;
+        let mixed: Vec<f64> = (0..n)
+            .map(|p| if p % 5 == 0 { 0.0025 } else { 0.00025 })
+            .collect();
         for (planar, edge) in [(false, 0.12), (true, 0.25)] {
-            for skin in [0.0005, 0.00125] {
-                let scene = stars(400, edge, h, r, planar, 7);
-                let expected = brute_force(&scene, skin);
-                let got = listed(&scene, skin, planar);
+            for half in [vec![0.00025; n], vec![0.000625; n], mixed.clone()] {
+                let scene = stars(n, edge, h, r, planar, 7);
+                let expected = brute_force(&scene, &half);
+                let got = listed(&scene, &half, planar);
                 assert!(expected.len() > 300, "{} pairs", expected.len());
                 let first_difference = got.iter().zip(&expected).position(|(g, e)| g != e);
                 assert!(
                     got == expected,
-                    "planar {planar}, skin {skin}: {} pairs listed, {} within the limit, first difference at {first_difference:?}",
+                    "planar {planar}, shares {:?}..: {} pairs listed, {} within the limit, first difference at {first_difference:?}",
+                    &half[..2],
                     got.len(),
                     expected.len()
                 );

@@ -42,6 +42,10 @@ pub struct SceneSpec {
     /// Verlet skin [m] (default d/10).
     #[serde(default)]
     pub skin: Option<f64>,
+    /// Steps of travel at its speed that a moving particle's share of the
+    /// skin covers (default 100; 0: the same skin for every particle).
+    #[serde(default)]
+    pub skin_lookahead_steps: Option<u32>,
     pub particles: Vec<ParticleSpec>,
 }
 
@@ -138,6 +142,7 @@ impl SceneSpec {
             walls: self.walls.clone(),
             bounds: self.bounds,
             skin: self.skin,
+            skin_lookahead_steps: self.skin_lookahead_steps,
             threads,
         };
         Simulation::new(settings, particles).map_err(|e| SceneError::Invalid(e.0))

@@ -57,6 +57,7 @@ pub fn settings(material: Material, dt: f64) -> Settings {
         walls: Vec::new(),
         bounds: None,
         skin: None,
+        skin_lookahead_steps: None,
         threads: 1,
     }
 }

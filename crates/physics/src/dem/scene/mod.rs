@@ -27,7 +27,9 @@ use super::contact::{
 };
 use super::integrate::{PrincipalFrame, angular_momentum, angular_velocity};
 use super::material::Material;
-use super::neighbors::{ElementPair, NeighborList, PARTICLE_I, SearchInput, WallCandidate};
+use super::neighbors::{
+    ElementPair, NeighborList, PARTICLE_I, SearchInput, SkinSlack, WallCandidate, half_skins,
+};
 use super::shape::ShapeTemplate;
 use super::stage_timer::{self, Stage, StageSeconds};
 use super::team::{Team, split, split_mut};
@@ -52,6 +54,11 @@ use validate::{check_settings, particle_problems, time_step_problem};
 
 /// Smallest share of wall candidates one rayon task takes.
 const MIN_WALL_CANDIDATES_PER_TASK: usize = 1024;
+
+/// Steps of travel at its speed that a moving particle's share of the skin
+/// covers by default ([`Settings::skin_lookahead_steps`]; measured in
+/// docs/performance.md, "Skins by speed").
+pub const DEFAULT_SKIN_LOOKAHEAD_STEPS: u32 = 100;
 
 /// Why a simulation stopped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -125,6 +132,12 @@ pub struct Settings {
     /// (measured in `docs/performance.md`: fewer candidate pairs outweigh
     /// the more frequent rebuilds).
     pub skin: Option<f64>,
+    /// A moving particle's share of the skin also covers the distance it
+    /// travels in this many steps at its speed at the build
+    /// ([`crate::dem::neighbors::half_skins`]); `None` picks
+    /// [`DEFAULT_SKIN_LOOKAHEAD_STEPS`], 0 gives every particle the same
+    /// skin. Results do not depend on it, only how often the list is built.
+    pub skin_lookahead_steps: Option<u32>,
     /// Threads of the step's team and of the simulation's own rayon pool.
     pub threads: usize,
 }

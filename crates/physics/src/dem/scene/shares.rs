@@ -210,6 +210,7 @@ mod tests {
             walls,
             bounds: None,
             skin: None,
+            skin_lookahead_steps: None,
             threads,
         };
         let mut sim = Simulation::new(settings, particles).unwrap();

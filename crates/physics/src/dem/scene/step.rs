@@ -11,14 +11,14 @@ impl Simulation {
         let pool = self.pool.clone();
         pool.install(|| {
             let t = stage_timer::start(&self.stage_timers);
-            let moved = self.kick_and_drift();
+            let slack = self.kick_and_drift();
             stage_timer::stop(&mut self.stage_timers, Stage::Integration, t);
             let t = stage_timer::start(&self.stage_timers);
             let dt = self.settings.dt;
             self.settings.walls.iter_mut().for_each(|w| w.advance(dt));
             self.refresh_free_segments();
             stage_timer::stop(&mut self.stage_timers, Stage::Segments, t);
-            if self.neighbors.stale(moved, &self.settings.walls) {
+            if self.neighbors.stale(slack, &self.settings.walls) {
                 let t = stage_timer::start(&self.stage_timers);
                 self.rebuild_neighbors();
                 stage_timer::stop(&mut self.stage_timers, Stage::NeighborSearch, t);
@@ -48,10 +48,10 @@ impl Simulation {
         self.pool.clone()
     }
 
-    /// First half kick and drift of every free particle. Returns the bound
-    /// of [`NeighborList::displacement_bound`] over all particles (infinite
+    /// First half kick and drift of every free particle. Returns what is
+    /// left of their skins by [`NeighborList::displacement_bound`] (spent
     /// when the list is not built for them), for the rebuild test.
-    fn kick_and_drift(&mut self) -> f64 {
+    fn kick_and_drift(&mut self) -> SkinSlack {
         let (dt, planar) = (self.settings.dt, self.settings.planar);
         let nl = &self.neighbors;
         let covered = nl.covers(self.bodies.len());
@@ -63,10 +63,10 @@ impl Simulation {
             .zip(split(&self.segment_reach, shares))
             .zip(shares.iter().copied())
             .collect();
-        let moved = self
+        let slack = self
             .team
             .map_parts(parts, |((((bodies, props), held), reach), first)| {
-                let mut moved: f64 = 0.0;
+                let mut slack = SkinSlack::UNUSED;
                 let items = bodies.iter_mut().zip(props).zip(held.iter().zip(reach));
                 for (k, ((b, p), (&held, &reach))) in items.enumerate() {
                     if held {
@@ -74,14 +74,15 @@ impl Simulation {
                     }
                     kick_drift_body(b, p, dt, planar);
                     if covered {
-                        moved = moved.max(nl.displacement_bound(first + k, b, reach));
+                        let moved = nl.displacement_bound(first + k, b, reach);
+                        slack = slack.min(SkinSlack::of(nl.half_skin(first + k), moved));
                     }
                 }
-                moved
+                slack
             })
             .into_iter()
-            .fold(0.0, f64::max);
-        if covered { moved } else { f64::INFINITY }
+            .fold(SkinSlack::UNUSED, SkinSlack::min);
+        if covered { slack } else { SkinSlack::SPENT }
     }
 
     /// World-frame segments of all elements from the particles' poses.
@@ -128,6 +129,14 @@ impl Simulation {
         let positions: Vec<_> = self.bodies.iter().map(|b| b.position).collect();
         let orientations: Vec<_> = self.bodies.iter().map(|b| b.orientation).collect();
         let radii = &self.bounding_radii;
+        let half_skins = half_skins(
+            &self.bodies,
+            &self.segment_reach,
+            &self.held,
+            self.skin(),
+            self.skin_lookahead(),
+            self.settings.material.diameter,
+        );
         let input = SearchInput {
             positions: &positions,
             bounding_radii: radii,
@@ -135,11 +144,11 @@ impl Simulation {
             segments: &self.segments,
             radii: &self.element_radii,
             fixed: &self.held,
+            half_skins: &half_skins,
             walls: &self.settings.walls,
             planar: self.settings.planar,
         };
-        let skin = self.skin();
-        let fresh = NeighborList::build(&input, &orientations, skin, self.neighbors.builds);
+        let fresh = NeighborList::build(&input, &orientations, self.neighbors.builds);
         // Closed pairs hold no history, so carrying the open ones is enough.
         let carried: Vec<(ElementPair, Vector3<f64>)> = self
             .neighbors
@@ -217,6 +226,17 @@ impl Simulation {
         self.settings
             .skin
             .unwrap_or(0.1 * self.settings.material.diameter)
+    }
+
+    /// How far ahead a particle's share of the skin reaches at its speed
+    /// [s] ([`half_skins`]): `skin_lookahead_steps` steps, by default
+    /// [`DEFAULT_SKIN_LOOKAHEAD_STEPS`].
+    pub fn skin_lookahead(&self) -> f64 {
+        let steps = self
+            .settings
+            .skin_lookahead_steps
+            .unwrap_or(DEFAULT_SKIN_LOOKAHEAD_STEPS);
+        f64::from(steps) * self.settings.dt
     }
 
     /// Number of neighbour-list builds so far.

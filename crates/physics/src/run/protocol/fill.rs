@@ -6,7 +6,6 @@
 use nalgebra::Vector3;
 
 use super::{HEIGHT_RULE, PackingRun, Phase, bounds, largest_length, paper_settle_steps};
-use crate::dem::material::Material;
 use crate::dem::scene::{ParticleInit, SimError};
 use crate::dem::walls::Wall;
 use crate::run::domain::{DomainGeometry, TOP};
@@ -27,21 +26,6 @@ const BATCH_TIMEOUT: f64 = 1.0;
 /// than this [m/s] (a tenth of the landing speed: deep in a bed that new
 /// batches land on, particles creep at millimetres per second).
 const FREEZE_SPEED: f64 = 0.1;
-
-/// Verlet skin of the fill, in element diameters (the simulation's default,
-/// d/10, serves the dense phases after it). Falling batches are the fastest
-/// particles of a run (up to 3 m/s, some 0.05 mm per step), so with d/10 the
-/// neighbour list was rebuilt every few steps and the rebuilds took 45 % of
-/// a pour's stepping time; a wider skin rebuilds less often for more
-/// candidate pairs. Measured on a 2,000-star pseudo-2D pour (docs/performance.md,
-/// "The fill's skin"): d/10, d/4 and 0.4 d took 153–158, 133 and 142 s.
-/// Results do not depend on the skin (crates/physics/tests/physics_determinism.rs).
-const FILL_SKIN_OVER_D: f64 = 0.25;
-
-/// The fill's Verlet skin [m].
-pub(super) fn fill_skin(material: &Material) -> f64 {
-    FILL_SKIN_OVER_D * material.diameter
-}
 
 /// The settled bed must stand this fraction above the height rule's
 /// `2 W` (the load then shortened 3D stars by 3.6 %, docs/physics.md,
@@ -244,7 +228,6 @@ impl PackingRun {
             pour.top_ups += 1;
         }
         self.state.phase = Phase::Fill;
-        self.sim.settings.skin = Some(fill_skin(&self.spec.material));
         self.pour_next_batch(step)?;
         Ok(true)
     }
@@ -263,7 +246,6 @@ impl PackingRun {
         if done {
             let frozen = std::mem::take(&mut pour.frozen);
             self.sim.set_fixed(&frozen, false);
-            self.sim.settings.skin = None;
             self.state.phase = Phase::Settle;
             self.state.settle_start = step;
             self.state.settle_steps = step + paper_settle_steps(pour.slab_top, self.dt);

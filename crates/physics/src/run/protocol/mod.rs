@@ -25,8 +25,6 @@ mod fill;
 mod settle;
 mod state;
 
-use fill::fill_skin;
-
 pub use state::{ImpactState, MeasureState, Phase, ProtocolState, RunCheckpoint, SpecRefused};
 
 /// Steps between two checks of the settling rules.
@@ -194,7 +192,8 @@ impl PackingRun {
             planar,
             bounds: Some(bounds(&geometry, fill_height)),
             walls,
-            skin: pour.is_some().then(|| fill_skin(&spec.material)),
+            skin: None,
+            skin_lookahead_steps: None,
             threads,
         };
         let n = particles.len();

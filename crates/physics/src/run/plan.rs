@@ -216,10 +216,18 @@ fn released_settle_time_per_metre(shape: ShapeKind) -> f64 {
 /// each, two runs at once on a loaded 2-core VM, so only the ratio within
 /// a run counts): free drop, 3D stars median 0.87 (20 runs, 0.69–1.07),
 /// the pour's 0.85 kept; 2D crosses 1.05 (10 runs, 0.86–1.68): 1 (a
-/// shallow bed of few particles, none held).
+/// shallow bed of few particles, none held). Since the skins by speed
+/// (2026-12-22; docs/performance.md, "Skins by speed") the drop's falling
+/// stars no longer make the list stale every few steps: a pseudo-2D
+/// T = 2L drop of 2,254 stars (Ψ = 0.53, W = 10 L, one thread, loaded)
+/// ran its fill at 1.12 × the rate of its dense phases (4.29 × 10⁸
+/// particle-steps in 411 s against 5.56 × 10⁷ in 60 s), where the binary
+/// before took 1.37 × as long over the same fill (0.85 × 1.37 = 1.16): 1.1.
+/// The pour and the lattice were not measured again.
 pub fn fill_rate_factor(shape: ShapeKind, fill: Fill) -> f64 {
     match (shape, fill) {
-        (ShapeKind::Star, _) => 0.85,
+        (ShapeKind::Star, Fill::Drop) => 1.1,
+        (ShapeKind::Star, Fill::Pour | Fill::Lattice) => 0.85,
         (ShapeKind::Cross | ShapeKind::Sphere, Fill::Drop) => 1.0,
         (ShapeKind::Cross | ShapeKind::Sphere, Fill::Pour | Fill::Lattice) => 0.79,
     }

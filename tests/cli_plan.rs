@@ -188,8 +188,8 @@ fn the_plan_counts_runs_at_once() {
 /// database on this host (an archive of the equivalence campaign, run on
 /// host `vm` with one thread per run, imported), each shape's hours are its
 /// planned work over the measured rate — the runs' particle-steps, the
-/// fill's counted `1 / fill_rate_factor` each (stars 0.85; crosses 0.79,
-/// 1.0 in the drop, as here),
+/// fill's counted `1 / fill_rate_factor` each (stars 0.85, 1.1 in the
+/// drop, as here; crosses 0.79, 1.0 in the drop),
 /// over their wall time — and the plan says so; without the database, the
 /// built-in rates (the cache directory holds no calibration here).
 #[test]
@@ -238,6 +238,7 @@ fn finished_runs_on_this_host_give_the_plan_its_rates() {
         .unwrap();
         let shape = r["shape"].as_str().unwrap().to_string();
         let factor = match (shape.as_str(), r["fill"].as_str().unwrap()) {
+            ("star", "drop") => 1.1,
             ("star", _) => 0.85,
             (_, "drop") => 1.0,
             _ => 0.79,

@@ -10,7 +10,9 @@ use super::pour::{
     LARGEST_DRAWN_SPEED, impact_speed, largest_fall, slab_height, slab_solid_fraction, throw_speed,
 };
 use super::protocol::{HEIGHT_RULE, SpecRefused};
-use super::spec::{Domain, Fill, GRAVITY, Measure, ParticleCount, RunSpec, SettleRule};
+use super::spec::{
+    Domain, Fill, GRAVITY, Measure, PAPER_TARGET_FORCE, ParticleCount, RunSpec, SettleRule,
+};
 use crate::geometry::ShapeKind;
 
 /// Particle-steps per second of one run on two threads of this project's
@@ -231,6 +233,23 @@ pub fn fill_rate_factor(shape: ShapeKind, fill: Fill) -> f64 {
         (ShapeKind::Cross | ShapeKind::Sphere, Fill::Drop) => 1.0,
         (ShapeKind::Cross | ShapeKind::Sphere, Fill::Pour | Fill::Lattice) => 0.79,
     }
+}
+
+/// [`pressure_over_paper`] above which the plan warns [-]: the 2D runs at
+/// half the paper's width under its full force (2 ×) come through; a 3D
+/// run of Ψ = 0.53 in a cylinder 5 L across under 500 N (4 ×) stalled with
+/// a contact at 0.4 d and 290 N on the wall (2026-12-22).
+const PRESSURE_WARNING: f64 = 2.0;
+
+/// The run's load over the paper's pressure on the same shape [-]: the
+/// paper's 500 N push on a cylinder 10 L across (3D) or a box 30 L wide
+/// (2D and pseudo-2D, whose depth the domain fixes), so a narrower domain
+/// under the same force presses harder on every contact, by the area in
+/// 3D, `(10 L / D)²`, and by the width elsewhere, `30 L / W`.
+pub fn pressure_over_paper(spec: &RunSpec) -> f64 {
+    let narrower = spec.domain.default_width_over_length() / spec.width_over_length();
+    let exponent = if spec.domain == Domain::ThreeD { 2 } else { 1 };
+    spec.target_force / PAPER_TARGET_FORCE * narrower.powi(exponent)
 }
 
 /// Compression: besides the gap (0.1 d), the top wall travels the
@@ -607,6 +626,16 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
             "the particles weigh {weight_over_load:.2} × the target force: the load is not small against gravity"
         ));
     }
+    let pressure = pressure_over_paper(spec);
+    if pressure > PRESSURE_WARNING {
+        warnings.push(format!(
+            "{:.0} N on a domain {} L wide presses {pressure:.1} × as hard as the paper's {PAPER_TARGET_FORCE:.0} N on {} L: the overlaps under the top wall grow with it, and the wall stalls where one reaches 0.4 d; the paper's pressure is target_force = {:.0} N here (campaigns/demo.toml scales it so)",
+            spec.target_force,
+            spec.width_over_length(),
+            spec.domain.default_width_over_length(),
+            spec.target_force / pressure
+        ));
+    }
     Ok(RunPlan {
         n,
         dt_s: dt,
@@ -696,6 +725,36 @@ mod tests {
         );
         let dense = 700.0 * (p.settle_steps + p.compress_steps + p.measure_steps) as f64;
         assert!((p.particle_steps - p.fill_particle_steps - dense).abs() < 1e-6 * dense);
+    }
+
+    /// A narrow domain under the paper's full force is warned about, with
+    /// the force that gives the paper's pressure; the scaled force of the
+    /// demo, and a 2D box at half the width (2 ×), are not.
+    #[test]
+    fn a_narrow_domain_under_the_papers_force_is_warned_with_the_scaled_force() {
+        let pressure_warnings = |domain: Domain, w: f64, force: f64| -> Vec<String> {
+            let mut spec = RunSpec::paper(domain, 0.754, 1);
+            spec.width_over_length = Some(w);
+            spec.target_force = force;
+            plan(&spec, 1)
+                .unwrap()
+                .warnings
+                .into_iter()
+                .filter(|w| w.contains("presses"))
+                .collect()
+        };
+        let narrow = pressure_warnings(Domain::ThreeD, 5.0, 500.0);
+        assert_eq!(narrow.len(), 1, "{narrow:?}");
+        assert!(narrow[0].contains("4.0 ×"), "{}", narrow[0]);
+        assert!(narrow[0].contains("target_force = 125 N"), "{}", narrow[0]);
+        assert!(pressure_warnings(Domain::ThreeD, 5.0, 125.0).is_empty());
+        assert!(pressure_warnings(Domain::ThreeD, 10.0, 500.0).is_empty());
+        assert!(pressure_warnings(Domain::TwoD, 15.0, 500.0).is_empty());
+        let pseudo = pressure_warnings(Domain::Pseudo2dT2, 10.0, 500.0);
+        assert!(
+            pseudo.len() == 1 && pseudo[0].contains("3.0 ×"),
+            "{pseudo:?}"
+        );
     }
 
     /// Held, the drop moves fewer particles for as many steps, and the

@@ -374,8 +374,12 @@ pub const PAPER_DT: f64 = 2e-6;
 fn compression_speed() -> f64 {
     0.25
 }
+/// The paper's load on the top wall [N] (Sec. II B), on its domains'
+/// widths ([`Domain::default_width_over_length`]).
+pub const PAPER_TARGET_FORCE: f64 = 500.0;
+
 fn target_force() -> f64 {
-    500.0
+    PAPER_TARGET_FORCE
 }
 
 impl RunSpec {

@@ -32,6 +32,8 @@ mod results;
 #[cfg(any(test, feature = "test-support"))]
 pub mod scratch_db;
 mod snapshot;
+#[cfg(test)]
+mod status_tests;
 mod views;
 mod writes;
 

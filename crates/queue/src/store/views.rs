@@ -197,12 +197,13 @@ impl Store {
             .fetch_all(&self.pool())
             .await
             .in_store(self)?;
+            let threads = queued_threads(&rows);
             let mut runs: Vec<RunStatus> = Vec::with_capacity(rows.len());
             let mut left: Vec<RunLeft> = Vec::new();
             for row in &rows {
                 let mut run = run_status(row).map_err(|why| self.refused(why))?;
                 if matches!(run.state, RunState::Queued | RunState::Running) {
-                    let seconds = remainder_of(row, run.state, rates).map(|r| r.eta_s);
+                    let seconds = remainder_of(row, run.state, threads, rates).map(|r| r.eta_s);
                     if run.state == RunState::Running {
                         run.eta_s = seconds;
                     }
@@ -220,9 +221,6 @@ impl Store {
             } else {
                 self.live_worker_slots(now).await?
             };
-            let threads = rows
-                .first()
-                .map_or(1, |r| r.get::<i64, _>("threads_per_run").max(1) as usize);
             let eta = estimate(&left, slots, &rates_in_words(&runs, threads, rates));
             out.push(CampaignStatus {
                 eta_s: eta.eta_s,
@@ -266,19 +264,50 @@ impl Store {
     }
 }
 
+/// A running run's stored progress, if it reads.
+fn progress_of(r: &AnyRow) -> Option<RunProgress> {
+    r.get::<Option<String>, _>("progress_json")
+        .and_then(|p| serde_json::from_str(&p).ok())
+}
+
+/// Threads per run the queued runs will have: those the running runs
+/// report (a worker's `--threads-per-run` overrides the campaign's, and the
+/// workers running now are the best guess of those to come; the most
+/// common count, the larger on a tie), else the campaign's
+/// `threads_per_run`.
+fn queued_threads(rows: &[AnyRow]) -> usize {
+    let mut counts = std::collections::BTreeMap::<usize, usize>::new();
+    for r in rows {
+        if r.get::<String, _>("state") == "running"
+            && let Some(t) = progress_of(r).and_then(|p| p.threads)
+        {
+            *counts.entry(t.max(1)).or_default() += 1;
+        }
+    }
+    match counts.into_iter().max_by_key(|&(threads, n)| (n, threads)) {
+        Some((threads, _)) => threads,
+        None => rows
+            .first()
+            .map_or(1, |r| r.get::<i64, _>("threads_per_run").max(1) as usize),
+    }
+}
+
 /// What is left of a queued or running run's row: its spec planned, its
-/// stored progress (running runs) — `None` where the spec does not read or
+/// stored progress (running runs, whose own thread count it carries;
+/// queued runs take `threads`) — `None` where the spec does not read or
 /// plan.
-fn remainder_of(r: &AnyRow, state: RunState, rates: &Rates) -> Option<RunRemainder> {
+fn remainder_of(
+    r: &AnyRow,
+    state: RunState,
+    threads: usize,
+    rates: &Rates,
+) -> Option<RunRemainder> {
     let spec: RunSpec = serde_json::from_str(&r.get::<String, _>("spec_json")).ok()?;
-    let progress: Option<RunProgress> = match state {
-        RunState::Running => r
-            .get::<Option<String>, _>("progress_json")
-            .and_then(|p| serde_json::from_str(&p).ok()),
+    let progress = match state {
+        RunState::Running => progress_of(r),
         _ => None,
     };
-    let threads: i64 = r.get("threads_per_run");
-    run_remainder(&spec, threads.max(1) as usize, progress.as_ref(), rates)
+    run_remainder(&spec, threads, progress.as_ref(), rates)
 }
 
 /// The rates the campaign's runs' shapes take, in words.

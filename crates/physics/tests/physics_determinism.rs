@@ -206,29 +206,32 @@ fn stage_timers_change_no_bit_and_account_for_the_step() {
     }
 }
 
+/// The dense scene run to its end on two threads, with the scene-file
+/// field `key` set to `value` if given: its final state's bytes and the
+/// number of neighbour-list builds.
+fn dense_scene_end(setting: Option<(&str, serde_json::Value)>) -> (Vec<u8>, u64) {
+    let mut spec: serde_json::Value = serde_json::from_str(&dense_scene()).unwrap();
+    if let Some((key, value)) = setting {
+        spec[key] = value;
+    }
+    let scene = SceneSpec::from_json(&spec.to_string()).unwrap();
+    let mut sim = scene.build(2).unwrap();
+    sim.run(scene.steps()).unwrap();
+    (
+        bincode::serialize(&sim.dynamic_state()).unwrap(),
+        sim.neighbor_builds(),
+    )
+}
+
 /// The Verlet skin decides only which pairs are tested each step, never a
 /// force: the dense scene ends in the same bits with skins of d/10 (the
-/// default), d/4 (the pour fill's) and 0.6 d, although the lists are
-/// rebuilt at different steps.
+/// default), d/4 (the batch fills' until the skins by speed) and 0.6 d,
+/// although the lists are rebuilt at different steps.
 #[test]
 fn results_do_not_depend_on_the_skin() {
-    let base: serde_json::Value = serde_json::from_str(&dense_scene()).unwrap();
-    let end = |skin: Option<f64>| {
-        let mut spec = base.clone();
-        if let Some(skin) = skin {
-            spec["skin"] = json!(skin);
-        }
-        let scene = SceneSpec::from_json(&spec.to_string()).unwrap();
-        let mut sim = scene.build(2).unwrap();
-        sim.run(scene.steps()).unwrap();
-        (
-            bincode::serialize(&sim.dynamic_state()).unwrap(),
-            sim.neighbor_builds(),
-        )
-    };
-    let (default, builds_default) = end(None);
-    let (fill, builds_fill) = end(Some(0.25 * D));
-    let (wide, builds_wide) = end(Some(0.6 * D));
+    let (default, builds_default) = dense_scene_end(None);
+    let (fill, builds_fill) = dense_scene_end(Some(("skin", json!(0.25 * D))));
+    let (wide, builds_wide) = dense_scene_end(Some(("skin", json!(0.6 * D))));
     eprintln!(
         "neighbour-list builds: d/10 {builds_default}, d/4 {builds_fill}, 0.6 d {builds_wide}"
     );
@@ -244,23 +247,9 @@ fn results_do_not_depend_on_the_skin() {
 /// and a far one, and the look-ahead rebuilds less often than one skin.
 #[test]
 fn skins_by_speed_change_the_rebuilds_not_the_trajectory() {
-    let base: serde_json::Value = serde_json::from_str(&dense_scene()).unwrap();
-    let end = |lookahead: Option<u32>| {
-        let mut spec = base.clone();
-        if let Some(steps) = lookahead {
-            spec["skin_lookahead_steps"] = json!(steps);
-        }
-        let scene = SceneSpec::from_json(&spec.to_string()).unwrap();
-        let mut sim = scene.build(2).unwrap();
-        sim.run(scene.steps()).unwrap();
-        (
-            bincode::serialize(&sim.dynamic_state()).unwrap(),
-            sim.neighbor_builds(),
-        )
-    };
-    let (uniform, builds_uniform) = end(Some(0));
-    let (default, builds_default) = end(None);
-    let (far, builds_far) = end(Some(2000));
+    let (uniform, builds_uniform) = dense_scene_end(Some(("skin_lookahead_steps", json!(0))));
+    let (default, builds_default) = dense_scene_end(None);
+    let (far, builds_far) = dense_scene_end(Some(("skin_lookahead_steps", json!(2000))));
     eprintln!(
         "neighbour-list builds: one skin {builds_uniform}, default look-ahead {builds_default}, 2000 steps {builds_far}"
     );

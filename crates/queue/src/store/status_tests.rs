@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use super::scratch_db::on_scratch_sqlite;
-use super::{DbLocation, Store, WorkerIdentity};
+use super::{ClaimedRun, DbLocation, Store, WorkerIdentity};
 use crate::rates::Rates;
 use crate::spec::parse_campaign;
 use granular_physics::run::progress::RunProgress;
@@ -34,21 +34,9 @@ async fn threads_follow(db: &DbLocation) {
     };
     let claimed = store.claim(&worker, 1, 60_000, None).await.unwrap();
     let c = &claimed[0];
-    let report = |threads: &str| -> RunProgress {
-        serde_json::from_str(&format!(
-            r#"{{"phase": "fill", "fraction": 0.5, "sim_time_s": 0.01, "step": 10{threads}}}"#
-        ))
-        .unwrap()
-    };
     // A running run that does not say its threads (an older worker): the
     // campaign's two.
-    let silent = report("");
-    assert!(
-        store
-            .heartbeat(c.id, &c.lease_token, 60_000, Some(&silent))
-            .await
-            .unwrap()
-    );
+    beat(&store, c, "").await;
     let before = store.status_with(Some("t"), &rates).await.unwrap();
     assert!(
         basis(&before).contains("on 2 threads"),
@@ -56,13 +44,7 @@ async fn threads_follow(db: &DbLocation) {
         basis(&before)
     );
     // One that runs on one thread: the queued runs too.
-    let one = report(r#", "threads": 1"#);
-    assert!(
-        store
-            .heartbeat(c.id, &c.lease_token, 60_000, Some(&one))
-            .await
-            .unwrap()
-    );
+    beat(&store, c, r#", "threads": 1"#).await;
     let during = store.status_with(Some("t"), &rates).await.unwrap();
     assert!(
         basis(&during).contains("on 1 thread "),
@@ -74,4 +56,15 @@ async fn threads_follow(db: &DbLocation) {
         "{}",
         basis(&during)
     );
+}
+
+/// A heartbeat of the claimed run `c` with a fill progress, `threads`
+/// (JSON) appended to its fields.
+async fn beat(store: &Store, c: &ClaimedRun, threads: &str) {
+    let progress: RunProgress = serde_json::from_str(&format!(
+        r#"{{"phase": "fill", "fraction": 0.5, "sim_time_s": 0.01, "step": 10{threads}}}"#
+    ))
+    .unwrap();
+    let alive = store.heartbeat(c.id, &c.lease_token, 60_000, Some(&progress));
+    assert!(alive.await.unwrap());
 }

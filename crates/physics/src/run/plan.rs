@@ -88,32 +88,68 @@ pub fn bed_packing_fraction(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
 
 /// Packing fraction of the compressed bed the drop and the lattice build
 /// (both by single impacts at 4–7 m/s, denser than the pour's bed in 2D),
-/// under the load: the median `packing_fraction` of the finished runs of
-/// docs/results/equivalence/ (drop, held drop, lattice defaults and the
-/// literal recipe, 2026-12-19): 3D stars (D = 6 L) 0.146, 0.293, 0.468,
-/// 0.579 at Ψ = 0.419, 0.53, 0.702, 0.86 (11–20 runs each, all within
-/// ±0.01), interpolated linearly in Ψ and extended along the end segments;
-/// 2D crosses (W = 15 L) 0.594 at Ψ = 0.585 and 0.771 at 0.754, linear,
-/// at most 0.84. The plan's bed height from it came within 4 % of the
-/// runs' compressed heights (86 runs). Pseudo-2D boxes and spheres were not
-/// measured: the pour's ([`bed_packing_fraction`]).
-pub fn dense_bed_packing_fraction(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
-    const STARS_3D: [(f64, f64); 4] =
-        [(0.419, 0.146), (0.53, 0.293), (0.702, 0.468), (0.86, 0.579)];
+/// under the load, in a domain `width_over_length` L wide.
+///
+/// 3D stars: the median `packing_fraction` of finished runs at two
+/// cylinder diameters, [`STARS_3D_D6`] and [`STARS_3D_D10`], each
+/// interpolated linearly in Ψ (extended along its end segments), and
+/// between them linearly in `L / D`: the wall's layer of looser packing
+/// takes a share of the cross-section ∝ L / D. 2D crosses (W = 15 L,
+/// docs/results/equivalence/): 0.594 at Ψ = 0.585 and 0.771 at 0.754,
+/// linear, at most 0.84. Pseudo-2D boxes and spheres were not measured:
+/// the pour's ([`bed_packing_fraction`]).
+pub fn dense_bed_packing_fraction(
+    domain: Domain,
+    shape: ShapeKind,
+    psi: f64,
+    width_over_length: f64,
+) -> f64 {
     match (domain, shape) {
         (Domain::TwoD, ShapeKind::Cross) => {
             (0.594 + (0.771 - 0.594) / (0.754 - 0.585) * (psi - 0.585)).clamp(0.2, 0.84)
         }
         (Domain::ThreeD, ShapeKind::Star | ShapeKind::Cross) => {
-            let i = STARS_3D
-                .windows(2)
-                .position(|w| psi <= w[1].0)
-                .unwrap_or(STARS_3D.len() - 2);
-            let ((x0, y0), (x1, y1)) = (STARS_3D[i], STARS_3D[i + 1]);
-            (y0 + (y1 - y0) * (psi - x0) / (x1 - x0)).clamp(0.05, 0.64)
+            let (narrow, wide) = (
+                piecewise_linear(&STARS_3D_D6, psi),
+                piecewise_linear(&STARS_3D_D10, psi),
+            );
+            let towards_wide = (1.0 / 6.0 - 1.0 / width_over_length) / (1.0 / 6.0 - 1.0 / 10.0);
+            (narrow + (wide - narrow) * towards_wide).clamp(0.05, 0.64)
         }
         _ => bed_packing_fraction(domain, shape, psi),
     }
+}
+
+/// 3D stars in a cylinder of D = 6 L, (Ψ, packing fraction) of the
+/// compressed bed: the medians of the drop, held-drop, lattice and literal
+/// runs of docs/results/equivalence/ (2026-12-19; 11–20 runs each, all
+/// within ±0.01). Their plan's bed heights came within 4 % of the runs'
+/// compressed heights (86 runs).
+const STARS_3D_D6: [(f64, f64); 4] = [(0.419, 0.146), (0.53, 0.293), (0.702, 0.468), (0.86, 0.579)];
+
+/// 3D stars in the paper's cylinder, D = 10 L: the medians over the three
+/// seeds of the paper campaign's drop runs (docs/results/paper/, the 15
+/// runs of 2026-12-20 to 12-22; the seeds within ±0.003), 3–12 % denser
+/// than at D = 6 L. (With the D = 6 L table alone the plan's N was 7–11 %
+/// short of these runs'.) Ψ below 0.53 follows the end segment until the
+/// campaign's runs there finish.
+const STARS_3D_D10: [(f64, f64); 5] = [
+    (0.53, 0.329),
+    (0.619, 0.427),
+    (0.702, 0.497),
+    (0.86, 0.598),
+    (0.995, 0.622),
+];
+
+/// The linear interpolation of `points` (sorted by x) at `x`, extended
+/// along the end segments.
+fn piecewise_linear(points: &[(f64, f64)], x: f64) -> f64 {
+    let i = points
+        .windows(2)
+        .position(|w| x <= w[1].0)
+        .unwrap_or(points.len() - 2);
+    let ((x0, y0), (x1, y1)) = (points[i], points[i + 1]);
+    y0 + (y1 - y0) * (x - x0) / (x1 - x0)
 }
 
 /// Solid fraction the placer reaches in a slab before a particle fails its
@@ -482,7 +518,9 @@ pub fn plan(spec: &RunSpec, threads: usize) -> Result<RunPlan, SpecRefused> {
     let largest = (1.0 + p) * t.length();
     let phi = match spec.fill {
         Fill::Pour => bed_packing_fraction(spec.domain, shape, t.psi),
-        Fill::Drop | Fill::Lattice => dense_bed_packing_fraction(spec.domain, shape, t.psi),
+        Fill::Drop | Fill::Lattice => {
+            dense_bed_packing_fraction(spec.domain, shape, t.psi, spec.width_over_length())
+        }
     };
     let mean_scale = if spec.domain.is_planar() {
         1.0 + p * p / 3.0
@@ -796,12 +834,18 @@ mod tests {
     /// The dense bed's packing fraction runs through the measured points.
     #[test]
     fn the_dense_bed_runs_through_its_measurements() {
-        let star = |psi| dense_bed_packing_fraction(Domain::ThreeD, ShapeKind::Star, psi);
-        assert!((star(0.53) - 0.293).abs() < 1e-12);
-        assert!((star(0.86) - 0.579).abs() < 1e-12);
-        assert!((star(0.616) - 0.5 * (0.293 + 0.468)).abs() < 1e-9);
-        assert!(star(0.3) >= 0.05 && star(1.0) <= 0.64);
-        let cross = |psi| dense_bed_packing_fraction(Domain::TwoD, ShapeKind::Cross, psi);
+        let star = |psi, w| dense_bed_packing_fraction(Domain::ThreeD, ShapeKind::Star, psi, w);
+        assert!((star(0.53, 6.0) - 0.293).abs() < 1e-12);
+        assert!((star(0.86, 6.0) - 0.579).abs() < 1e-12);
+        assert!((star(0.616, 6.0) - 0.5 * (0.293 + 0.468)).abs() < 1e-9);
+        assert!((star(0.619, 10.0) - 0.427).abs() < 1e-12);
+        assert!((star(0.702, 10.0) - 0.497).abs() < 1e-12);
+        // Between the two diameters, linear in L / D: D = 7.5 L is halfway.
+        assert!((star(0.53, 7.5) - 0.5 * (0.293 + 0.329)).abs() < 1e-12);
+        // Wider cylinders pack denser, narrower ones looser.
+        assert!(star(0.702, 30.0) > star(0.702, 10.0) && star(0.702, 5.0) < star(0.702, 6.0));
+        assert!(star(0.3, 5.0) >= 0.05 && star(1.0, 30.0) <= 0.64);
+        let cross = |psi| dense_bed_packing_fraction(Domain::TwoD, ShapeKind::Cross, psi, 15.0);
         assert!((cross(0.585) - 0.594).abs() < 1e-12);
         assert!((cross(0.754) - 0.771).abs() < 1e-12);
         assert_eq!(cross(1.0), 0.84);

@@ -93,8 +93,12 @@ pub fn bed_packing_fraction(domain: Domain, shape: ShapeKind, psi: f64) -> f64 {
 /// 3D stars: the median `packing_fraction` of finished runs at two
 /// cylinder diameters, [`STARS_3D_D6`] and [`STARS_3D_D10`], each
 /// interpolated linearly in Ψ (extended along its end segments), and
-/// between them linearly in `L / D`: the wall's layer of looser packing
-/// takes a share of the cross-section ∝ L / D. 2D crosses (W = 15 L,
+/// between them linearly in `L / D` (the wall's layer of looser packing
+/// takes a share of the cross-section ∝ L / D); outside the two diameters
+/// the nearer table, not extrapolated: the demo's beds in D = 5 L
+/// (`n = "auto"`, 2026-12-20 and 12-25) held 3–5 % more stars than the
+/// D = 6 L table gives, where a wall effect ∝ L / D would give fewer.
+/// 2D crosses (W = 15 L,
 /// docs/results/equivalence/): 0.594 at Ψ = 0.585 and 0.771 at 0.754,
 /// linear, at most 0.84. Pseudo-2D boxes and spheres were not measured:
 /// the pour's ([`bed_packing_fraction`]).
@@ -113,7 +117,8 @@ pub fn dense_bed_packing_fraction(
                 piecewise_linear(&STARS_3D_D6, psi),
                 piecewise_linear(&STARS_3D_D10, psi),
             );
-            let towards_wide = (1.0 / 6.0 - 1.0 / width_over_length) / (1.0 / 6.0 - 1.0 / 10.0);
+            let towards_wide =
+                ((1.0 / 6.0 - 1.0 / width_over_length) / (1.0 / 6.0 - 1.0 / 10.0)).clamp(0.0, 1.0);
             (narrow + (wide - narrow) * towards_wide).clamp(0.05, 0.64)
         }
         _ => bed_packing_fraction(domain, shape, psi),
@@ -842,8 +847,9 @@ mod tests {
         assert!((star(0.702, 10.0) - 0.497).abs() < 1e-12);
         // Between the two diameters, linear in L / D: D = 7.5 L is halfway.
         assert!((star(0.53, 7.5) - 0.5 * (0.293 + 0.329)).abs() < 1e-12);
-        // Wider cylinders pack denser, narrower ones looser.
-        assert!(star(0.702, 30.0) > star(0.702, 10.0) && star(0.702, 5.0) < star(0.702, 6.0));
+        // Outside the two measured diameters, the nearer table.
+        assert_eq!(star(0.702, 30.0), star(0.702, 10.0));
+        assert_eq!(star(0.702, 5.0), star(0.702, 6.0));
         assert!(star(0.3, 5.0) >= 0.05 && star(1.0, 30.0) <= 0.64);
         let cross = |psi| dense_bed_packing_fraction(Domain::TwoD, ShapeKind::Cross, psi, 15.0);
         assert!((cross(0.585) - 0.594).abs() < 1e-12);

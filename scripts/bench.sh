@@ -23,7 +23,7 @@ echo "# $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //'), $(n
 echo "# $(uptime)"
 printf "%-8s %7s %6s %14s %14s %14s %10s %14s %10s\n" scene threads N median_rate min_rate max_rate bytes/part sim_bytes/part heap/part
 for scene in ${SCENES:-spheres stars crosses}; do
-  "$bin" "$scene" 1 1 100 > /dev/null   # settle once, cached
+  "$bin" "$scene" 1 1 100 > /dev/null   # settle once (stars, crosses: the shipped states), cached
   for threads in 1 2; do
     "$bin" "$scene" "$threads" "$repeats" "$steps" > "$out"
     "$bin" "$scene" "$threads" 1 100 | grep '^# ' >> "$out"

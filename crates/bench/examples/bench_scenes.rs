@@ -20,7 +20,10 @@
 //! (The cost of a whole campaign is `campaign plan CAMPAIGN.toml`.)
 //!
 //! The settled state is cached in `target/bench-cache/` so repeats and
-//! thread counts time the same packing. Prints one line per repeat:
+//! thread counts time the same packing; the star and cross scenes start from
+//! the states shipped in `crates/bench/fixtures/` (settling them again only
+//! when this build cannot read them), so every build times the same packing
+//! and a fresh checkout does not spend 13–26 min of CPU settling. Prints one line per repeat:
 //! `SCENE THREADS N STEPS SECONDS RATE`, then the resident memory: `# bare
 //! RSS` before anything is built (the program itself), `# peak RSS` (the
 //! high-water mark, loading the checkpoint included) and `# final RSS` with
@@ -29,7 +32,8 @@
 //! stages integration 9.8% segments 3.1% …`, each stage's share of that
 //! repeat's wall time.
 
-use std::path::PathBuf;
+use std::io::Read;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -165,9 +169,16 @@ fn settled(scene: &str, threads: usize) -> Simulation {
     // The packing protocol switches the stage timers on; the rates are
     // measured with them off (`stages` switches them back on).
     sim.disable_stage_timers();
-    if let Ok(state) = read_checkpoint::<DynamicState>(&path, &key) {
-        sim.restore(state).unwrap();
-        return sim;
+    if !path.exists() {
+        unpack_fixture(scene, &path);
+    }
+    match read_checkpoint::<DynamicState>(&path, &key) {
+        Ok(state) => {
+            sim.restore(state).unwrap();
+            return sim;
+        }
+        Err(e) if path.exists() => eprintln!("{e}: settling {scene} again"),
+        Err(_) => {}
     }
     eprintln!("settling {scene} once (cached in {})", path.display());
     match scene {
@@ -182,6 +193,25 @@ fn settled(scene: &str, threads: usize) -> Simulation {
     }
     write_checkpoint(&path, &key, &sim.dynamic_state()).unwrap();
     sim
+}
+
+/// Copies the settled state shipped in `crates/bench/fixtures/SCENE.ckpt.gz`
+/// (made once by this program's settling, see docs/performance.md) to the
+/// cache `path`, when there is one: settling the star and cross scenes
+/// costs 13–26 min of CPU, timing them a minute. A state that this build
+/// cannot read (a newer checkpoint format) is settled again.
+fn unpack_fixture(scene: &str, path: &Path) {
+    let fixture =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("fixtures/{scene}.ckpt.gz"));
+    let Ok(file) = std::fs::File::open(&fixture) else {
+        return;
+    };
+    let mut bytes = Vec::new();
+    if let Err(e) = flate2::read::GzDecoder::new(file).read_to_end(&mut bytes) {
+        eprintln!("{}: {e}; settling instead", fixture.display());
+        return;
+    }
+    std::fs::write(path, bytes).unwrap();
 }
 
 /// A `/proc/self/status` field in KiB (`VmHWM`: peak, `VmRSS`: now).

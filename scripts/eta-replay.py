@@ -9,7 +9,10 @@ the run's own batches (its `pour_batches` at even periods over its fill
 steps, each batch N/batches, the run's fill particle-steps shared out as
 the free batches' would be) and the fill's share done is the plan's
 (`RunPlan::fill_share_done` of `fill_periods_done`: the drop's periods from
-its steps); after the fill they are exact (the fill's count + N per step).
+its steps); after the fill they are exact (the fill's count + N per step), and the
+rate is the dense phases' own since the first progress line after the
+fill, as the code's. Not replayed: the code's rule that a capped phase past
+half its planned steps lasts as long again (its cap is not in the log).
 Runs with more than one attempt are skipped.
 
     scripts/eta-replay.py [--correct] docs/results/equivalence/equiv-drop-free.tar.gz ...
@@ -38,12 +41,13 @@ campaign_file = __import__('plan-vs-runs-lib').campaign_file
 
 line_re = re.compile(r'INFO (fill|settle|compress|equilibrate|hold|done) (\d+)% t = ([0-9.]+) s.*wall (\d+) s')
 MIN_CORRECTION_RUNS = 3
+DENSE_PRIOR_S = 10.0  # as run_eta.rs
 
 
 def fill_rate_factor(shape, fill):
     """As plan.rs's fill_rate_factor."""
     if shape == 'star':
-        return 0.85
+        return 1.1 if fill == 'drop' else 0.85
     return 1.0 if fill == 'drop' else 0.79
 
 
@@ -156,7 +160,20 @@ for name, p, r, text, rate_basis in runs:
             after = {'settle': planned['compress'] + planned['equilibrate'], 'compress': planned['equilibrate']}.get(ph, 0)
             left = n * (rest + after)
             work_done = fill_ps / factor + n * (step - fill_steps)
-        rate = work_done / w if w >= 10 else rate_basis[p['shape']]
+        own = work_done / w if w >= 10 else None
+        rate = own or rate_basis[p['shape']]
+        if ph != 'fill':
+            # As run_eta.rs: after the fill, the dense phases' own rate in
+            # this attempt, leaning on the average so far for its first
+            # DENSE_PRIOR_S seconds.
+            first = next((x for x in pts if x[0] != 'fill'), pts[k])
+            span = w - first[3]
+            if span > 0:
+                dense = n * (step - first[2] / dt) / span
+                if own is not None:
+                    rate = (dense * span + own * DENSE_PRIOR_S) / (span + DENSE_PRIOR_S)
+                elif span >= 10:
+                    rate = dense
         truth = W - w
         errs.setdefault((name, q), []).append(((left / rate - truth) / truth, ph))
         if per_run:
